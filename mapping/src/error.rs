@@ -1,0 +1,28 @@
+use std::path::PathBuf;
+
+/// Errors of the map library.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("bad map file {path}: {reason}")]
+    Format { path: PathBuf, reason: String },
+    #[error("cannot decode PNG {path}: {reason}")]
+    Png { path: PathBuf, reason: String },
+    #[error("region {region:?} lies outside the {width} x {height} grid")]
+    RegionOutside {
+        region: crate::CellRegion,
+        width: u32,
+        height: u32,
+    },
+    #[error("patch holds {got} cells, its region needs {expected}")]
+    PatchSize { expected: usize, got: usize },
+    #[error("geometry mismatch: {0}")]
+    GeometryMismatch(String),
+    #[error("generator: {0}")]
+    Generator(String),
+}

@@ -1,0 +1,258 @@
+//! Colour PNG renders of grids with robots, trajectories, frontiers and goals, and
+//! simple line plots.
+
+use std::path::Path;
+
+use crate::{Cell, CellState, GridGeometry, MapError, OccupancyGrid, WorldPoint};
+
+pub type Rgb = [u8; 3];
+
+pub const UNKNOWN: Rgb = [128, 128, 128];
+pub const FREE: Rgb = [255, 255, 255];
+pub const OCCUPIED: Rgb = [0, 0, 0];
+pub const FRONTIER: Rgb = [0, 170, 255];
+
+/// A distinct colour per robot.
+pub fn robot_colour(robot: usize) -> Rgb {
+    const PALETTE: [Rgb; 8] = [
+        [230, 25, 75],
+        [60, 180, 75],
+        [0, 130, 200],
+        [245, 130, 48],
+        [145, 30, 180],
+        [70, 240, 240],
+        [240, 50, 230],
+        [128, 128, 0],
+    ];
+    PALETTE[robot % PALETTE.len()]
+}
+
+/// An RGB raster, row 0 at the top (image convention).
+#[derive(Debug, Clone)]
+pub struct Canvas {
+    width: u32,
+    height: u32,
+    pixels: Vec<Rgb>,
+    /// Grid placement when the canvas shows a map (for world-frame drawing).
+    geometry: Option<GridGeometry>,
+    scale: u32,
+}
+
+impl Canvas {
+    pub fn new(width: u32, height: u32, background: Rgb) -> Self {
+        Self {
+            width,
+            height,
+            pixels: vec![background; width as usize * height as usize],
+            geometry: None,
+            scale: 1,
+        }
+    }
+
+    /// A map render, `scale` pixels per cell.
+    pub fn from_grid(grid: &OccupancyGrid, scale: u32) -> Self {
+        let scale = scale.max(1);
+        let g = *grid.geometry();
+        let mut canvas = Canvas::new(g.width * scale, g.height * scale, UNKNOWN);
+        canvas.geometry = Some(g);
+        canvas.scale = scale;
+        for y in 0..g.height as i32 {
+            for x in 0..g.width as i32 {
+                let colour = match grid.get(Cell::new(x, y)) {
+                    CellState::Unknown => continue,
+                    CellState::Free => FREE,
+                    CellState::Occupied => OCCUPIED,
+                };
+                canvas.fill_cell(Cell::new(x, y), colour);
+            }
+        }
+        canvas
+    }
+
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    pub fn pixel(&self, x: u32, y: u32) -> Option<Rgb> {
+        (x < self.width && y < self.height).then(|| self.pixels[(y * self.width + x) as usize])
+    }
+
+    pub fn put(&mut self, x: i64, y: i64, colour: Rgb) {
+        if x >= 0 && y >= 0 && (x as u32) < self.width && (y as u32) < self.height {
+            self.pixels[(y as u32 * self.width + x as u32) as usize] = colour;
+        }
+    }
+
+    /// Fills one grid cell (map canvases).
+    pub fn fill_cell(&mut self, cell: Cell, colour: Rgb) {
+        let Some(g) = self.geometry else { return };
+        if !g.contains(cell) {
+            return;
+        }
+        let s = self.scale as i64;
+        let top = (g.height as i64 - 1 - cell.y as i64) * s;
+        for dy in 0..s {
+            for dx in 0..s {
+                self.put(cell.x as i64 * s + dx, top + dy, colour);
+            }
+        }
+    }
+
+    pub fn fill_cells(&mut self, cells: &[Cell], colour: Rgb) {
+        for &c in cells {
+            self.fill_cell(c, colour);
+        }
+    }
+
+    fn to_pixel(&self, p: WorldPoint) -> Option<(f64, f64)> {
+        let g = self.geometry?;
+        let (gx, gy) = g.grid_coords_of(p);
+        let s = self.scale as f64;
+        Some((gx * s, (g.height as f64 - gy) * s))
+    }
+
+    /// A world-frame polyline (map canvases).
+    pub fn polyline(&mut self, points: &[WorldPoint], colour: Rgb) {
+        let pix: Vec<(f64, f64)> = points.iter().filter_map(|&p| self.to_pixel(p)).collect();
+        self.pixel_polyline(&pix, colour);
+    }
+
+    /// A polyline in pixel coordinates.
+    pub fn pixel_polyline(&mut self, points: &[(f64, f64)], colour: Rgb) {
+        for pair in points.windows(2) {
+            let (x0, y0) = pair[0];
+            let (x1, y1) = pair[1];
+            let steps = (x1 - x0).abs().max((y1 - y0).abs()).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let t = k as f64 / steps as f64;
+                self.put(
+                    (x0 + t * (x1 - x0)).floor() as i64,
+                    (y0 + t * (y1 - y0)).floor() as i64,
+                    colour,
+                );
+            }
+        }
+    }
+
+    /// A filled disc of `radius_m` at a world point (map canvases).
+    pub fn disc(&mut self, centre: WorldPoint, radius_m: f64, colour: Rgb) {
+        let (Some((cx, cy)), Some(g)) = (self.to_pixel(centre), self.geometry) else {
+            return;
+        };
+        let r = (radius_m / g.resolution_m * self.scale as f64).max(2.0);
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                if ((dx * dx + dy * dy) as f64) <= r * r {
+                    self.put(cx as i64 + dx, cy as i64 + dy, colour);
+                }
+            }
+        }
+    }
+
+    /// An X marker (goals) of half-size `size_px`.
+    pub fn cross(&mut self, centre: WorldPoint, size_px: i64, colour: Rgb) {
+        let Some((cx, cy)) = self.to_pixel(centre) else {
+            return;
+        };
+        let (cx, cy) = (cx as i64, cy as i64);
+        for d in -size_px..=size_px {
+            for w in -1..=1 {
+                self.put(cx + d + w, cy + d, colour);
+                self.put(cx + d + w, cy - d, colour);
+            }
+        }
+    }
+
+    pub fn save_png(&self, path: &Path) -> Result<(), MapError> {
+        let io = |source| MapError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let png_err = |e: png::EncodingError| MapError::Png {
+            path: path.to_owned(),
+            reason: e.to_string(),
+        };
+        let file = std::fs::File::create(path).map_err(io)?;
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(png_err)?;
+        let data: Vec<u8> = self.pixels.iter().flatten().copied().collect();
+        writer.write_image_data(&data).map_err(png_err)?;
+        writer.finish().map_err(png_err)
+    }
+}
+
+/// One named series of a line plot.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub colour: Rgb,
+}
+
+/// A minimal line plot (axes box, grid lines, one colour per series, a colour
+/// legend swatch per series at the top left). Text is not drawn: the caller states
+/// the axes and labels next to the picture (in the report).
+pub fn line_plot(series: &[Series], width: u32, height: u32, x_max: f64, y_max: f64) -> Canvas {
+    let mut canvas = Canvas::new(width, height, [255, 255, 255]);
+    let (left, right, top, bottom) = (40.0, width as f64 - 10.0, 10.0, height as f64 - 30.0);
+    let grey = [220, 220, 220];
+    for k in 0..=10 {
+        let gx = left + (right - left) * k as f64 / 10.0;
+        let gy = top + (bottom - top) * k as f64 / 10.0;
+        canvas.pixel_polyline(&[(gx, top), (gx, bottom)], grey);
+        canvas.pixel_polyline(&[(left, gy), (right, gy)], grey);
+    }
+    let black = [0, 0, 0];
+    canvas.pixel_polyline(&[(left, top), (left, bottom), (right, bottom)], black);
+    let to_px = |(x, y): (f64, f64)| {
+        (
+            left + (right - left) * (x / x_max.max(1e-9)).clamp(0.0, 1.0),
+            bottom - (bottom - top) * (y / y_max.max(1e-9)).clamp(0.0, 1.0),
+        )
+    };
+    for (k, s) in series.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = s.points.iter().copied().map(to_px).collect();
+        canvas.pixel_polyline(&pts, s.colour);
+        let (sx, sy) = (left + 8.0 + 18.0 * k as f64, top + 6.0);
+        for dy in 0..8 {
+            canvas.pixel_polyline(
+                &[(sx, sy + dy as f64), (sx + 12.0, sy + dy as f64)],
+                s.colour,
+            );
+        }
+    }
+    canvas
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn render_colours_and_orientation() {
+        let g = GridGeometry::new(4, 3, 0.1, WorldPoint::default());
+        let mut grid = OccupancyGrid::unknown(g);
+        grid.set(Cell::new(0, 0), CellState::Free);
+        grid.set(Cell::new(3, 2), CellState::Occupied);
+        let canvas = Canvas::from_grid(&grid, 2);
+        assert_eq!((canvas.width(), canvas.height()), (8, 6));
+        assert_eq!(
+            canvas.pixel(0, 5),
+            Some(FREE),
+            "row 0 is drawn at the bottom"
+        );
+        assert_eq!(canvas.pixel(7, 0), Some(OCCUPIED));
+        assert_eq!(canvas.pixel(3, 3), Some(UNKNOWN));
+        let path = std::env::temp_dir().join(format!("aim-render-{}.png", std::process::id()));
+        canvas.save_png(&path).expect("write");
+        assert!(std::fs::metadata(&path).expect("exists").len() > 50);
+        std::fs::remove_file(&path).ok();
+    }
+}
