@@ -1,0 +1,96 @@
+//! Domain types to wire messages.
+
+use aim_mapping::{CellRegion, GridGeometry, MapPatch, Pose2};
+
+use crate::cells::encode_cells;
+use crate::pb;
+use crate::{GoalSet, RobotId};
+
+pub fn grid_info(g: &GridGeometry) -> pb::GridInfo {
+    pb::GridInfo {
+        width: g.width,
+        height: g.height,
+        resolution_m: g.resolution_m,
+        origin_x_m: g.origin.x_m,
+        origin_y_m: g.origin.y_m,
+    }
+}
+
+pub fn cell_patch(patch: &MapPatch, encoding: pb::CellEncoding) -> pb::CellPatch {
+    let CellRegion {
+        x,
+        y,
+        width,
+        height,
+    } = patch.region;
+    pb::CellPatch {
+        x,
+        y,
+        width,
+        height,
+        encoding: encoding as i32,
+        cells: encode_cells(&patch.cells, encoding),
+    }
+}
+
+pub fn robot_pose(robot: &RobotId, seq: u64, stamp_ns: u64, pose: Pose2) -> pb::RobotPose {
+    pb::RobotPose {
+        robot_id: robot.to_string(),
+        seq,
+        stamp_ns,
+        pose: Some(pb::Pose2D {
+            x_m: pose.x_m,
+            y_m: pose.y_m,
+            yaw_rad: pose.yaw_rad,
+        }),
+    }
+}
+
+pub struct MapUpdateParts<'a> {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    pub geometry: &'a GridGeometry,
+    pub patch: &'a MapPatch,
+    pub full_frame: bool,
+    pub encoding: pb::CellEncoding,
+}
+
+pub fn map_update(robot: &RobotId, parts: MapUpdateParts<'_>) -> pb::MapUpdate {
+    pb::MapUpdate {
+        robot_id: robot.to_string(),
+        seq: parts.seq,
+        stamp_ns: parts.stamp_ns,
+        grid: Some(grid_info(parts.geometry)),
+        patch: Some(cell_patch(parts.patch, parts.encoding)),
+        full_frame: parts.full_frame,
+    }
+}
+
+pub fn joint_map_update(parts: MapUpdateParts<'_>) -> pb::JointMapUpdate {
+    pb::JointMapUpdate {
+        seq: parts.seq,
+        stamp_ns: parts.stamp_ns,
+        grid: Some(grid_info(parts.geometry)),
+        patch: Some(cell_patch(parts.patch, parts.encoding)),
+        full_frame: parts.full_frame,
+    }
+}
+
+pub fn goal_assignment(set: &GoalSet) -> pb::GoalAssignment {
+    pb::GoalAssignment {
+        decision_id: set.decision_id,
+        stamp_ns: set.stamp_ns,
+        planner: set.planner.clone(),
+        goals: set
+            .goals
+            .iter()
+            .map(|g| pb::Goal {
+                robot_id: g.robot.to_string(),
+                x_m: g.target.x_m,
+                y_m: g.target.y_m,
+                cluster_id: g.cluster_id.map_or(-1, |c| c as i32),
+            })
+            .collect(),
+        complete: set.complete,
+    }
+}

@@ -1,0 +1,86 @@
+//! Key expressions of the wire contract. Every transport derives its topic or
+//! service names from these strings.
+
+use crate::RobotId;
+
+/// The key expressions of one fleet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FleetKeys {
+    fleet: RobotId,
+}
+
+impl FleetKeys {
+    pub fn new(fleet: RobotId) -> Self {
+        Self { fleet }
+    }
+
+    pub fn fleet(&self) -> &RobotId {
+        &self.fleet
+    }
+
+    /// `aim/<fleet>/agent/<robot>/pose`
+    pub fn agent_pose(&self, robot: &RobotId) -> String {
+        format!("aim/{}/agent/{robot}/pose", self.fleet)
+    }
+
+    /// `aim/<fleet>/agent/<robot>/map`
+    pub fn agent_map(&self, robot: &RobotId) -> String {
+        format!("aim/{}/agent/{robot}/map", self.fleet)
+    }
+
+    /// `aim/<fleet>/agent/<robot>/status`
+    pub fn agent_status(&self, robot: &RobotId) -> String {
+        format!("aim/{}/agent/{robot}/status", self.fleet)
+    }
+
+    /// `aim/<fleet>/planner/goals`
+    pub fn planner_goals(&self) -> String {
+        format!("aim/{}/planner/goals", self.fleet)
+    }
+
+    /// `aim/<fleet>/planner/map`
+    pub fn planner_map(&self) -> String {
+        format!("aim/{}/planner/map", self.fleet)
+    }
+
+    /// `aim/<fleet>/planner/status`
+    pub fn planner_status(&self) -> String {
+        format!("aim/{}/planner/status", self.fleet)
+    }
+
+    /// Liveliness token of the planner: `aim/<fleet>/alive/planner`
+    pub fn alive_planner(&self) -> String {
+        format!("aim/{}/alive/planner", self.fleet)
+    }
+
+    /// Liveliness token of an agent: `aim/<fleet>/alive/agent/<robot>`
+    pub fn alive_agent(&self, robot: &RobotId) -> String {
+        format!("aim/{}/alive/agent/{robot}", self.fleet)
+    }
+
+    /// Prefix of all agent liveliness tokens: `aim/<fleet>/alive/agent/`
+    pub fn alive_agents_prefix(&self) -> String {
+        format!("aim/{}/alive/agent/", self.fleet)
+    }
+
+    /// The robot named by an agent liveliness key, if it is one.
+    pub fn robot_of_alive_key(&self, key: &str) -> Option<RobotId> {
+        let rest = key.strip_prefix(&self.alive_agents_prefix())?;
+        RobotId::new(rest).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_follow_the_contract() {
+        let keys = FleetKeys::new(RobotId::new("f1").expect("valid"));
+        let r = RobotId::new("r7").expect("valid");
+        assert_eq!(keys.agent_map(&r), "aim/f1/agent/r7/map");
+        assert_eq!(keys.planner_goals(), "aim/f1/planner/goals");
+        assert_eq!(keys.robot_of_alive_key(&keys.alive_agent(&r)), Some(r));
+        assert_eq!(keys.robot_of_alive_key("aim/f1/alive/planner"), None);
+    }
+}
