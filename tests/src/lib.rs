@@ -1,1 +1,194 @@
+//! Test utilities: per-test transport configs (Zenoh on a fresh loopback port with
+//! multicast scouting off, iceoryx2 with a fresh prefix), child processes whose
+//! output is read line by line, and waits that always carry a timeout.
 
+use std::io::{BufRead, BufReader};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc::{self, Receiver};
+use std::time::{Duration, Instant};
+
+use aim_transport::TransportKind;
+
+pub const ALL_BACKENDS: [TransportKind; 3] = [
+    TransportKind::Zenoh,
+    TransportKind::ZenohShm,
+    TransportKind::Iceoryx2,
+];
+
+/// A loopback TCP port that was free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or(17447)
+}
+
+/// The network of one test: which backend, which port or prefix.
+#[derive(Debug, Clone)]
+pub struct TestNet {
+    pub kind: TransportKind,
+    pub port: u16,
+    pub iox_prefix: String,
+}
+
+impl TestNet {
+    pub fn new(kind: TransportKind) -> Self {
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        Self {
+            kind,
+            port: free_port(),
+            iox_prefix: format!("aimt{}x{n}_", std::process::id()),
+        }
+    }
+
+    /// `[transport]` TOML for the process that listens (Zenoh) on the test port.
+    pub fn listener_toml(&self) -> String {
+        self.toml(&format!("listen = [\"tcp/127.0.0.1:{}\"]", self.port))
+    }
+
+    /// `[transport]` TOML for a process that connects to the listener.
+    pub fn connector_toml(&self) -> String {
+        self.toml(&format!("connect = [\"tcp/127.0.0.1:{}\"]", self.port))
+    }
+
+    fn toml(&self, endpoint: &str) -> String {
+        format!(
+            "kind = \"{}\"\n\n[zenoh]\nmode = \"peer\"\n{endpoint}\nmulticast_scouting = false\n\n[iceoryx2]\nprefix = \"{}\"\nmax_publishers = 32\n",
+            self.kind.name(),
+            self.iox_prefix
+        )
+    }
+
+    /// Writes a TOML config into a temp file and returns its path.
+    pub fn write_config(&self, name: &str, toml: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("aim-tests-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let path = dir.join(format!("{}-{}-{name}.toml", self.iox_prefix, self.port));
+        if let Err(e) = std::fs::write(&path, toml) {
+            panic!("cannot write {}: {e}", path.display());
+        }
+        path
+    }
+}
+
+/// A child process whose stdout lines arrive on a channel.
+pub struct Proc {
+    pub name: String,
+    child: Child,
+    lines: Receiver<String>,
+}
+
+impl Proc {
+    pub fn spawn(name: &str, cmd: &mut Command) -> anyhow::Result<Proc> {
+        let mut child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("cannot start {name}: {e}"))?;
+        let stdout: ChildStdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| anyhow::anyhow!("{name}: no stdout"))?;
+        let (tx, lines) = mpsc::sync_channel(100_000);
+        let thread_name = format!("stdout-{name}");
+        std::thread::Builder::new()
+            .name(thread_name)
+            .spawn(move || {
+                for line in BufReader::new(stdout).lines() {
+                    let Ok(line) = line else { break };
+                    if tx.send(line).is_err() {
+                        break;
+                    }
+                }
+            })?;
+        Ok(Proc {
+            name: name.to_owned(),
+            child,
+            lines,
+        })
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits for the next line satisfying `pred`, collecting the lines passed over.
+    pub fn wait_line(
+        &self,
+        timeout: Duration,
+        mut pred: impl FnMut(&str) -> bool,
+    ) -> anyhow::Result<String> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) if pred(&line) => return Ok(line),
+                Ok(_) => continue,
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    anyhow::bail!("{}: no matching line within {timeout:?}", self.name)
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    anyhow::bail!("{}: exited before the line came", self.name)
+                }
+            }
+        }
+    }
+
+    /// All lines until the process closes stdout, or the timeout.
+    pub fn collect_until_exit(&self, timeout: Duration) -> anyhow::Result<Vec<String>> {
+        let deadline = Instant::now() + timeout;
+        let mut out = Vec::new();
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => out.push(line),
+                Err(mpsc::RecvTimeoutError::Disconnected) => return Ok(out),
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    anyhow::bail!("{}: still running after {timeout:?}", self.name)
+                }
+            }
+        }
+    }
+
+    /// SIGKILL, no chance to clean up.
+    pub fn kill9(&mut self) {
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGKILL);
+        }
+        let _ = self.child.wait();
+    }
+
+    /// SIGTERM, then waits for the exit status.
+    pub fn terminate(&mut self, timeout: Duration) -> anyhow::Result<std::process::ExitStatus> {
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM);
+        }
+        self.wait_exit(timeout)
+    }
+
+    pub fn wait_exit(&mut self, timeout: Duration) -> anyhow::Result<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                return Ok(status);
+            }
+            if Instant::now() > deadline {
+                self.kill9();
+                anyhow::bail!("{} did not exit within {timeout:?}", self.name);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            self.kill9();
+        }
+    }
+}

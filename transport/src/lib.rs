@@ -1,1 +1,50 @@
+//! Swappable transports behind one small API.
+//!
+//! A [`Transport`] publishes bytes on a key, subscribes to a key pattern (`*` is
+//! one chunk, `**` any number), declares liveliness tokens and watches them.
+//! Three backends, chosen by [`TransportConfig`]:
+//!
+//! * `zenoh`: Zenoh in peer or client mode over tcp/udp/quic/tls;
+//! * `zenoh-shm`: Zenoh with large payloads written into a shared-memory provider
+//!   buffer, travelling zero-copy between processes on one host;
+//! * `iceoryx2`: same-host zero-copy IPC; liveliness tokens are iceoryx2 nodes,
+//!   so a killed process's tokens disappear as soon as its node is seen dead.
+//!
+//! Received payloads are handed to a callback as `&[u8]` borrowed from transport
+//! memory (shared memory for the zero-copy backends): decode there, keep the
+//! result, never the slice.
 
+mod api;
+mod config;
+mod error;
+mod iceoryx2_backend;
+pub mod keyexpr;
+mod writebuf;
+mod zenoh_backend;
+
+pub use api::{
+    LivelinessEvent, LivelinessHandler, Publisher, Sample, SampleHandler, Subscription, Token,
+    Transport,
+};
+pub use config::{Iceoryx2Config, TransportConfig, TransportKind, ZenohConfig, ZenohMode};
+pub use error::TransportError;
+pub use writebuf::WriteBuf;
+
+use std::sync::Arc;
+
+/// Opens the transport described by `config`.
+pub fn open(config: &TransportConfig) -> Result<Arc<dyn Transport>, TransportError> {
+    match config.kind {
+        TransportKind::Zenoh => Ok(Arc::new(zenoh_backend::ZenohTransport::open(
+            &config.zenoh,
+            false,
+        )?)),
+        TransportKind::ZenohShm => Ok(Arc::new(zenoh_backend::ZenohTransport::open(
+            &config.zenoh,
+            true,
+        )?)),
+        TransportKind::Iceoryx2 => Ok(Arc::new(iceoryx2_backend::Iceoryx2Transport::open(
+            &config.iceoryx2,
+        )?)),
+    }
+}

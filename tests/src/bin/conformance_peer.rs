@@ -1,0 +1,178 @@
+//! A process for the transport conformance suite: publisher, subscriber,
+//! liveliness token or liveliness watcher over the configured backend.
+//!
+//! Payload layout: publisher id (u32 LE), sequence (u64 LE), then filler bytes
+//! derived from both, so a receiver can check every byte.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+struct Args {
+    /// `[transport]` TOML file.
+    #[arg(long)]
+    config: std::path::PathBuf,
+    #[command(subcommand)]
+    role: Role,
+}
+
+#[derive(Subcommand)]
+enum Role {
+    /// Publish `count` messages of `size` bytes on `key`.
+    Pub {
+        #[arg(long)]
+        key: String,
+        #[arg(long)]
+        id: u32,
+        #[arg(long)]
+        count: u64,
+        #[arg(long)]
+        size: usize,
+        /// Also hold a liveliness token with this key while running.
+        #[arg(long)]
+        token: Option<String>,
+        /// Keep running after publishing (until killed).
+        #[arg(long)]
+        stay: bool,
+    },
+    /// Receive on `pattern` until `expect` messages arrived; print one line each.
+    Sub {
+        #[arg(long)]
+        pattern: String,
+        #[arg(long)]
+        expect: u64,
+        #[arg(long, default_value_t = 60)]
+        timeout_secs: u64,
+    },
+    /// Declare a liveliness token and wait to be killed.
+    Token {
+        #[arg(long)]
+        key: String,
+    },
+    /// Print liveliness changes on `pattern`.
+    Watch {
+        #[arg(long)]
+        pattern: String,
+    },
+}
+
+fn filler(id: u32, seq: u64, i: usize) -> u8 {
+    (i as u64)
+        .wrapping_mul(31)
+        .wrapping_add(seq)
+        .wrapping_add(id as u64 * 7) as u8
+}
+
+fn check(payload: &[u8]) -> Option<(u32, u64, bool)> {
+    let id = u32::from_le_bytes(payload.get(0..4)?.try_into().ok()?);
+    let seq = u64::from_le_bytes(payload.get(4..12)?.try_into().ok()?);
+    let ok = payload[12..]
+        .iter()
+        .enumerate()
+        .all(|(i, &b)| b == filler(id, seq, i));
+    Some((id, seq, ok))
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let text = std::fs::read_to_string(&args.config)
+        .with_context(|| format!("reading {}", args.config.display()))?;
+    let config = aim_transport::TransportConfig::from_toml(&text)?;
+    let transport = aim_transport::open(&config)?;
+    match args.role {
+        Role::Pub {
+            key,
+            id,
+            count,
+            size,
+            token,
+            stay,
+        } => {
+            let _token = token.map(|t| transport.declare_token(&t)).transpose()?;
+            let publisher = transport.publisher(&key)?;
+            let deadline = Instant::now() + Duration::from_secs(20);
+            while !publisher.has_subscribers() {
+                anyhow::ensure!(Instant::now() < deadline, "no subscriber matched {key}");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            println!("READY");
+            let size = size.max(12);
+            for seq in 0..count {
+                publisher.put_with(size, &mut |buf| {
+                    buf.write(&id.to_le_bytes());
+                    buf.write(&seq.to_le_bytes());
+                    let fill: Vec<u8> = (0..size - 12).map(|i| filler(id, seq, i)).collect();
+                    buf.write(&fill);
+                })?;
+            }
+            println!("SENT {count}");
+            if stay {
+                loop {
+                    std::thread::sleep(Duration::from_secs(1));
+                }
+            }
+            // Let the last messages leave before the session closes.
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        Role::Sub {
+            pattern,
+            expect,
+            timeout_secs,
+        } => {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
+            let _sub = transport.subscribe(
+                &pattern,
+                Box::new(move |s| {
+                    let line = match check(s.payload) {
+                        Some((id, seq, ok)) => {
+                            format!("RX {} {id} {seq} {} {ok}", s.key, s.payload.len())
+                        }
+                        None => format!("RX {} ? ? {} false", s.key, s.payload.len()),
+                    };
+                    let _ = tx.send(line);
+                }),
+            )?;
+            println!("READY");
+            let deadline = Instant::now() + Duration::from_secs(timeout_secs);
+            let mut got = 0;
+            while got < expect {
+                let left = deadline.saturating_duration_since(Instant::now());
+                match rx.recv_timeout(left) {
+                    Ok(line) => {
+                        println!("{line}");
+                        got += 1;
+                    }
+                    Err(_) => {
+                        println!("TIMEOUT {got}");
+                        std::process::exit(1);
+                    }
+                }
+            }
+            println!("DONE {got}");
+        }
+        Role::Token { key } => {
+            let _token = transport.declare_token(&key)?;
+            println!("READY");
+            loop {
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }
+        Role::Watch { pattern } => {
+            let start = Instant::now();
+            let _w = transport.watch_liveliness(
+                &pattern,
+                Box::new(move |e| {
+                    let word = if e.alive { "UP" } else { "DOWN" };
+                    println!("{word} {} {}", e.key, start.elapsed().as_millis());
+                }),
+            )?;
+            println!("READY");
+            loop {
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,273 @@
+//! The conformance suite every transport backend must pass. Publishers and
+//! subscribers are separate OS processes (`conformance-peer`), talking over real
+//! Zenoh sessions on loopback or real iceoryx2 services.
+
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use aim_tests::{Proc, TestNet};
+use aim_transport::TransportKind;
+
+const WAIT: Duration = Duration::from_secs(60);
+
+fn peer(config: &std::path::Path) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_conformance-peer"));
+    cmd.arg("--config").arg(config);
+    cmd
+}
+
+struct Rx {
+    key: String,
+    id: u32,
+    seq: u64,
+    len: usize,
+    ok: bool,
+}
+
+fn parse_rx(line: &str) -> Option<Rx> {
+    let mut it = line.split_whitespace();
+    (it.next()? == "RX").then_some(())?;
+    Some(Rx {
+        key: it.next()?.to_owned(),
+        id: it.next()?.parse().ok()?,
+        seq: it.next()?.parse().ok()?,
+        len: it.next()?.parse().ok()?,
+        ok: it.next()? == "true",
+    })
+}
+
+fn start_sub(net: &TestNet, pattern: &str, expect: u64) -> Proc {
+    let cfg = net.write_config("sub", &net.listener_toml());
+    let sub = Proc::spawn(
+        "sub",
+        peer(&cfg).args(["sub", "--pattern", pattern, "--expect", &expect.to_string()]),
+    )
+    .expect("spawn subscriber");
+    sub.wait_line(WAIT, |l| l == "READY")
+        .expect("subscriber ready");
+    sub
+}
+
+fn start_pub(
+    net: &TestNet,
+    name: &str,
+    key: &str,
+    id: u32,
+    count: u64,
+    size: usize,
+    extra: &[&str],
+) -> Proc {
+    let cfg = net.write_config(name, &net.connector_toml());
+    let mut cmd = peer(&cfg);
+    cmd.args([
+        "pub",
+        "--key",
+        key,
+        "--id",
+        &id.to_string(),
+        "--count",
+        &count.to_string(),
+    ]);
+    cmd.args(["--size", &size.to_string()]);
+    cmd.args(extra);
+    Proc::spawn(name, &mut cmd).expect("spawn publisher")
+}
+
+/// Checks that every line is intact, that each publisher's messages arrived in
+/// order with nothing missing, and returns the count per publisher.
+fn check_stream(lines: &[String], size: usize) -> BTreeMap<u32, u64> {
+    let mut next: BTreeMap<u32, u64> = BTreeMap::new();
+    for line in lines.iter().filter(|l| l.starts_with("RX ")) {
+        let rx = parse_rx(line).unwrap_or_else(|| panic!("bad line {line}"));
+        assert!(rx.ok, "payload corrupted: {line}");
+        assert_eq!(rx.len, size, "{line}");
+        assert!(rx.key.starts_with("conf/"), "{line}");
+        let expected = next.entry(rx.id).or_insert(0);
+        assert_eq!(
+            rx.seq, *expected,
+            "publisher {} out of order or lost",
+            rx.id
+        );
+        *expected += 1;
+    }
+    next
+}
+
+fn delivery(kind: TransportKind, size: usize, count: u64) {
+    let net = TestNet::new(kind);
+    let key = format!("conf/{}/one", net.iox_prefix);
+    let sub = start_sub(&net, &key, count);
+    let mut publisher = start_pub(&net, "pub", &key, 1, count, size, &[]);
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert!(
+        lines.iter().any(|l| l == &format!("DONE {count}")),
+        "{:?}",
+        lines.last()
+    );
+    let per_pub = check_stream(&lines, size);
+    assert_eq!(per_pub.get(&1), Some(&count));
+    assert!(publisher
+        .wait_exit(WAIT)
+        .expect("publisher exits")
+        .success());
+}
+
+fn fan_in(kind: TransportKind, publishers: u32, count: u64) {
+    let net = TestNet::new(kind);
+    let pattern = format!("conf/{}/fan/*", net.iox_prefix);
+    let sub = start_sub(&net, &pattern, publishers as u64 * count);
+    let mut pubs: Vec<Proc> = (0..publishers)
+        .map(|i| {
+            let key = format!("conf/{}/fan/p{i}", net.iox_prefix);
+            start_pub(&net, &format!("pub{i}"), &key, i, count, 64, &[])
+        })
+        .collect();
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    let per_pub = check_stream(&lines, 64);
+    assert_eq!(
+        per_pub.len(),
+        publishers as usize,
+        "every publisher was heard"
+    );
+    assert!(per_pub.values().all(|&n| n == count), "{per_pub:?}");
+    for p in &mut pubs {
+        assert!(p.wait_exit(WAIT).expect("publisher exits").success());
+    }
+}
+
+fn start_watch(net: &TestNet, pattern: &str) -> Proc {
+    let cfg = net.write_config("watch", &net.listener_toml());
+    let watch = Proc::spawn("watch", peer(&cfg).args(["watch", "--pattern", pattern]))
+        .expect("spawn watcher");
+    watch
+        .wait_line(WAIT, |l| l == "READY")
+        .expect("watcher ready");
+    watch
+}
+
+fn liveliness_after_sigkill(kind: TransportKind) {
+    let net = TestNet::new(kind);
+    let key = format!("conf/{}/alive/robot1", net.iox_prefix);
+    let watch = start_watch(&net, &format!("conf/{}/alive/*", net.iox_prefix));
+    let cfg = net.write_config("token", &net.connector_toml());
+    let mut token =
+        Proc::spawn("token", peer(&cfg).args(["token", "--key", &key])).expect("spawn token");
+    token
+        .wait_line(WAIT, |l| l == "READY")
+        .expect("token ready");
+    watch
+        .wait_line(WAIT, |l| l.starts_with(&format!("UP {key}")))
+        .expect("token appears");
+    let killed = Instant::now();
+    token.kill9();
+    watch
+        .wait_line(WAIT, |l| l.starts_with(&format!("DOWN {key}")))
+        .expect("token disappears after SIGKILL");
+    eprintln!("{kind:?}: token gone {:?} after SIGKILL", killed.elapsed());
+}
+
+fn clean_shutdown(kind: TransportKind) {
+    let net = TestNet::new(kind);
+    let key = format!("conf/{}/clean", net.iox_prefix);
+    let token_key = format!("conf/{}/alive/clean", net.iox_prefix);
+    let watch = start_watch(&net, &format!("conf/{}/alive/*", net.iox_prefix));
+    let sub = {
+        // A second process on the same test network subscribes to the data.
+        let cfg = net.write_config("sub", &net.connector_toml());
+        let sub = Proc::spawn(
+            "sub",
+            peer(&cfg).args(["sub", "--pattern", &key, "--expect", "20"]),
+        )
+        .expect("spawn");
+        sub.wait_line(WAIT, |l| l == "READY").expect("ready");
+        sub
+    };
+    let mut publisher = start_pub(&net, "pub", &key, 3, 20, 64, &["--token", &token_key]);
+    watch
+        .wait_line(WAIT, |l| l.starts_with(&format!("UP {token_key}")))
+        .expect("token appears");
+    let status = publisher
+        .wait_exit(WAIT)
+        .expect("publisher exits by itself");
+    assert!(status.success(), "clean exit, got {status:?}");
+    watch
+        .wait_line(WAIT, |l| l.starts_with(&format!("DOWN {token_key}")))
+        .expect("token withdrawn on clean exit");
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert_eq!(check_stream(&lines, 64).get(&3), Some(&20));
+}
+
+fn restart_after_sigkill(kind: TransportKind) {
+    let net = TestNet::new(kind);
+    let key = format!("conf/{}/restart", net.iox_prefix);
+    let token_key = format!("conf/{}/alive/restart", net.iox_prefix);
+    let sub = start_sub(&net, &key, 40);
+    let extra = ["--token", token_key.as_str(), "--stay"];
+    let mut first = start_pub(&net, "pub-a", &key, 5, 20, 4096, &extra);
+    first
+        .wait_line(WAIT, |l| l == "SENT 20")
+        .expect("first run sent");
+    for seq in 0..20 {
+        sub.wait_line(WAIT, |l| {
+            l.starts_with("RX ") && l.contains(&format!(" 5 {seq} "))
+        })
+        .expect("first run delivered");
+    }
+    first.kill9();
+    // Restarted at once with the same keys, token and service names.
+    let mut second = start_pub(&net, "pub-b", &key, 6, 20, 4096, &extra);
+    second
+        .wait_line(WAIT, |l| l == "SENT 20")
+        .expect("restarted process publishes");
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert_eq!(
+        check_stream(&lines, 4096).get(&6),
+        Some(&20),
+        "{:?}",
+        lines.last()
+    );
+    second.kill9();
+}
+
+macro_rules! conformance {
+    ($name:ident, $kind:expr) => {
+        mod $name {
+            use super::*;
+
+            #[test]
+            fn delivers_64_byte_payloads_in_order() {
+                delivery($kind, 64, 500);
+            }
+
+            #[test]
+            fn delivers_230400_byte_payloads_in_order() {
+                delivery($kind, 230_400, 60);
+            }
+
+            #[test]
+            fn sixteen_publishers_into_one_subscriber() {
+                fan_in($kind, 16, 50);
+            }
+
+            #[test]
+            fn liveliness_disappears_after_sigkill() {
+                liveliness_after_sigkill($kind);
+            }
+
+            #[test]
+            fn clean_shutdown_withdraws_token_and_delivers() {
+                clean_shutdown($kind);
+            }
+
+            #[test]
+            fn killed_process_restarts_at_once() {
+                restart_after_sigkill($kind);
+            }
+        }
+    };
+}
+
+conformance!(zenoh, TransportKind::Zenoh);
+conformance!(zenoh_shm, TransportKind::ZenohShm);
+conformance!(iceoryx2, TransportKind::Iceoryx2);

@@ -1,0 +1,75 @@
+use crate::{TransportError, WriteBuf};
+
+/// A received message: the key it was published on and its payload, borrowed
+/// from transport memory for the duration of the callback.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample<'a> {
+    pub key: &'a str,
+    pub payload: &'a [u8],
+}
+
+/// A liveliness change: `key` appeared (`alive`) or disappeared.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LivelinessEvent {
+    pub key: String,
+    pub alive: bool,
+}
+
+/// Called on the transport's receive thread for every sample; keep it short
+/// (decode, validate, hand over to a bounded channel).
+pub type SampleHandler = Box<dyn FnMut(Sample<'_>) + Send + 'static>;
+/// Called on the transport's thread for every liveliness change.
+pub type LivelinessHandler = Box<dyn FnMut(LivelinessEvent) + Send + 'static>;
+
+/// A publisher bound to one key.
+pub trait Publisher: Send + Sync {
+    /// Publishes a copy of `payload`.
+    fn put(&self, payload: &[u8]) -> Result<(), TransportError>;
+
+    /// Publishes a message of exactly `len` bytes written in place by `write` into
+    /// the transport's own buffer (shared memory for zero-copy backends), avoiding
+    /// an intermediate copy. `write` must fill all `len` bytes.
+    fn put_with(
+        &self,
+        len: usize,
+        write: &mut dyn FnMut(&mut WriteBuf<'_>),
+    ) -> Result<(), TransportError>;
+
+    fn key(&self) -> &str;
+
+    /// Whether at least one subscriber is currently matched (as far as this
+    /// backend can tell). Lets a caller wait before a burst it must not lose.
+    fn has_subscribers(&self) -> bool;
+}
+
+/// Keeps a subscription alive; dropping it unsubscribes.
+pub trait Subscription: Send {}
+
+/// Keeps a liveliness token declared; dropping it withdraws the token.
+pub trait Token: Send {}
+
+/// The transport API every backend implements.
+pub trait Transport: Send + Sync {
+    /// The backend's name: `zenoh`, `zenoh-shm` or `iceoryx2`.
+    fn kind(&self) -> &'static str;
+
+    fn publisher(&self, key: &str) -> Result<Box<dyn Publisher>, TransportError>;
+
+    /// Subscribes to every key matching `pattern` (`*` one chunk, `**` any chunks),
+    /// including publishers that appear later.
+    fn subscribe(
+        &self,
+        pattern: &str,
+        handler: SampleHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError>;
+
+    fn declare_token(&self, key: &str) -> Result<Box<dyn Token>, TransportError>;
+
+    /// Watches tokens matching `pattern`; tokens alive at the time of the call are
+    /// reported as appearing.
+    fn watch_liveliness(
+        &self,
+        pattern: &str,
+        handler: LivelinessHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError>;
+}

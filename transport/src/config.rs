@@ -1,0 +1,138 @@
+//! The `[transport]` section of every process's TOML config.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// Which backend carries the messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TransportKind {
+    #[default]
+    Zenoh,
+    ZenohShm,
+    Iceoryx2,
+}
+
+impl TransportKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            TransportKind::Zenoh => "zenoh",
+            TransportKind::ZenohShm => "zenoh-shm",
+            TransportKind::Iceoryx2 => "iceoryx2",
+        }
+    }
+}
+
+impl std::str::FromStr for TransportKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "zenoh" => Ok(TransportKind::Zenoh),
+            "zenoh-shm" => Ok(TransportKind::ZenohShm),
+            "iceoryx2" => Ok(TransportKind::Iceoryx2),
+            other => Err(format!(
+                "unknown transport {other:?} (expected zenoh, zenoh-shm or iceoryx2)"
+            )),
+        }
+    }
+}
+
+/// `[transport]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransportConfig {
+    pub kind: TransportKind,
+    pub zenoh: ZenohConfig,
+    pub iceoryx2: Iceoryx2Config,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ZenohMode {
+    #[default]
+    Peer,
+    Client,
+}
+
+/// `[transport.zenoh]`, used by `zenoh` and `zenoh-shm`.
+///
+/// Zenoh's own settings stay in Zenoh's json5 format: `config_file` and
+/// `config_json5` are loaded with Zenoh's loader (file first, then the inline
+/// text inserted key by key is not needed: the inline text is a whole config).
+/// The fields below are applied on top of that, and only when set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohConfig {
+    /// A Zenoh json5 config file; empty for none.
+    pub config_file: Option<PathBuf>,
+    /// An inline Zenoh json5 config; used when no file is given.
+    pub config_json5: Option<String>,
+    /// `peer` or `client`; overrides the json5 `mode` when set.
+    pub mode: Option<ZenohMode>,
+    /// Endpoints to connect to, e.g. `tcp/192.168.1.10:7447`, `quic/...`, `tls/...`.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. `tcp/0.0.0.0:7447`.
+    pub listen: Vec<String>,
+    /// Multicast scouting (off unless asked for).
+    pub multicast_scouting: bool,
+    /// Size of the shared-memory pool of a `zenoh-shm` publisher process, bytes.
+    pub shm_pool_bytes: usize,
+    /// Payloads from this size up go through shared memory (`zenoh-shm`).
+    pub shm_threshold_bytes: usize,
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        Self {
+            config_file: None,
+            config_json5: None,
+            mode: None,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            multicast_scouting: false,
+            shm_pool_bytes: 64 * 1024 * 1024,
+            shm_threshold_bytes: 1024,
+        }
+    }
+}
+
+/// `[transport.iceoryx2]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Iceoryx2Config {
+    /// Prefix of every iceoryx2 file; processes talk only within one prefix
+    /// (tests give each run its own).
+    pub prefix: String,
+    /// Largest payload a publisher may send, bytes.
+    pub max_payload_bytes: usize,
+    /// Samples queued per subscriber before the publisher waits (no loss).
+    pub subscriber_buffer: usize,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    /// How often services and nodes are listed to discover new publishers and
+    /// liveliness changes, milliseconds.
+    pub discovery_period_ms: u64,
+}
+
+impl Default for Iceoryx2Config {
+    fn default() -> Self {
+        Self {
+            prefix: "aim_".into(),
+            max_payload_bytes: 8 * 1024 * 1024,
+            subscriber_buffer: 64,
+            max_publishers: 32,
+            max_subscribers: 8,
+            max_nodes: 64,
+            discovery_period_ms: 100,
+        }
+    }
+}
+
+impl TransportConfig {
+    /// Parses a TOML document whose top level is this section's contents.
+    pub fn from_toml(text: &str) -> Result<Self, crate::TransportError> {
+        toml::from_str(text).map_err(|e| crate::TransportError::Config(e.to_string()))
+    }
+}

@@ -1,0 +1,20 @@
+/// Transport failures.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("invalid transport config: {0}")]
+    Config(String),
+    #[error("cannot read config {path}: {reason}")]
+    ConfigFile { path: String, reason: String },
+    #[error("invalid key {key:?}: {reason}")]
+    Key { key: String, reason: String },
+    #[error("payload of {len} bytes exceeds the configured maximum of {max} bytes")]
+    PayloadTooLarge { len: usize, max: usize },
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("zenoh shared memory: {0}")]
+    Shm(String),
+    #[error("iceoryx2: {0}")]
+    Iceoryx2(String),
+    #[error("the transport is shut down")]
+    Closed,
+}

@@ -1,0 +1,469 @@
+//! iceoryx2 backend: same-host zero-copy IPC.
+//!
+//! * Topics: one publish-subscribe service of `[u8]` per key; the service name is
+//!   the key. Publishers loan a slice and the message is encoded in place.
+//! * Wildcard subscriptions: a worker thread lists services every
+//!   `discovery_period_ms` and subscribes to new ones that match, so the planner
+//!   finds robots that appear later. Late subscribers receive the service
+//!   history (the last `subscriber_buffer` samples), so nothing sent before
+//!   discovery is lost.
+//! * Liveliness: a token is an iceoryx2 node named by its key. The worker lists
+//!   nodes; a node whose process died is reported gone and its stale resources
+//!   are removed, so a restarted process is never blocked by them.
+//! * Delivery is lossless: safe overflow is off and publishers retry until a
+//!   subscriber has room (bounded queues give backpressure).
+//! * The worker polls subscribers, spinning briefly after traffic and then
+//!   backing off to at most 1 ms sleeps when idle.
+
+use std::collections::{BTreeMap, HashSet};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
+
+use crate::api::{
+    LivelinessEvent, LivelinessHandler, Publisher, Sample, SampleHandler, Subscription, Token,
+    Transport,
+};
+use crate::keyexpr::{check_key, check_pattern, matches};
+use crate::{Iceoryx2Config, TransportError, WriteBuf};
+
+type Svc = ipc_threadsafe::Service;
+type Factory = PubSubFactory<Svc, [u8], ()>;
+
+fn ierr(what: &str, e: impl std::fmt::Debug) -> TransportError {
+    TransportError::Iceoryx2(format!("{what}: {e:?}"))
+}
+
+struct SubEntry {
+    id: u64,
+    pattern: String,
+    handler: SampleHandler,
+    /// Service name -> (factory kept alive, subscriber).
+    open: BTreeMap<
+        String,
+        (
+            Factory,
+            iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>,
+        ),
+    >,
+}
+
+struct WatchEntry {
+    id: u64,
+    pattern: String,
+    handler: LivelinessHandler,
+    alive: HashSet<String>,
+}
+
+#[derive(Default)]
+struct Registry {
+    subs: Vec<SubEntry>,
+    watches: Vec<WatchEntry>,
+    next_id: u64,
+}
+
+struct Shared {
+    node: Node<Svc>,
+    iox_config: iceoryx2::config::Config,
+    cfg: Iceoryx2Config,
+    registry: Mutex<Registry>,
+    stop: AtomicBool,
+    /// Set when a subscription or watch is added, so the worker discovers at once.
+    rediscover: AtomicBool,
+}
+
+pub struct Iceoryx2Transport {
+    shared: Arc<Shared>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl Iceoryx2Transport {
+    pub fn open(cfg: &Iceoryx2Config) -> Result<Self, TransportError> {
+        let mut iox_config = iceoryx2::config::Config::default();
+        iox_config.global.prefix = FileName::new(cfg.prefix.as_bytes()).map_err(|e| {
+            TransportError::Config(format!("iceoryx2 prefix {:?}: {e:?}", cfg.prefix))
+        })?;
+        let node = NodeBuilder::new()
+            .config(&iox_config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| ierr("cannot create node", e))?;
+        let shared = Arc::new(Shared {
+            node,
+            iox_config,
+            cfg: cfg.clone(),
+            registry: Mutex::new(Registry::default()),
+            stop: AtomicBool::new(false),
+            rediscover: AtomicBool::new(true),
+        });
+        let worker_shared = Arc::clone(&shared);
+        let worker = std::thread::Builder::new()
+            .name("iceoryx2-rx".into())
+            .spawn(move || worker_loop(&worker_shared))
+            .map_err(|e| TransportError::Iceoryx2(format!("cannot spawn worker: {e}")))?;
+        Ok(Self {
+            shared,
+            worker: Some(worker),
+        })
+    }
+}
+
+impl Drop for Iceoryx2Transport {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+        if let Some(worker) = self.worker.take() {
+            if worker.join().is_err() {
+                tracing::error!("iceoryx2 worker thread panicked");
+            }
+        }
+    }
+}
+
+impl Shared {
+    fn service(&self, key: &str) -> Result<Factory, TransportError> {
+        let name = ServiceName::new(key).map_err(|e| ierr("invalid service name", e))?;
+        let c = &self.cfg;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<[u8]>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(c.subscriber_buffer)
+            .history_size(c.subscriber_buffer)
+            .subscriber_max_borrowed_samples(4)
+            .max_publishers(c.max_publishers)
+            .max_subscribers(c.max_subscribers)
+            .max_nodes(c.max_nodes)
+            .open_or_create()
+            .map_err(|e| ierr(&format!("cannot open service {key}"), e))
+    }
+
+    fn open_subscriber(
+        &self,
+        key: &str,
+    ) -> Result<
+        (
+            Factory,
+            iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>,
+        ),
+        TransportError,
+    > {
+        let factory = self.service(key)?;
+        let sub = factory
+            .subscriber_builder()
+            .buffer_size(self.cfg.subscriber_buffer)
+            .history_request(self.cfg.subscriber_buffer)
+            .create()
+            .map_err(|e| ierr(&format!("cannot subscribe to {key}"), e))?;
+        Ok((factory, sub))
+    }
+}
+
+struct IoxPublisher {
+    key: String,
+    publisher: iceoryx2::port::publisher::Publisher<Svc, [u8], ()>,
+    _factory: Factory,
+    max_payload_bytes: usize,
+}
+
+impl Publisher for IoxPublisher {
+    fn put(&self, payload: &[u8]) -> Result<(), TransportError> {
+        self.put_with(payload.len(), &mut |buf| buf.write(payload))
+    }
+
+    fn put_with(
+        &self,
+        len: usize,
+        write: &mut dyn FnMut(&mut WriteBuf<'_>),
+    ) -> Result<(), TransportError> {
+        if len > self.max_payload_bytes {
+            return Err(TransportError::PayloadTooLarge {
+                len,
+                max: self.max_payload_bytes,
+            });
+        }
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| ierr(&format!("cannot loan {len} bytes on {}", self.key), e))?;
+        let mem = sample.payload_mut();
+        let mut buf = WriteBuf::from_uninit(mem);
+        write(&mut buf);
+        let written = buf.written();
+        // Never send uninitialised bytes, even if the writer fell short.
+        for b in &mut sample.payload_mut()[written..] {
+            b.write(0);
+        }
+        // SAFETY: every byte of the slice was written above.
+        let sample = unsafe { sample.assume_init() };
+        sample
+            .send()
+            .map(|_| ())
+            .map_err(|e| ierr(&format!("cannot send on {}", self.key), e))
+    }
+
+    fn key(&self) -> &str {
+        &self.key
+    }
+
+    fn has_subscribers(&self) -> bool {
+        self._factory.dynamic_config().number_of_subscribers() > 0
+    }
+}
+
+struct Registered {
+    shared: Arc<Shared>,
+    id: u64,
+}
+
+impl Subscription for Registered {}
+
+impl Drop for Registered {
+    fn drop(&mut self) {
+        if let Ok(mut reg) = self.shared.registry.lock() {
+            reg.subs.retain(|s| s.id != self.id);
+            reg.watches.retain(|w| w.id != self.id);
+        }
+    }
+}
+
+struct NodeToken(#[allow(dead_code)] Node<Svc>);
+impl Token for NodeToken {}
+
+impl Transport for Iceoryx2Transport {
+    fn kind(&self) -> &'static str {
+        "iceoryx2"
+    }
+
+    fn publisher(&self, key: &str) -> Result<Box<dyn Publisher>, TransportError> {
+        check_key(key)?;
+        let factory = self.shared.service(key)?;
+        let publisher = factory
+            .publisher_builder()
+            .initial_max_slice_len(4096)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| ierr(&format!("cannot create publisher on {key}"), e))?;
+        Ok(Box::new(IoxPublisher {
+            key: key.to_owned(),
+            publisher,
+            _factory: factory,
+            max_payload_bytes: self.shared.cfg.max_payload_bytes,
+        }))
+    }
+
+    fn subscribe(
+        &self,
+        pattern: &str,
+        handler: SampleHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        check_pattern(pattern)?;
+        let mut open = BTreeMap::new();
+        // A concrete key is subscribed at once, so nothing published after this
+        // call returns is missed.
+        if !pattern.split('/').any(|c| c == "*" || c == "**") {
+            open.insert(pattern.to_owned(), self.shared.open_subscriber(pattern)?);
+        }
+        let mut reg = self
+            .shared
+            .registry
+            .lock()
+            .map_err(|_| TransportError::Closed)?;
+        let id = reg.next_id;
+        reg.next_id += 1;
+        reg.subs.push(SubEntry {
+            id,
+            pattern: pattern.to_owned(),
+            handler,
+            open,
+        });
+        self.shared.rediscover.store(true, Ordering::Release);
+        Ok(Box::new(Registered {
+            shared: Arc::clone(&self.shared),
+            id,
+        }))
+    }
+
+    fn declare_token(&self, key: &str) -> Result<Box<dyn Token>, TransportError> {
+        check_key(key)?;
+        let name = NodeName::new(key).map_err(|e| ierr("invalid token name", e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&self.shared.iox_config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| ierr(&format!("cannot declare token {key}"), e))?;
+        Ok(Box::new(NodeToken(node)))
+    }
+
+    fn watch_liveliness(
+        &self,
+        pattern: &str,
+        handler: LivelinessHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        check_pattern(pattern)?;
+        let mut reg = self
+            .shared
+            .registry
+            .lock()
+            .map_err(|_| TransportError::Closed)?;
+        let id = reg.next_id;
+        reg.next_id += 1;
+        reg.watches.push(WatchEntry {
+            id,
+            pattern: pattern.to_owned(),
+            handler,
+            alive: HashSet::new(),
+        });
+        self.shared.rediscover.store(true, Ordering::Release);
+        Ok(Box::new(Registered {
+            shared: Arc::clone(&self.shared),
+            id,
+        }))
+    }
+}
+
+fn worker_loop(shared: &Shared) {
+    let period = Duration::from_millis(shared.cfg.discovery_period_ms.max(1));
+    let mut last_discovery = Instant::now() - period;
+    let mut idle_passes: u32 = 0;
+    while !shared.stop.load(Ordering::Acquire) {
+        if last_discovery.elapsed() >= period || shared.rediscover.swap(false, Ordering::AcqRel) {
+            discover(shared);
+            last_discovery = Instant::now();
+        }
+        let delivered = poll(shared);
+        if delivered > 0 {
+            idle_passes = 0;
+            continue;
+        }
+        idle_passes = idle_passes.saturating_add(1);
+        match idle_passes {
+            0..=2000 => std::hint::spin_loop(),
+            2001..=4000 => std::thread::yield_now(),
+            4001..=6000 => std::thread::sleep(Duration::from_micros(50)),
+            _ => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+}
+
+fn poll(shared: &Shared) -> usize {
+    let Ok(mut reg) = shared.registry.lock() else {
+        return 0;
+    };
+    let mut delivered = 0;
+    for entry in &mut reg.subs {
+        for (key, (_, sub)) in &entry.open {
+            loop {
+                match sub.receive() {
+                    Ok(Some(sample)) => {
+                        delivered += 1;
+                        (entry.handler)(Sample {
+                            key,
+                            payload: sample.payload(),
+                        });
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::warn!("iceoryx2 receive on {key}: {e:?}");
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    delivered
+}
+
+fn discover(shared: &Shared) {
+    let needs_services = shared
+        .registry
+        .lock()
+        .map(|r| r.subs.iter().any(|s| s.pattern.contains('*')))
+        .unwrap_or(false);
+    let mut services: Vec<String> = Vec::new();
+    if needs_services {
+        let listed = Svc::list(&shared.iox_config, |details| {
+            if matches!(
+                details.static_details.messaging_pattern(),
+                StaticPattern::PublishSubscribe(_)
+            ) {
+                services.push(details.static_details.name().to_string());
+            }
+            CallbackProgression::Continue
+        });
+        if let Err(e) = listed {
+            tracing::warn!("iceoryx2 service discovery failed: {e:?}");
+        }
+    }
+    let mut alive_nodes: Vec<String> = Vec::new();
+    let listed = Node::<Svc>::list(&shared.iox_config, |state| {
+        match state {
+            NodeState::Alive(view) => {
+                if let Some(details) = view.details() {
+                    alive_nodes.push(details.name().to_string());
+                }
+            }
+            NodeState::Dead(view) => {
+                if let Err(e) = view.try_remove_stale_resources() {
+                    tracing::debug!("iceoryx2 stale resources of a dead node: {e:?}");
+                }
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!("iceoryx2 node discovery failed: {e:?}");
+    }
+    let Ok(mut reg) = shared.registry.lock() else {
+        return;
+    };
+    for entry in &mut reg.subs {
+        if !entry.pattern.contains('*') {
+            continue;
+        }
+        for name in &services {
+            if entry.open.contains_key(name) || !matches(&entry.pattern, name) {
+                continue;
+            }
+            match shared.open_subscriber(name) {
+                Ok(pair) => {
+                    entry.open.insert(name.clone(), pair);
+                }
+                Err(e) => tracing::warn!("{e}"),
+            }
+        }
+    }
+    for watch in &mut reg.watches {
+        let now: HashSet<String> = alive_nodes
+            .iter()
+            .filter(|n| matches(&watch.pattern, n))
+            .cloned()
+            .collect();
+        let mut appeared: Vec<&String> = now.difference(&watch.alive).collect();
+        appeared.sort();
+        for key in appeared {
+            (watch.handler)(LivelinessEvent {
+                key: key.clone(),
+                alive: true,
+            });
+        }
+        let mut gone: Vec<&String> = watch.alive.difference(&now).collect();
+        gone.sort();
+        for key in gone {
+            (watch.handler)(LivelinessEvent {
+                key: key.clone(),
+                alive: false,
+            });
+        }
+        watch.alive = now;
+    }
+}

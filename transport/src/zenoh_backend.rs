@@ -1,0 +1,264 @@
+//! Zenoh and Zenoh shared-memory backends.
+
+use std::sync::{Arc, Mutex};
+
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::shm::{
+    BlockOn, GarbageCollect, PosixShmProviderBackend, ShmProvider, ShmProviderBuilder,
+};
+use zenoh::Wait;
+
+use crate::api::{
+    LivelinessEvent, LivelinessHandler, Publisher, Sample, SampleHandler, Subscription, Token,
+    Transport,
+};
+use crate::keyexpr::{check_key, check_pattern};
+use crate::{TransportError, WriteBuf, ZenohConfig, ZenohMode};
+
+fn zerr(e: impl std::fmt::Display) -> TransportError {
+    TransportError::Zenoh(e.to_string())
+}
+
+/// Builds the Zenoh config: the json5 file or text through Zenoh's own loader,
+/// then the TOML fields on top.
+pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, TransportError> {
+    let mut zc = if let Some(path) = &cfg.config_file {
+        zenoh::Config::from_file(path).map_err(|e| TransportError::ConfigFile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?
+    } else if let Some(text) = &cfg.config_json5 {
+        zenoh::Config::from_json5(text)
+            .map_err(|e| TransportError::Config(format!("zenoh json5: {e}")))?
+    } else {
+        zenoh::Config::default()
+    };
+    let mut set = |key: &str, value: String| {
+        zc.insert_json5(key, &value)
+            .map_err(|e| TransportError::Config(format!("zenoh {key} = {value}: {e}")))
+    };
+    if let Some(mode) = cfg.mode {
+        let m = match mode {
+            ZenohMode::Peer => "peer",
+            ZenohMode::Client => "client",
+        };
+        set("mode", format!("\"{m}\""))?;
+    }
+    let list = |v: &[String]| {
+        format!(
+            "[{}]",
+            v.iter()
+                .map(|e| format!("\"{e}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        )
+    };
+    if !cfg.connect.is_empty() {
+        set("connect/endpoints", list(&cfg.connect))?;
+    }
+    if !cfg.listen.is_empty() {
+        set("listen/endpoints", list(&cfg.listen))?;
+    }
+    set(
+        "scouting/multicast/enabled",
+        cfg.multicast_scouting.to_string(),
+    )?;
+    if shm {
+        set("transport/shared_memory/enabled", "true".into())?;
+    }
+    Ok(zc)
+}
+
+pub struct ZenohTransport {
+    session: zenoh::Session,
+    shm: Option<Arc<ShmProvider<PosixShmProviderBackend>>>,
+    shm_threshold_bytes: usize,
+}
+
+impl ZenohTransport {
+    pub fn open(cfg: &ZenohConfig, shm: bool) -> Result<Self, TransportError> {
+        let zc = zenoh_config(cfg, shm)?;
+        let session = zenoh::open(zc).wait().map_err(zerr)?;
+        let shm = if shm {
+            let provider = ShmProviderBuilder::default_backend(cfg.shm_pool_bytes)
+                .wait()
+                .map_err(|e| {
+                    TransportError::Shm(format!(
+                        "cannot create a {} byte pool: {e}",
+                        cfg.shm_pool_bytes
+                    ))
+                })?;
+            Some(Arc::new(provider))
+        } else {
+            None
+        };
+        Ok(Self {
+            session,
+            shm,
+            shm_threshold_bytes: cfg.shm_threshold_bytes,
+        })
+    }
+}
+
+impl Drop for ZenohTransport {
+    fn drop(&mut self) {
+        if let Err(e) = self.session.close().wait() {
+            tracing::debug!("closing the zenoh session: {e}");
+        }
+    }
+}
+
+struct ZenohPublisher {
+    key: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    shm: Option<Arc<ShmProvider<PosixShmProviderBackend>>>,
+    shm_threshold_bytes: usize,
+}
+
+impl Publisher for ZenohPublisher {
+    fn put(&self, payload: &[u8]) -> Result<(), TransportError> {
+        self.put_with(payload.len(), &mut |buf| buf.write(payload))
+    }
+
+    fn put_with(
+        &self,
+        len: usize,
+        write: &mut dyn FnMut(&mut WriteBuf<'_>),
+    ) -> Result<(), TransportError> {
+        match &self.shm {
+            Some(provider) if len >= self.shm_threshold_bytes => {
+                let mut sbuf = provider
+                    .alloc(len)
+                    .with_policy::<BlockOn<GarbageCollect>>()
+                    .wait()
+                    .map_err(|e| {
+                        TransportError::Shm(format!("cannot allocate {len} bytes: {e:?}"))
+                    })?;
+                let mut buf = WriteBuf::from_init(&mut sbuf[..]);
+                write(&mut buf);
+                debug_assert_eq!(buf.written(), len);
+                self.publisher.put(sbuf).wait().map_err(zerr)
+            }
+            _ => {
+                let mut vec = vec![0u8; len];
+                let mut buf = WriteBuf::from_init(&mut vec);
+                write(&mut buf);
+                let written = buf.written();
+                vec.truncate(written);
+                self.publisher.put(vec).wait().map_err(zerr)
+            }
+        }
+    }
+
+    fn key(&self) -> &str {
+        &self.key
+    }
+
+    fn has_subscribers(&self) -> bool {
+        self.publisher
+            .matching_status()
+            .wait()
+            .map(|m| m.matching())
+            .unwrap_or(false)
+    }
+}
+
+struct Held<T: Send>(#[allow(dead_code)] T);
+impl<T: Send> Subscription for Held<T> {}
+impl<T: Send> Token for Held<T> {}
+
+impl Transport for ZenohTransport {
+    fn kind(&self) -> &'static str {
+        if self.shm.is_some() {
+            "zenoh-shm"
+        } else {
+            "zenoh"
+        }
+    }
+
+    fn publisher(&self, key: &str) -> Result<Box<dyn Publisher>, TransportError> {
+        check_key(key)?;
+        let publisher = self
+            .session
+            .declare_publisher(key.to_owned())
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(zerr)?;
+        Ok(Box::new(ZenohPublisher {
+            key: key.to_owned(),
+            publisher,
+            shm: self.shm.clone(),
+            shm_threshold_bytes: self.shm_threshold_bytes,
+        }))
+    }
+
+    fn subscribe(
+        &self,
+        pattern: &str,
+        handler: SampleHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        check_pattern(pattern)?;
+        let handler = Mutex::new(handler);
+        let sub = self
+            .session
+            .declare_subscriber(pattern.to_owned())
+            .callback(move |sample| {
+                let payload = sample.payload();
+                let Ok(mut h) = handler.lock() else { return };
+                match payload.as_shm() {
+                    Some(shm) => h(Sample {
+                        key: sample.key_expr().as_str(),
+                        payload: shm,
+                    }),
+                    None => {
+                        let bytes = payload.to_bytes();
+                        h(Sample {
+                            key: sample.key_expr().as_str(),
+                            payload: &bytes,
+                        })
+                    }
+                }
+            })
+            .wait()
+            .map_err(zerr)?;
+        Ok(Box::new(Held(sub)))
+    }
+
+    fn declare_token(&self, key: &str) -> Result<Box<dyn Token>, TransportError> {
+        check_key(key)?;
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(key.to_owned())
+            .wait()
+            .map_err(zerr)?;
+        Ok(Box::new(Held(token)))
+    }
+
+    fn watch_liveliness(
+        &self,
+        pattern: &str,
+        handler: LivelinessHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        check_pattern(pattern)?;
+        let handler = Mutex::new(handler);
+        let sub = self
+            .session
+            .liveliness()
+            .declare_subscriber(pattern.to_owned())
+            .history(true)
+            .callback(move |sample| {
+                let event = LivelinessEvent {
+                    key: sample.key_expr().as_str().to_owned(),
+                    alive: sample.kind() == SampleKind::Put,
+                };
+                if let Ok(mut h) = handler.lock() {
+                    h(event);
+                }
+            })
+            .wait()
+            .map_err(zerr)?;
+        Ok(Box::new(Held(sub)))
+    }
+}
