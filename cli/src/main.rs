@@ -1,1 +1,16 @@
-fn main() {}
+//! `aim`: the one user-facing binary. Parsing and logging here; each command's
+//! logic lives in the crate it belongs to.
+
+mod bench;
+mod cli;
+
+fn main() -> std::process::ExitCode {
+    cli::init_logging();
+    match cli::run(<cli::Cli as clap::Parser>::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

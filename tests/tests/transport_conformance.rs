@@ -23,6 +23,7 @@ struct Rx {
     seq: u64,
     len: usize,
     ok: bool,
+    shared_memory: bool,
 }
 
 fn parse_rx(line: &str) -> Option<Rx> {
@@ -34,6 +35,7 @@ fn parse_rx(line: &str) -> Option<Rx> {
         seq: it.next()?.parse().ok()?,
         len: it.next()?.parse().ok()?,
         ok: it.next()? == "true",
+        shared_memory: it.next()? == "shm",
     })
 }
 
@@ -107,6 +109,19 @@ fn delivery(kind: TransportKind, size: usize, count: u64) {
     );
     let per_pub = check_stream(&lines, size);
     assert_eq!(per_pub.get(&1), Some(&count));
+    let zero_copy = lines
+        .iter()
+        .filter_map(|l| parse_rx(l))
+        .all(|rx| rx.shared_memory);
+    let expect_zero_copy = match kind {
+        TransportKind::Iceoryx2 => true,
+        TransportKind::ZenohShm => size >= 1024,
+        TransportKind::Zenoh => false,
+    };
+    assert_eq!(
+        zero_copy, expect_zero_copy,
+        "payloads read from shared memory"
+    );
     assert!(publisher
         .wait_exit(WAIT)
         .expect("publisher exits")

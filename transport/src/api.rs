@@ -6,6 +6,8 @@ use crate::{TransportError, WriteBuf};
 pub struct Sample<'a> {
     pub key: &'a str,
     pub payload: &'a [u8],
+    /// The payload was read in place from shared memory (no copy on the way).
+    pub shared_memory: bool,
 }
 
 /// A liveliness change: `key` appeared (`alive`) or disappeared.

@@ -12,8 +12,8 @@
 //!   are removed, so a restarted process is never blocked by them.
 //! * Delivery is lossless: safe overflow is off and publishers retry until a
 //!   subscriber has room (bounded queues give backpressure).
-//! * The worker polls subscribers, spinning briefly after traffic and then
-//!   backing off to at most 1 ms sleeps when idle.
+//! * The worker polls subscribers: it spins for 100 µs after traffic, yields
+//!   up to 2 ms, then sleeps 1 ms between polls while idle.
 
 use std::collections::{BTreeMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,6 +22,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as StaticPattern;
@@ -251,6 +252,15 @@ impl Transport for Iceoryx2Transport {
             .max_loaned_samples(2)
             .create()
             .map_err(|e| ierr(&format!("cannot create publisher on {key}"), e))?;
+        // A connection counts only once both ends have attached; until a
+        // subscriber's worker polls again (at most every 1 ms when idle), a full
+        // queue would drop instead of applying backpressure. Give existing
+        // subscribers that moment before the first burst. (Subscribers that
+        // appear later get the service history instead.)
+        if let Err(e) = publisher.update_connections() {
+            tracing::debug!("iceoryx2 update_connections on {key}: {e:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
         Ok(Box::new(IoxPublisher {
             key: key.to_owned(),
             publisher,
@@ -333,23 +343,25 @@ impl Transport for Iceoryx2Transport {
 fn worker_loop(shared: &Shared) {
     let period = Duration::from_millis(shared.cfg.discovery_period_ms.max(1));
     let mut last_discovery = Instant::now() - period;
-    let mut idle_passes: u32 = 0;
+    let mut last_traffic = Instant::now();
     while !shared.stop.load(Ordering::Acquire) {
         if last_discovery.elapsed() >= period || shared.rediscover.swap(false, Ordering::AcqRel) {
             discover(shared);
             last_discovery = Instant::now();
         }
-        let delivered = poll(shared);
-        if delivered > 0 {
-            idle_passes = 0;
+        if poll(shared) > 0 {
+            last_traffic = Instant::now();
             continue;
         }
-        idle_passes = idle_passes.saturating_add(1);
-        match idle_passes {
-            0..=2000 => std::hint::spin_loop(),
-            2001..=4000 => std::thread::yield_now(),
-            4001..=6000 => std::thread::sleep(Duration::from_micros(50)),
-            _ => std::thread::sleep(Duration::from_millis(1)),
+        // Spin right after traffic (low latency for the next message), then
+        // yield, then sleep: an idle process costs almost nothing.
+        let idle = last_traffic.elapsed();
+        if idle < Duration::from_micros(100) {
+            std::hint::spin_loop();
+        } else if idle < Duration::from_millis(2) {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
 }
@@ -368,6 +380,7 @@ fn poll(shared: &Shared) -> usize {
                         (entry.handler)(Sample {
                             key,
                             payload: sample.payload(),
+                            shared_memory: true,
                         });
                     }
                     Ok(None) => break,

@@ -15,6 +15,7 @@
 //! result, never the slice.
 
 mod api;
+pub mod bench;
 mod config;
 mod error;
 mod iceoryx2_backend;

@@ -208,14 +208,17 @@ impl Transport for ZenohTransport {
                 let Ok(mut h) = handler.lock() else { return };
                 match payload.as_shm() {
                     Some(shm) => h(Sample {
+                        // Zero-copy: the slice is the publisher's shared memory.
                         key: sample.key_expr().as_str(),
                         payload: shm,
+                        shared_memory: true,
                     }),
                     None => {
                         let bytes = payload.to_bytes();
                         h(Sample {
                             key: sample.key_expr().as_str(),
                             payload: &bytes,
+                            shared_memory: false,
                         })
                     }
                 }

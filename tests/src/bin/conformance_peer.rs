@@ -76,6 +76,10 @@ fn check(payload: &[u8]) -> Option<(u32, u64, bool)> {
 }
 
 fn main() -> anyhow::Result<()> {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new("warn"))
+        .with_writer(std::io::stderr)
+        .try_init();
     let args = Args::parse();
     let text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("reading {}", args.config.display()))?;
@@ -125,11 +129,11 @@ fn main() -> anyhow::Result<()> {
             let _sub = transport.subscribe(
                 &pattern,
                 Box::new(move |s| {
+                    let shm = if s.shared_memory { "shm" } else { "copy" };
+                    let (key, len) = (s.key, s.payload.len());
                     let line = match check(s.payload) {
-                        Some((id, seq, ok)) => {
-                            format!("RX {} {id} {seq} {} {ok}", s.key, s.payload.len())
-                        }
-                        None => format!("RX {} ? ? {} false", s.key, s.payload.len()),
+                        Some((id, seq, ok)) => format!("RX {key} {id} {seq} {len} {ok} {shm}"),
+                        None => format!("RX {key} ? ? {len} false {shm}"),
                     };
                     let _ = tx.send(line);
                 }),

@@ -1,0 +1,64 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Subcommand;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Latency and throughput of every transport, two processes, vs memcpy.
+    Transport {
+        /// Comma-separated backends (zenoh, zenoh-shm, iceoryx2).
+        #[arg(long, default_value = "zenoh,zenoh-shm,iceoryx2")]
+        transports: String,
+        /// Paced messages measured for latency per case.
+        #[arg(long, default_value_t = 2000)]
+        samples: u64,
+        /// Seconds of back-to-back publishing for throughput per case.
+        #[arg(long, default_value_t = 2.0)]
+        burst_secs: f64,
+    },
+    /// The subscriber process of `bench transport` (started by it).
+    #[command(hide = true)]
+    TransportPeer {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long)]
+        key: String,
+    },
+}
+
+pub fn run(which: BenchCommand) -> anyhow::Result<()> {
+    match which {
+        BenchCommand::Transport {
+            transports,
+            samples,
+            burst_secs,
+        } => {
+            let kinds = transports
+                .split(',')
+                .map(|s| s.trim().parse().map_err(anyhow::Error::msg))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let options = aim_transport::bench::BenchOptions {
+                kinds,
+                latency_samples: samples,
+                throughput_secs: burst_secs,
+                ..Default::default()
+            };
+            let exe = std::env::current_exe().context("locating the aim binary")?;
+            eprintln!(
+                "bench transport: {} cases, two processes each ...",
+                options.kinds.len() * options.payloads.len()
+            );
+            let rows = aim_transport::bench::run(&exe, &options)?;
+            print!("{}", aim_transport::bench::markdown_table(&rows));
+            Ok(())
+        }
+        BenchCommand::TransportPeer { config, key } => {
+            let text = std::fs::read_to_string(&config)
+                .with_context(|| format!("reading {}", config.display()))?;
+            let cfg: aim_transport::TransportConfig = toml::from_str(&text)?;
+            aim_transport::bench::run_peer(&cfg, &key)?;
+            Ok(())
+        }
+    }
+}

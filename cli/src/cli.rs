@@ -1,0 +1,36 @@
+use clap::{Parser, Subcommand};
+
+use crate::bench::BenchCommand;
+
+/// AIM-Mapping: multi-robot exploration with a learned goal-assignment policy.
+#[derive(Parser)]
+#[command(name = "aim", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Benchmarks (each prints ratios against a baseline measured in the same run).
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+}
+
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("AIM_LOG").unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn")
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Bench { which } => crate::bench::run(which),
+    }
+}
