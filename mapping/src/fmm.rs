@@ -349,9 +349,7 @@ mod tests {
     fn enclosed_region_is_unreachable_and_blocked_source_still_seeds() {
         let g = geo(10, 10);
         let mut passable = vec![true; g.len()];
-        for c in [Cell::new(5, 5)] {
-            passable[g.index(c).expect("inside")] = false;
-        }
+        passable[g.index(Cell::new(5, 5)).expect("inside")] = false;
         let field = FastMarching::new().solve(&g, &passable, &[Cell::new(5, 5)]);
         assert_eq!(field.cells_at(Cell::new(5, 5)), 0.0);
         assert!(field.cells_at(Cell::new(5, 6)).is_finite());

@@ -215,11 +215,11 @@ fn publish_side(
     // Warm-up, then paced messages for latency (no queueing), then a burst.
     for _ in 0..50 {
         send(PHASE_LATENCY)?;
-        spin_for(Duration::from_micros(300));
+        std::thread::sleep(Duration::from_micros(300));
     }
     for _ in 0..options.latency_samples {
         send(PHASE_LATENCY)?;
-        spin_for(Duration::from_micros(300));
+        std::thread::sleep(Duration::from_micros(300));
     }
     let burst_end = Instant::now() + Duration::from_secs_f64(options.throughput_secs);
     while Instant::now() < burst_end {
@@ -229,13 +229,6 @@ fn publish_side(
     send(PHASE_END)?;
     std::thread::sleep(Duration::from_millis(300));
     Ok(sent)
-}
-
-fn spin_for(d: Duration) {
-    let end = Instant::now() + d;
-    while Instant::now() < end {
-        std::hint::spin_loop();
-    }
 }
 
 /// The subscriber process: prints `READY`, then one JSON [`PeerReport`] line.
@@ -261,10 +254,7 @@ pub fn run_peer(cfg: &TransportConfig, key: &str) -> Result<(), TransportError> 
     let (mut received, mut tp_bytes, mut tp_msgs) = (0u64, 0u64, 0u64);
     let (mut tp_first, mut tp_last) = (None::<u64>, 0u64);
     let mut skipped_warmup = 0;
-    loop {
-        let Ok((phase, stamp, now, len)) = rx.recv_timeout(Duration::from_secs(30)) else {
-            break;
-        };
+    while let Ok((phase, stamp, now, len)) = rx.recv_timeout(Duration::from_secs(30)) {
         received += 1;
         match phase {
             PHASE_LATENCY => {

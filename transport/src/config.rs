@@ -80,6 +80,9 @@ pub struct ZenohConfig {
     pub shm_pool_bytes: usize,
     /// Payloads from this size up go through shared memory (`zenoh-shm`).
     pub shm_threshold_bytes: usize,
+    /// Send every message at once instead of batching small ones (lower latency,
+    /// lower small-message throughput).
+    pub express: bool,
 }
 
 impl Default for ZenohConfig {
@@ -93,6 +96,7 @@ impl Default for ZenohConfig {
             multicast_scouting: false,
             shm_pool_bytes: 64 * 1024 * 1024,
             shm_threshold_bytes: 1024,
+            express: false,
         }
     }
 }

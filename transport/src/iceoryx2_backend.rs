@@ -36,6 +36,9 @@ use crate::{Iceoryx2Config, TransportError, WriteBuf};
 
 type Svc = ipc_threadsafe::Service;
 type Factory = PubSubFactory<Svc, [u8], ()>;
+type IoxSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>;
+/// An open subscription to one service; the factory keeps the service open.
+type OpenSub = (Factory, IoxSubscriber);
 
 fn ierr(what: &str, e: impl std::fmt::Debug) -> TransportError {
     TransportError::Iceoryx2(format!("{what}: {e:?}"))
@@ -46,13 +49,7 @@ struct SubEntry {
     pattern: String,
     handler: SampleHandler,
     /// Service name -> (factory kept alive, subscriber).
-    open: BTreeMap<
-        String,
-        (
-            Factory,
-            iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>,
-        ),
-    >,
+    open: BTreeMap<String, OpenSub>,
 }
 
 struct WatchEntry {
@@ -147,13 +144,7 @@ impl Shared {
     fn open_subscriber(
         &self,
         key: &str,
-    ) -> Result<
-        (
-            Factory,
-            iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>,
-        ),
-        TransportError,
-    > {
+    ) -> Result<OpenSub, TransportError> {
         let factory = self.service(key)?;
         let sub = factory
             .subscriber_builder()

@@ -74,6 +74,7 @@ pub struct ZenohTransport {
     session: zenoh::Session,
     shm: Option<Arc<ShmProvider<PosixShmProviderBackend>>>,
     shm_threshold_bytes: usize,
+    express: bool,
 }
 
 impl ZenohTransport {
@@ -97,6 +98,7 @@ impl ZenohTransport {
             session,
             shm,
             shm_threshold_bytes: cfg.shm_threshold_bytes,
+            express: cfg.express,
         })
     }
 }
@@ -183,6 +185,7 @@ impl Transport for ZenohTransport {
             .session
             .declare_publisher(key.to_owned())
             .congestion_control(CongestionControl::Block)
+            .express(self.express)
             .wait()
             .map_err(zerr)?;
         Ok(Box::new(ZenohPublisher {
