@@ -422,8 +422,8 @@ mod tests {
                 let world = generate(&config, class, seed).expect("generates");
                 assert_eq!(SizeClass::of_area(world.free_area_m2), class, "seed {seed}");
                 assert!(is_connected(&world.grid), "{class} seed {seed}");
-                // A robot of radius 0.18 m can reach (almost) every free cell.
-                let passable = passable_mask(&world.grid, 0.18);
+                // A robot (0.18 m plus a 0.07 m path margin) can drive through every gap.
+                let passable = passable_mask(&world.grid, 0.25);
                 let (labels, sizes) = {
                     let g = *world.grid.geometry();
                     let mut pg = OccupancyGrid::filled(g, CellState::Occupied);

@@ -1,33 +1,46 @@
 //! Obstacle inflation by the robot radius and the passability mask used for paths.
+//!
+//! A cell is blocked when a disc of the given radius centred on it would overlap
+//! the square of an obstacle cell (distance measured from the centre to the
+//! nearest point of the square, so it matches a disc-versus-grid collision test).
 
 use crate::{CellState, OccupancyGrid};
 
-/// Cells within `radius_m` (centre to centre) of an occupied cell are blocked, as are
-/// occupied cells themselves. Returns the blocked mask, row-major.
-pub fn inflated_obstacles(grid: &OccupancyGrid, radius_m: f64) -> Vec<bool> {
+/// Offsets (dx, dy) of cells whose square lies closer than `r_cells` to the
+/// centre of cell (0, 0).
+fn disc_offsets(r_cells: f64) -> Vec<(i32, i32)> {
+    let reach = (r_cells + 0.5).ceil() as i32;
+    let gap = |d: i32| ((d.abs() as f64) - 0.5).max(0.0);
+    (-reach..=reach)
+        .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| gap(dx).powi(2) + gap(dy).powi(2) < r_cells * r_cells)
+        .collect()
+}
+
+/// Cells where a disc of `radius_m` would overlap an obstacle; obstacles are
+/// occupied cells, and unknown cells too when `unknown_is_obstacle`.
+pub fn inflated_obstacles(
+    grid: &OccupancyGrid,
+    radius_m: f64,
+    unknown_is_obstacle: bool,
+) -> Vec<bool> {
     let g = grid.geometry();
     let (w, h) = (g.width as i32, g.height as i32);
-    let r_cells = radius_m / g.resolution_m;
-    let reach = r_cells.floor() as i32;
-    let offsets: Vec<(i32, i32)> = (-reach..=reach)
-        .flat_map(|dy| (-reach..=reach).map(move |dx| (dx, dy)))
-        .filter(|&(dx, dy)| ((dx * dx + dy * dy) as f64).sqrt() <= r_cells + 1e-9)
-        .collect();
+    let offsets = disc_offsets(radius_m / g.resolution_m);
     let cells = grid.cells();
-    let mut blocked: Vec<bool> = cells.iter().map(|&c| c == CellState::Occupied).collect();
-    if reach == 0 {
-        return blocked;
-    }
-    let occupied = |x: i32, y: i32| {
-        x >= 0 && y >= 0 && x < w && y < h && cells[(y * w + x) as usize] == CellState::Occupied
+    let is_obstacle =
+        |c: CellState| c == CellState::Occupied || (unknown_is_obstacle && c == CellState::Unknown);
+    let mut blocked: Vec<bool> = cells.iter().map(|&c| is_obstacle(c)).collect();
+    let obstacle = |x: i32, y: i32| {
+        x < 0 || y < 0 || x >= w || y >= h || is_obstacle(cells[(y * w + x) as usize])
     };
     for y in 0..h {
         for x in 0..w {
-            if !occupied(x, y) {
+            if !is_obstacle(cells[(y * w + x) as usize]) {
                 continue;
             }
             // Interior obstacle cells add nothing beyond their boundary neighbours.
-            if occupied(x - 1, y) && occupied(x + 1, y) && occupied(x, y - 1) && occupied(x, y + 1)
+            if obstacle(x - 1, y) && obstacle(x + 1, y) && obstacle(x, y - 1) && obstacle(x, y + 1)
             {
                 continue;
             }
@@ -42,13 +55,12 @@ pub fn inflated_obstacles(grid: &OccupancyGrid, radius_m: f64) -> Vec<bool> {
     blocked
 }
 
-/// Where a robot may drive: known free and not within `radius_m` of an obstacle.
+/// Where a robot of `radius_m` may drive: known free cells whose disc overlaps
+/// neither an occupied nor an unknown cell.
 pub fn passable_mask(grid: &OccupancyGrid, radius_m: f64) -> Vec<bool> {
-    let blocked = inflated_obstacles(grid, radius_m);
-    grid.cells()
-        .iter()
-        .zip(blocked)
-        .map(|(&c, b)| c == CellState::Free && !b)
+    inflated_obstacles(grid, radius_m, true)
+        .into_iter()
+        .map(|b| !b)
         .collect()
 }
 
@@ -58,18 +70,21 @@ mod tests {
     use crate::{Cell, GridGeometry, WorldPoint};
 
     #[test]
-    fn inflation_blocks_a_disc_around_obstacles() {
+    fn inflation_blocks_cells_whose_disc_touches_an_obstacle() {
         let g = GridGeometry::new(11, 11, 0.1, WorldPoint::default());
         let mut grid = OccupancyGrid::filled(g, CellState::Free);
         grid.set(Cell::new(5, 5), CellState::Occupied);
-        let blocked = inflated_obstacles(&grid, 0.18);
+        let blocked = inflated_obstacles(&grid, 0.18, false);
         let at = |x, y| blocked[g.index(Cell::new(x, y)).expect("inside")];
-        assert!(
-            at(5, 5) && at(6, 5) && at(6, 6),
-            "1 and sqrt(2) cells are within 1.8"
-        );
-        assert!(!at(7, 5), "2 cells is beyond 1.8");
-        let passable = passable_mask(&grid, 0.18);
-        assert_eq!(passable.iter().filter(|p| !**p).count(), 9);
+        // Centre of (7, 5) is 1.5 cells from the obstacle square: a 1.8-cell disc overlaps.
+        assert!(at(5, 5) && at(6, 5) && at(7, 5) && at(7, 6) && at(6, 6));
+        // (7, 7): sqrt(1.5² + 1.5²) = 2.12 > 1.8, and (8, 5): 2.5 > 1.8.
+        assert!(!at(7, 7) && !at(8, 5));
+        // Unknown counts as an obstacle for passability; the border of the grid too.
+        let mut unknown = OccupancyGrid::filled(g, CellState::Free);
+        unknown.set(Cell::new(0, 0), CellState::Unknown);
+        let passable = passable_mask(&unknown, 0.18);
+        assert!(!passable[g.index(Cell::new(1, 1)).expect("inside")]);
+        assert!(passable[g.index(Cell::new(5, 5)).expect("inside")]);
     }
 }

@@ -15,6 +15,7 @@ pub mod grid;
 pub mod inflate;
 pub mod interp;
 pub mod mapfile;
+pub mod navigate;
 pub mod path;
 pub mod raycast;
 pub mod region;

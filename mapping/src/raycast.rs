@@ -124,6 +124,17 @@ pub fn integrate_scan(
     pose: Pose2,
     scan: &RangeScan,
 ) -> Option<CellRegion> {
+    integrate_scan_with(map, pose, scan, |_, _, _| {})
+}
+
+/// [`integrate_scan`] that also reports every changed cell with its old and new
+/// state (for incremental statistics such as coverage).
+pub fn integrate_scan_with(
+    map: &mut OccupancyGrid,
+    pose: Pose2,
+    scan: &RangeScan,
+    mut on_change: impl FnMut(Cell, CellState, CellState),
+) -> Option<CellRegion> {
     let geometry = *map.geometry();
     let eps = 1e-3 * geometry.resolution_m;
     let from = pose.position();
@@ -133,6 +144,7 @@ pub fn integrate_scan(
         let new = old.fuse(state);
         if new != old && map.set(cell, new) {
             changed.add(cell);
+            on_change(cell, old, new);
         }
     };
     for (k, &r) in scan.ranges_m.iter().enumerate() {

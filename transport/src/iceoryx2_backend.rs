@@ -141,10 +141,7 @@ impl Shared {
             .map_err(|e| ierr(&format!("cannot open service {key}"), e))
     }
 
-    fn open_subscriber(
-        &self,
-        key: &str,
-    ) -> Result<OpenSub, TransportError> {
+    fn open_subscriber(&self, key: &str) -> Result<OpenSub, TransportError> {
         let factory = self.service(key)?;
         let sub = factory
             .subscriber_builder()

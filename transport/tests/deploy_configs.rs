@@ -12,7 +12,9 @@ struct TransportOnly {
 }
 
 fn files(dir: &Path, ext: &str, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let p = entry.path();
         if p.is_dir() {
@@ -34,7 +36,8 @@ fn transport_tomls_parse() {
     assert!(tomls.len() >= 4, "found {tomls:?}");
     for path in tomls {
         let text = std::fs::read_to_string(&path).expect("readable");
-        let parsed: TransportOnly = toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let parsed: TransportOnly =
+            toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let _ = parsed.transport;
     }
 }

@@ -1,0 +1,433 @@
+//! The in-process exploration environment: `reset` a world with robot starts,
+//! then `step` one planning horizon at a time with one long-term goal per robot.
+//!
+//! During a horizon (15 steps by default) every robot follows the FMM path to its
+//! goal over the joint map (obstacles inflated by the robot radius, unknown cells
+//! blocked) with the face-then-forward controller. The horizon ends early when a
+//! robot reaches its goal or is stuck (no progress for `stuck_steps`). After every
+//! step each robot's depth scan is fused into its own map and the joint map.
+
+use std::sync::Arc;
+
+use aim_mapping::cluster::{cluster_frontiers, FrontierCluster};
+use aim_mapping::inflate::passable_mask;
+use aim_mapping::navigate::{follow, snap, Action};
+use aim_mapping::raycast::integrate_scan_with;
+use aim_mapping::{
+    frontier_cells, Cell, CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::sensor::SensorConfig;
+use crate::{EpisodeMetrics, SimError, Simulator, World, NAV_INFLATION_M};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    pub max_steps: u64,
+    pub horizon_steps: u32,
+    /// Frontier cluster diameter bound `r_clus` (Algorithm 1), metres.
+    pub r_clus_m: f64,
+    /// Clusters with fewer cells are ignored (single-cell specks at wall corners).
+    pub min_cluster_cells: usize,
+    pub sensor: SensorConfig,
+    /// A robot this close to its goal has reached it, metres.
+    pub goal_tolerance_m: f64,
+    /// A robot whose distance to its goal has not dropped for this many steps is stuck.
+    pub stuck_steps: u32,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            max_steps: 3000,
+            horizon_steps: 15,
+            r_clus_m: 1.0,
+            min_cluster_cells: 2,
+            sensor: SensorConfig::default(),
+            goal_tolerance_m: 0.3,
+            stuck_steps: 6,
+        }
+    }
+}
+
+/// What a planner sees after a reset or a step. `truth` and `explorable` are the
+/// privileged view, for training only.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    pub joint: &'a OccupancyGrid,
+    pub poses: &'a [Pose2],
+    pub trajectories: &'a [Vec<WorldPoint>],
+    pub clusters: &'a [FrontierCluster],
+    /// Geodesic distance robot -> cluster, metres, `[robot][cluster]`;
+    /// infinite when unreachable.
+    pub cluster_distance_m: &'a [Vec<f64>],
+    /// The goals of every past decision, oldest first.
+    pub goal_history: &'a [Vec<WorldPoint>],
+    pub step: u64,
+    pub done: bool,
+    pub truth: &'a OccupancyGrid,
+    pub explorable: &'a [bool],
+}
+
+/// What one `step` did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutcome {
+    pub steps_taken: u32,
+    /// Newly explored explorable free area during the horizon, m².
+    pub new_area_m2: f64,
+    pub coverage: f64,
+    pub done: bool,
+}
+
+pub struct ExplorationEnv {
+    cfg: EnvConfig,
+    sim: Simulator,
+    explorable: Vec<bool>,
+    explorable_cells: usize,
+    explored_cells: usize,
+    joint: OccupancyGrid,
+    local: Vec<OccupancyGrid>,
+    local_free: Vec<usize>,
+    joint_free: usize,
+    poses: Vec<Pose2>,
+    trajectories: Vec<Vec<WorldPoint>>,
+    goal_history: Vec<Vec<WorldPoint>>,
+    coverage_curve: Vec<f64>,
+    step: u64,
+    t90: Option<u64>,
+    t95: Option<u64>,
+    clusters: Vec<FrontierCluster>,
+    cluster_distance_m: Vec<Vec<f64>>,
+    passable: Vec<bool>,
+    fmm: FastMarching,
+    done: bool,
+    complete: bool,
+}
+
+impl ExplorationEnv {
+    /// Starts an episode: robots at `starts`, every robot takes a first scan.
+    pub fn reset(
+        world: Arc<World>,
+        starts: &[Pose2],
+        seed: u64,
+        cfg: EnvConfig,
+    ) -> Result<Self, SimError> {
+        let sim = Simulator::new(Arc::clone(&world), starts, cfg.sensor, seed)?;
+        let (explorable, explorable_cells) = world.explorable(starts);
+        let g = *world.truth.geometry();
+        let n = starts.len();
+        let mut env = Self {
+            cfg,
+            sim,
+            explorable,
+            explorable_cells,
+            explored_cells: 0,
+            joint: OccupancyGrid::unknown(g),
+            local: vec![OccupancyGrid::unknown(g); n],
+            local_free: vec![0; n],
+            joint_free: 0,
+            poses: starts.to_vec(),
+            trajectories: starts.iter().map(|p| vec![p.position()]).collect(),
+            goal_history: Vec::new(),
+            coverage_curve: Vec::new(),
+            step: 0,
+            t90: None,
+            t95: None,
+            clusters: Vec::new(),
+            cluster_distance_m: vec![Vec::new(); n],
+            passable: Vec::new(),
+            fmm: FastMarching::new(),
+            done: false,
+            complete: false,
+        };
+        for r in 0..n {
+            env.sense(r);
+        }
+        env.refresh();
+        Ok(env)
+    }
+
+    /// A world, seeded starts and an episode in one call.
+    pub fn reset_sampled(
+        world: Arc<World>,
+        robots: usize,
+        seed: u64,
+        cfg: EnvConfig,
+    ) -> Result<Self, SimError> {
+        let starts = world.sample_starts(robots, seed)?;
+        Self::reset(world, &starts, seed, cfg)
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    pub fn world(&self) -> &Arc<World> {
+        self.sim.world()
+    }
+
+    pub fn robots(&self) -> usize {
+        self.poses.len()
+    }
+
+    pub fn observation(&self) -> Observation<'_> {
+        Observation {
+            joint: &self.joint,
+            poses: &self.poses,
+            trajectories: &self.trajectories,
+            clusters: &self.clusters,
+            cluster_distance_m: &self.cluster_distance_m,
+            goal_history: &self.goal_history,
+            step: self.step,
+            done: self.done,
+            truth: &self.sim.world().truth,
+            explorable: &self.explorable,
+        }
+    }
+
+    /// Each robot's own map (what its sensor saw).
+    pub fn local_maps(&self) -> &[OccupancyGrid] {
+        &self.local
+    }
+
+    /// The passable mask (inflated joint map) of the current observation.
+    pub fn passable(&self) -> &[bool] {
+        &self.passable
+    }
+
+    pub fn coverage(&self) -> f64 {
+        if self.explorable_cells == 0 {
+            return 1.0;
+        }
+        self.explored_cells as f64 / self.explorable_cells as f64
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Advances one planning horizon with one goal per robot.
+    pub fn step(&mut self, goals: &[WorldPoint]) -> Result<StepOutcome, SimError> {
+        if goals.len() != self.robots() {
+            return Err(SimError::GoalCount {
+                expected: self.robots(),
+                got: goals.len(),
+            });
+        }
+        if let Some(robot) = goals.iter().position(|g| !g.is_finite()) {
+            return Err(SimError::NonFiniteGoal { robot });
+        }
+        let before = self.explored_cells;
+        if self.done {
+            return Ok(self.outcome(0, before));
+        }
+        self.goal_history.push(goals.to_vec());
+        let g = *self.joint.geometry();
+        let fields: Vec<Option<DistanceField>> = goals
+            .iter()
+            .map(|goal| {
+                let cell = snap(g.cell_of(*goal), 5, |c| {
+                    g.index(c).is_some_and(|i| self.passable[i])
+                })?;
+                Some(self.fmm.solve(&g, &self.passable, &[cell]))
+            })
+            .collect();
+        let tolerance_cells = (self.cfg.goal_tolerance_m / g.resolution_m) as f32;
+        let mut best = vec![f32::INFINITY; self.robots()];
+        let mut since_progress = vec![0u32; self.robots()];
+        let mut taken = 0;
+        'horizon: while taken < self.cfg.horizon_steps {
+            let mut end_horizon = false;
+            for (r, field) in fields.iter().enumerate() {
+                let pose = self.sim.robots()[r].pose;
+                let action = field
+                    .as_ref()
+                    .and_then(|f| follow(f, pose, self.sim.motion()))
+                    // No path: look around in place, which also reveals the map.
+                    .unwrap_or(Action::TurnLeft);
+                self.sim.act(r, action);
+                self.sense(r);
+                let here = g.cell_of(self.sim.robots()[r].pose.position());
+                let d = field.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here));
+                if d <= tolerance_cells {
+                    end_horizon = true;
+                }
+                if d < best[r] - 0.5 {
+                    best[r] = d;
+                    since_progress[r] = 0;
+                } else {
+                    since_progress[r] += 1;
+                    if since_progress[r] >= self.cfg.stuck_steps {
+                        end_horizon = true;
+                    }
+                }
+            }
+            taken += 1;
+            self.step += 1;
+            let coverage = self.coverage();
+            self.coverage_curve.push(coverage);
+            if coverage >= 0.90 && self.t90.is_none() {
+                self.t90 = Some(self.step);
+            }
+            if coverage >= 0.95 && self.t95.is_none() {
+                self.t95 = Some(self.step);
+            }
+            if self.step >= self.cfg.max_steps {
+                self.done = true;
+                break 'horizon;
+            }
+            if end_horizon {
+                break;
+            }
+        }
+        self.refresh();
+        Ok(self.outcome(taken, before))
+    }
+
+    fn outcome(&self, steps_taken: u32, explored_before: usize) -> StepOutcome {
+        StepOutcome {
+            steps_taken,
+            new_area_m2: (self.explored_cells - explored_before) as f64
+                * self.joint.geometry().cell_area_m2(),
+            coverage: self.coverage(),
+            done: self.done,
+        }
+    }
+
+    /// Scans with robot `r` and fuses the scan into its map and the joint map.
+    fn sense(&mut self, r: usize) {
+        let Some(reading) = self.sim.read(r) else {
+            return;
+        };
+        let truth_pose = self.sim.robots()[r].pose;
+        self.poses[r] = reading.pose;
+        self.trajectories[r].push(truth_pose.position());
+        let local_free = &mut self.local_free[r];
+        integrate_scan_with(
+            &mut self.local[r],
+            reading.pose,
+            &reading.scan,
+            |_, old, new| {
+                if new == CellState::Free && old != CellState::Free {
+                    *local_free += 1;
+                } else if old == CellState::Free {
+                    *local_free -= 1;
+                }
+            },
+        );
+        let g = *self.joint.geometry();
+        let (explorable, explored, joint_free) = (
+            &self.explorable,
+            &mut self.explored_cells,
+            &mut self.joint_free,
+        );
+        integrate_scan_with(
+            &mut self.joint,
+            reading.pose,
+            &reading.scan,
+            |cell, old, new| {
+                let counted = g.index(cell).is_some_and(|i| explorable[i]);
+                if new == CellState::Free && old != CellState::Free {
+                    *joint_free += 1;
+                    *explored += usize::from(counted);
+                } else if old == CellState::Free {
+                    *joint_free -= 1;
+                    *explored -= usize::from(counted);
+                }
+            },
+        );
+    }
+
+    /// Recomputes passability, frontier clusters and robot-to-cluster distances.
+    fn refresh(&mut self) {
+        let g = *self.joint.geometry();
+        self.passable = passable_mask(&self.joint, NAV_INFLATION_M);
+        let frontier = frontier_cells(&self.joint);
+        self.clusters = cluster_frontiers(&g, &frontier, self.cfg.r_clus_m);
+        self.clusters
+            .retain(|c| c.size() >= self.cfg.min_cluster_cells);
+        for (i, c) in self.clusters.iter_mut().enumerate() {
+            c.id = i as u32;
+        }
+        let mut any_reachable = false;
+        for r in 0..self.robots() {
+            let here = g.cell_of(self.sim.robots()[r].pose.position());
+            let field = self.fmm.solve_in_place(&g, &self.passable, &[here]);
+            let d: Vec<f64> = self
+                .clusters
+                .iter()
+                .map(|c| cluster_distance_cells(field, &g, c) * g.resolution_m)
+                .collect();
+            any_reachable |= d.iter().any(|v| v.is_finite());
+            self.cluster_distance_m[r] = d;
+        }
+        if !any_reachable {
+            self.done = true;
+            self.complete = true;
+        }
+    }
+
+    pub fn metrics(&self) -> EpisodeMetrics {
+        let per_robot: Vec<f64> = self.sim.robots().iter().map(|r| r.distance_m).collect();
+        let sum_local: usize = self.local_free.iter().sum();
+        EpisodeMetrics {
+            steps: self.step,
+            coverage: self.coverage(),
+            t90: self.t90,
+            t95: self.t95,
+            total_distance_m: per_robot.iter().sum(),
+            distance_per_robot_m: per_robot,
+            overlap_ratio: if self.joint_free > 0 {
+                sum_local as f64 / self.joint_free as f64 - 1.0
+            } else {
+                0.0
+            },
+            complete: self.complete,
+            explorable_m2: self.explorable_cells as f64 * self.joint.geometry().cell_area_m2(),
+            coverage_curve: self.coverage_curve.clone(),
+        }
+    }
+}
+
+/// Distance to a cluster: the best over its members of the field at a cell within
+/// four cells of the member plus the remaining straight step (frontier cells
+/// border unknown space, so they lie in the inflated zone; the robot sees them
+/// from nearby).
+pub fn cluster_distance_cells(
+    field: &[f32],
+    g: &aim_mapping::GridGeometry,
+    c: &FrontierCluster,
+) -> f64 {
+    let mut best = f32::INFINITY;
+    for m in &c.members {
+        for dy in -4..=4i32 {
+            for dx in -4..=4i32 {
+                let cell = Cell::new(m.x + dx, m.y + dy);
+                if let Some(i) = g.index(cell) {
+                    let d = field[i];
+                    if d.is_finite() {
+                        best = best.min(d + ((dx * dx + dy * dy) as f32).sqrt());
+                    }
+                }
+            }
+        }
+    }
+    best as f64
+}
+
+/// Many environments stepped in parallel (one rayon task each).
+pub struct EnvBatch {
+    pub envs: Vec<ExplorationEnv>,
+}
+
+impl EnvBatch {
+    pub fn step(&mut self, goals: &[Vec<WorldPoint>]) -> Vec<Result<StepOutcome, SimError>> {
+        self.envs
+            .par_iter_mut()
+            .zip(goals.par_iter())
+            .map(|(env, g)| env.step(g))
+            .collect()
+    }
+}

@@ -1,0 +1,14 @@
+/// Simulation errors.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Map(#[from] aim_mapping::MapError),
+    #[error("no room for {robots} robots near the start in {world}")]
+    NoStart { robots: usize, world: String },
+    #[error("start {index} at ({x_m:.2}, {y_m:.2}) is not free space")]
+    BadStart { index: usize, x_m: f64, y_m: f64 },
+    #[error("expected {expected} goals (one per robot), got {got}")]
+    GoalCount { expected: usize, got: usize },
+    #[error("goal for robot {robot} is not finite")]
+    NonFiniteGoal { robot: usize },
+}

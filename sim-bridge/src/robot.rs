@@ -1,0 +1,117 @@
+//! Disc robots: discrete actions, collision with ground-truth obstacles.
+
+use aim_mapping::navigate::{wrap_angle, Action, MotionConfig};
+use aim_mapping::{Cell, CellState, OccupancyGrid, Pose2, WorldPoint};
+
+/// Robot radius (SPEC section 3).
+pub const ROBOT_RADIUS_M: f64 = 0.18;
+/// Radius by which paths keep clear of obstacles and unknown space: the robot
+/// radius plus a margin for a pose between cell centres.
+pub const NAV_INFLATION_M: f64 = ROBOT_RADIUS_M + 0.07;
+
+/// One robot's state in the simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotState {
+    pub pose: Pose2,
+    pub distance_m: f64,
+    /// Steps whose forward move was blocked.
+    pub collisions: u64,
+}
+
+impl RobotState {
+    pub fn new(pose: Pose2) -> Self {
+        Self {
+            pose,
+            distance_m: 0.0,
+            collisions: 0,
+        }
+    }
+}
+
+/// Whether a disc of `radius_m` at `p` overlaps a non-free ground-truth cell.
+pub fn disc_collides(truth: &OccupancyGrid, p: WorldPoint, radius_m: f64) -> bool {
+    let g = truth.geometry();
+    let r = radius_m / g.resolution_m;
+    let (gx, gy) = g.grid_coords_of(p);
+    let (x0, x1) = ((gx - r).floor() as i32, (gx + r).floor() as i32);
+    let (y0, y1) = ((gy - r).floor() as i32, (gy + r).floor() as i32);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            if truth.get(Cell::new(x, y)) == CellState::Free {
+                continue;
+            }
+            // Distance from the disc centre to the cell square.
+            let nx = gx.clamp(x as f64, x as f64 + 1.0);
+            let ny = gy.clamp(y as f64, y as f64 + 1.0);
+            if (nx - gx).powi(2) + (ny - gy).powi(2) < r * r {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// Applies one action. A forward move that would collide does nothing (the step
+/// is still spent). Returns whether the robot moved.
+pub fn apply_action(
+    state: &mut RobotState,
+    action: Action,
+    truth: &OccupancyGrid,
+    motion: &MotionConfig,
+) -> bool {
+    match action {
+        Action::TurnLeft => {
+            state.pose.yaw_rad = wrap_angle(state.pose.yaw_rad + motion.turn_rad);
+            false
+        }
+        Action::TurnRight => {
+            state.pose.yaw_rad = wrap_angle(state.pose.yaw_rad - motion.turn_rad);
+            false
+        }
+        Action::Forward => {
+            let (s, c) = state.pose.yaw_rad.sin_cos();
+            // Check along the move so a thin wall cannot be jumped.
+            let sub = 3;
+            for k in 1..=sub {
+                let t = motion.step_m * k as f64 / sub as f64;
+                let p = WorldPoint::new(state.pose.x_m + t * c, state.pose.y_m + t * s);
+                if disc_collides(truth, p, ROBOT_RADIUS_M) {
+                    state.collisions += 1;
+                    return false;
+                }
+            }
+            state.pose.x_m += motion.step_m * c;
+            state.pose.y_m += motion.step_m * s;
+            state.distance_m += motion.step_m;
+            true
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_mapping::GridGeometry;
+
+    #[test]
+    fn walls_stop_the_robot_and_cost_the_step() {
+        let g = GridGeometry::new(20, 20, 0.1, WorldPoint::default());
+        let mut truth = OccupancyGrid::filled(g, CellState::Free);
+        for y in 0..20 {
+            truth.set(Cell::new(12, y), CellState::Occupied);
+        }
+        let motion = MotionConfig::default();
+        let mut r = RobotState::new(Pose2::new(0.5, 1.0, 0.0));
+        assert!(apply_action(&mut r, Action::Forward, &truth, &motion));
+        assert!((r.pose.x_m - 0.75).abs() < 1e-9);
+        // At x = 1.0 the disc edge is at 1.18, short of the wall at 1.2.
+        assert!(apply_action(&mut r, Action::Forward, &truth, &motion));
+        // The next move would overlap the wall: nothing happens.
+        assert!(!apply_action(&mut r, Action::Forward, &truth, &motion));
+        assert_eq!(r.collisions, 1);
+        assert!((r.pose.x_m - 1.0).abs() < 1e-9);
+        assert!(!apply_action(&mut r, Action::TurnLeft, &truth, &motion));
+        assert!((r.pose.yaw_rad - 15f64.to_radians()).abs() < 1e-9);
+        assert!((r.distance_m - 0.5).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,184 @@
+//! Ground-truth worlds and start positions.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use aim_mapping::generator::{free_components, generate, GeneratorConfig, SizeClass};
+use aim_mapping::mapfile::{load_map, to_ground_truth, LoadOptions};
+use aim_mapping::{Cell, CellState, OccupancyGrid, Pose2, WorldPoint};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::robot::{disc_collides, ROBOT_RADIUS_M};
+use crate::SimError;
+
+/// World grid resolution (SPEC section 2).
+pub const WORLD_RESOLUTION_M: f64 = 0.1;
+/// Smallest world grid side (SPEC section 2); larger maps grow the grid.
+pub const WORLD_MIN_CELLS: u32 = 480;
+
+/// A ground-truth floor plan: free cells are where robots can be; everything
+/// else (including unknown cells of a map file) is an obstacle.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub name: String,
+    pub truth: OccupancyGrid,
+    pub size_class: SizeClass,
+    /// A suggested start (the dungeon maps' marker), if the map has one.
+    pub start_hint: Option<WorldPoint>,
+    /// Free cells of the largest 4-connected free component (where robots start).
+    main_component: Vec<bool>,
+    main_component_cells: usize,
+}
+
+impl World {
+    pub fn new(name: String, truth: OccupancyGrid, start_hint: Option<WorldPoint>) -> World {
+        let (labels, sizes) = free_components(&truth);
+        let main = sizes
+            .iter()
+            .enumerate()
+            .max_by_key(|(_, &s)| s)
+            .map(|(i, _)| i as u32);
+        let main_component: Vec<bool> = labels.iter().map(|&l| Some(l) == main).collect();
+        let main_component_cells = main.map_or(0, |m| sizes[m as usize]);
+        let area = main_component_cells as f64 * truth.geometry().cell_area_m2();
+        World {
+            name,
+            truth,
+            size_class: SizeClass::of_area(area),
+            start_hint,
+            main_component,
+            main_component_cells,
+        }
+    }
+
+    /// A procedural world (the embedded default).
+    pub fn procedural(class: SizeClass, seed: u64) -> Result<World, SimError> {
+        let g = generate(&GeneratorConfig::default(), class, seed)?;
+        Ok(World::new(
+            format!("procedural-{class}-{seed}"),
+            g.grid,
+            None,
+        ))
+    }
+
+    /// A world from a map file (map_server YAML or dungeon PNG), resampled to 0.1 m.
+    pub fn from_file(path: &Path, options: LoadOptions) -> Result<World, SimError> {
+        let map = load_map(path, options)?;
+        let truth = to_ground_truth(&map, WORLD_RESOLUTION_M, WORLD_MIN_CELLS, WORLD_MIN_CELLS);
+        let name = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("map")
+            .to_owned();
+        Ok(World::new(name, truth.grid, truth.starts.first().copied()))
+    }
+
+    /// Free area of the largest free component, m².
+    pub fn free_area_m2(&self) -> f64 {
+        self.main_component_cells as f64 * self.truth.geometry().cell_area_m2()
+    }
+
+    /// Explorable area: ground-truth free cells reachable from the starts (the
+    /// component the starts lie in). Returns the mask and its cell count.
+    pub fn explorable(&self, starts: &[Pose2]) -> (Vec<bool>, usize) {
+        let g = self.truth.geometry();
+        let (labels, sizes) = free_components(&self.truth);
+        let mut keep = vec![false; sizes.len()];
+        for s in starts {
+            if let Some(i) = g.index(g.cell_of(s.position())) {
+                if labels[i] != u32::MAX {
+                    keep[labels[i] as usize] = true;
+                }
+            }
+        }
+        let mask: Vec<bool> = labels
+            .iter()
+            .map(|&l| l != u32::MAX && keep[l as usize])
+            .collect();
+        let count = mask.iter().filter(|&&m| m).count();
+        (mask, count)
+    }
+
+    /// `robots` starts close together (at least 0.5 m apart) inside the largest
+    /// free component, around a seeded random anchor (or the map's start marker),
+    /// with seeded random headings.
+    pub fn sample_starts(&self, robots: usize, seed: u64) -> Result<Vec<Pose2>, SimError> {
+        let g = *self.truth.geometry();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_57a7);
+        let fits = |c: Cell| {
+            g.index(c).is_some_and(|i| self.main_component[i])
+                && !disc_collides(&self.truth, g.center_of(c), ROBOT_RADIUS_M + 0.05)
+        };
+        let candidates: Vec<usize> = (0..g.len()).filter(|&i| self.main_component[i]).collect();
+        let no_start = || SimError::NoStart {
+            robots,
+            world: self.name.clone(),
+        };
+        let anchor = match self.start_hint.map(|p| g.cell_of(p)).filter(|&c| fits(c)) {
+            Some(c) => c,
+            None => {
+                let mut anchor = None;
+                for _ in 0..10_000 {
+                    let i = *candidates
+                        .get(rng.random_range(0..candidates.len().max(1)))
+                        .ok_or_else(no_start)?;
+                    let c = g.cell_at_index(i);
+                    if fits(c) {
+                        anchor = Some(c);
+                        break;
+                    }
+                }
+                anchor.ok_or_else(no_start)?
+            }
+        };
+        // Breadth-first from the anchor over cells where the robot fits.
+        let spacing = (0.5 / g.resolution_m).round() as i32;
+        let mut seen = vec![false; g.len()];
+        let mut queue = VecDeque::from([anchor]);
+        if let Some(i) = g.index(anchor) {
+            seen[i] = true;
+        }
+        let mut chosen: Vec<Cell> = Vec::new();
+        while let Some(c) = queue.pop_front() {
+            if chosen.len() == robots {
+                break;
+            }
+            let far_enough = chosen.iter().all(|o| {
+                let (dx, dy) = (o.x - c.x, o.y - c.y);
+                dx * dx + dy * dy >= spacing * spacing
+            });
+            if far_enough {
+                chosen.push(c);
+            }
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                let n = Cell::new(c.x + dx, c.y + dy);
+                if let Some(i) = g.index(n) {
+                    if !seen[i] && fits(n) {
+                        seen[i] = true;
+                        queue.push_back(n);
+                    }
+                }
+            }
+        }
+        if chosen.len() < robots {
+            return Err(no_start());
+        }
+        Ok(chosen
+            .into_iter()
+            .map(|c| {
+                let p = g.center_of(c);
+                Pose2::new(
+                    p.x_m,
+                    p.y_m,
+                    rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                )
+            })
+            .collect())
+    }
+
+    /// Whether a robot could stand at `pose`.
+    pub fn is_free(&self, p: WorldPoint) -> bool {
+        self.truth.get(self.truth.geometry().cell_of(p)) == CellState::Free
+    }
+}
