@@ -17,6 +17,12 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 2.0)]
         burst_secs: f64,
     },
+    /// FMM vs scikit-fmm, scan integration and simulation throughput.
+    Mapping {
+        /// Where the scikit-fmm venv and scratch files go.
+        #[arg(long, default_value = "target")]
+        work_dir: PathBuf,
+    },
     /// The subscriber process of `bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer {
@@ -51,6 +57,15 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             );
             let rows = aim_transport::bench::run(&exe, &options)?;
             print!("{}", aim_transport::bench::markdown_table(&rows));
+            Ok(())
+        }
+        BenchCommand::Mapping { work_dir } => {
+            std::fs::create_dir_all(&work_dir)
+                .with_context(|| format!("creating {}", work_dir.display()))?;
+            let report =
+                aim_sim::bench::run(&work_dir, &mut |step| eprintln!("bench mapping: {step}"))
+                    .map_err(anyhow::Error::msg)?;
+            print!("{}", aim_sim::bench::markdown(&report));
             Ok(())
         }
         BenchCommand::TransportPeer { config, key } => {

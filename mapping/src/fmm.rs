@@ -1,16 +1,11 @@
 //! Fast Marching Method: geodesic distance over passable cells.
 //!
 //! First-order upwind scheme on a 4-connected grid with unit speed, solved in
-//! increasing distance order with an indexed binary heap (decrease-key, so every
-//! cell enters the heap once). Sources are seeded at distance 0 whether or not
+//! increasing distance order with a binary heap. Sources are seeded at distance 0 whether or not
 //! they are passable (a robot pushed into an inflated wall by noise still gets a
 //! field); impassable cells are never entered and stay at infinity.
 
 use crate::{Cell, GridGeometry};
-
-const FAR: u8 = 0;
-const TRIAL: u8 = 1;
-const FROZEN: u8 = 2;
 
 /// A distance field over a grid, stored in cells; read it in metres.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,23 +43,39 @@ impl DistanceField {
 
 /// Reusable FMM solver; keeps its buffers between calls so that repeated calls on
 /// the same grid size allocate nothing.
+///
+/// Internally the grid is padded by one blocked cell on every side (no bounds
+/// checks in the inner loop), frozen distances live in their own array (infinite
+/// until frozen, so the upwind update needs no state test), and the narrow band
+/// is a bucket queue (Dial-style, buckets of [`BUCKET_WIDTH_CELLS`]): a cell's
+/// tentative distance always lies within one cell above the distance being
+/// frozen, so a ring of buckets covers the band and every queue operation is
+/// O(1). Cells within one bucket are frozen in arbitrary order, which perturbs
+/// the result by at most about the bucket width (the "untidy" FMM of Yatziv,
+/// Bartesaghi and Sapiro, 2006); `aim bench mapping` measures the difference
+/// against scikit-fmm.
 #[derive(Debug, Default)]
 pub struct FastMarching {
-    dist: Vec<f32>,
-    state: Vec<u8>,
-    heap: IndexedHeap,
+    frozen: Vec<f32>,
+    tentative: Vec<f32>,
+    buckets: Vec<Vec<u32>>,
+    out: Vec<f32>,
 }
+
+/// Width of one bucket of the narrow band, cells.
+pub const BUCKET_WIDTH_CELLS: f32 = 1.0 / 64.0;
+/// Buckets in the ring: more than one cell's worth.
+const RING: usize = 128;
+/// Tentative value of a blocked cell.
+const BLOCKED: f32 = -1.0;
 
 impl FastMarching {
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Distance field from `sources` over cells where `passable[i]` is true.
-    ///
-    /// # Panics
-    /// Never; a `passable` mask of the wrong length is treated as all blocked
-    /// beyond its end.
+    /// Distance field from `sources` over cells where `passable[i]` is true. A
+    /// `passable` mask shorter than the grid counts as blocked beyond its end.
     pub fn solve(
         &mut self,
         geometry: &GridGeometry,
@@ -74,12 +85,12 @@ impl FastMarching {
         self.run(geometry, passable, sources);
         DistanceField {
             geometry: *geometry,
-            dist_cells: self.dist.clone(),
+            dist_cells: self.out.clone(),
         }
     }
 
     /// Like [`FastMarching::solve`] but leaves the result in the solver and returns a
-    /// borrowed slice (cells), avoiding a copy on hot paths.
+    /// borrowed slice (cells, row-major), avoiding a copy on hot paths.
     pub fn solve_in_place(
         &mut self,
         geometry: &GridGeometry,
@@ -87,190 +98,95 @@ impl FastMarching {
         sources: &[Cell],
     ) -> &[f32] {
         self.run(geometry, passable, sources);
-        &self.dist
+        &self.out
     }
 
     fn run(&mut self, geometry: &GridGeometry, passable: &[bool], sources: &[Cell]) {
         let w = geometry.width as usize;
         let h = geometry.height as usize;
-        let n = w * h;
-        self.dist.clear();
-        self.dist.resize(n, f32::INFINITY);
-        self.state.clear();
-        self.state.resize(n, FAR);
-        self.heap.reset(n);
-        let is_passable = |i: usize| passable.get(i).copied().unwrap_or(false);
-
-        for &s in sources {
-            if let Some(i) = geometry.index(s) {
-                self.dist[i] = 0.0;
-                self.state[i] = FROZEN;
+        let pw = w + 2;
+        let n = pw * (h + 2);
+        let padded = |x: usize, y: usize| (y + 1) * pw + x + 1;
+        self.frozen.clear();
+        self.frozen.resize(n, f32::INFINITY);
+        // Tentative distances; blocked cells (and the padding) hold a negative
+        // sentinel that no update can beat, and a frozen cell's value is never
+        // beaten either, so one comparison decides whether a neighbour improves.
+        self.tentative.clear();
+        self.tentative.resize(n, BLOCKED);
+        for y in 0..h {
+            let row = passable.get(y * w..(y + 1) * w).unwrap_or(&[]);
+            let start = padded(0, y);
+            for (t, &p) in self.tentative[start..start + row.len()].iter_mut().zip(row) {
+                if p {
+                    *t = f32::INFINITY;
+                }
             }
         }
-        for &s in sources {
-            if let Some(i) = geometry.index(s) {
-                self.push_neighbours(i, w, h, &is_passable);
+        if self.buckets.len() != RING {
+            self.buckets = vec![Vec::new(); RING];
+        }
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        let bucket_of = |d: f32| (d * (1.0 / BUCKET_WIDTH_CELLS)) as usize;
+        let mut pending = 0usize;
+        for s in sources {
+            if geometry.contains(*s) {
+                let i = padded(s.x as usize, s.y as usize);
+                self.tentative[i] = 0.0;
+                self.buckets[0].push(i as u32);
+                pending += 1;
             }
         }
-        while let Some(i) = self.heap.pop(&self.dist) {
-            self.state[i] = FROZEN;
-            self.push_neighbours(i, w, h, &is_passable);
-        }
-    }
-
-    #[inline]
-    fn push_neighbours(&mut self, i: usize, w: usize, h: usize, passable: &impl Fn(usize) -> bool) {
-        let x = i % w;
-        let y = i / w;
-        if x > 0 {
-            self.relax(i - 1, w, h, passable);
-        }
-        if x + 1 < w {
-            self.relax(i + 1, w, h, passable);
-        }
-        if y > 0 {
-            self.relax(i - w, w, h, passable);
-        }
-        if y + 1 < h {
-            self.relax(i + w, w, h, passable);
-        }
-    }
-
-    #[inline]
-    fn relax(&mut self, j: usize, w: usize, h: usize, passable: &impl Fn(usize) -> bool) {
-        if self.state[j] == FROZEN || !passable(j) {
-            return;
-        }
-        let d = self.upwind(j, w, h);
-        if d < self.dist[j] {
-            self.dist[j] = d;
-            if self.state[j] == TRIAL {
-                self.heap.decrease(j, &self.dist);
-            } else {
-                self.state[j] = TRIAL;
-                self.heap.push(j, &self.dist);
+        let (frozen, tentative, buckets) =
+            (&mut self.frozen, &mut self.tentative, &mut self.buckets);
+        let mut current = 0usize; // absolute bucket number
+        while pending > 0 {
+            let Some(item) = buckets[current % RING].pop() else {
+                current += 1;
+                continue;
+            };
+            pending -= 1;
+            let i = item as usize;
+            if frozen[i] != f32::INFINITY {
+                continue; // a duplicate entry of a frozen cell
+            }
+            let d = tentative[i];
+            frozen[i] = d;
+            for j in [i - 1, i + 1, i - pw, i + pw] {
+                // Blocked (and padding) cells hold a negative sentinel; frozen
+                // neighbours are at most about `d`.
+                if tentative[j] <= d {
+                    continue;
+                }
+                let a = frozen[j - 1].min(frozen[j + 1]);
+                let b = frozen[j - pw].min(frozen[j + pw]);
+                let lo = a.min(b);
+                let hi = a.max(b);
+                let diff = hi - lo;
+                let two_sided = 0.5 * (lo + hi + (2.0 - diff * diff).max(0.0).sqrt());
+                let u = if diff < 1.0 { two_sided } else { lo + 1.0 };
+                let old = tentative[j];
+                if u < old {
+                    tentative[j] = u;
+                    let target = bucket_of(u).max(current);
+                    // An entry already waiting in the same bucket will see the
+                    // lower value when it is popped.
+                    if old != f32::INFINITY && bucket_of(old).max(current) == target {
+                        continue;
+                    }
+                    buckets[target % RING].push(j as u32);
+                    pending += 1;
+                }
             }
         }
-    }
-
-    /// First-order upwind update from the frozen 4-neighbours of `j`.
-    #[inline]
-    fn upwind(&self, j: usize, w: usize, h: usize) -> f32 {
-        let x = j % w;
-        let y = j / w;
-        let frozen = |k: usize| {
-            if self.state[k] == FROZEN {
-                self.dist[k]
-            } else {
-                f32::INFINITY
-            }
-        };
-        let mut a = f32::INFINITY;
-        if x > 0 {
-            a = a.min(frozen(j - 1));
+        self.out.clear();
+        self.out.reserve(w * h);
+        for y in 0..h {
+            let start = padded(0, y);
+            self.out.extend_from_slice(&frozen[start..start + w]);
         }
-        if x + 1 < w {
-            a = a.min(frozen(j + 1));
-        }
-        let mut b = f32::INFINITY;
-        if y > 0 {
-            b = b.min(frozen(j - w));
-        }
-        if y + 1 < h {
-            b = b.min(frozen(j + w));
-        }
-        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-        let diff = hi - lo;
-        if diff < 1.0 {
-            0.5 * (lo + hi + (2.0 - diff * diff).sqrt())
-        } else {
-            lo + 1.0
-        }
-    }
-}
-
-/// Min-heap of cell indices keyed by an external distance array, with positions
-/// so that a key can be decreased in place.
-#[derive(Debug, Default)]
-struct IndexedHeap {
-    items: Vec<u32>,
-    pos: Vec<u32>,
-}
-
-impl IndexedHeap {
-    fn reset(&mut self, n: usize) {
-        self.items.clear();
-        self.pos.clear();
-        self.pos.resize(n, u32::MAX);
-    }
-
-    fn push(&mut self, i: usize, key: &[f32]) {
-        self.items.push(i as u32);
-        let at = self.items.len() - 1;
-        self.pos[i] = at as u32;
-        self.sift_up(at, key);
-    }
-
-    fn decrease(&mut self, i: usize, key: &[f32]) {
-        let at = self.pos[i] as usize;
-        self.sift_up(at, key);
-    }
-
-    fn pop(&mut self, key: &[f32]) -> Option<usize> {
-        let top = *self.items.first()? as usize;
-        let last = self.items.pop()?;
-        if !self.items.is_empty() {
-            self.items[0] = last;
-            self.pos[last as usize] = 0;
-            self.sift_down(0, key);
-        }
-        self.pos[top] = u32::MAX;
-        Some(top)
-    }
-
-    fn sift_up(&mut self, mut at: usize, key: &[f32]) {
-        let item = self.items[at];
-        let k = key[item as usize];
-        while at > 0 {
-            let parent = (at - 1) / 2;
-            let p = self.items[parent];
-            if key[p as usize] <= k {
-                break;
-            }
-            self.items[at] = p;
-            self.pos[p as usize] = at as u32;
-            at = parent;
-        }
-        self.items[at] = item;
-        self.pos[item as usize] = at as u32;
-    }
-
-    fn sift_down(&mut self, mut at: usize, key: &[f32]) {
-        let n = self.items.len();
-        let item = self.items[at];
-        let k = key[item as usize];
-        loop {
-            let left = 2 * at + 1;
-            if left >= n {
-                break;
-            }
-            let right = left + 1;
-            let child =
-                if right < n && key[self.items[right] as usize] < key[self.items[left] as usize] {
-                    right
-                } else {
-                    left
-                };
-            let c = self.items[child];
-            if key[c as usize] >= k {
-                break;
-            }
-            self.items[at] = c;
-            self.pos[c as usize] = at as u32;
-            at = child;
-        }
-        self.items[at] = item;
-        self.pos[item as usize] = at as u32;
     }
 }
 

@@ -6,6 +6,7 @@
 //! deterministically for a seed; [`env`] is the exploration environment that
 //! training and evaluation step one planning horizon at a time.
 
+pub mod bench;
 pub mod env;
 pub mod error;
 pub mod metrics;
