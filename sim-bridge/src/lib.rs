@@ -10,6 +10,7 @@ pub mod bench;
 pub mod env;
 pub mod error;
 pub mod metrics;
+pub mod render;
 pub mod robot;
 pub mod sensor;
 pub mod sim;

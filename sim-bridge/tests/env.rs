@@ -59,6 +59,20 @@ fn greedy_exploration_completes_a_small_world_deterministically() {
 }
 
 #[test]
+fn an_episode_renders_to_png() {
+    let world = Arc::new(World::procedural(SizeClass::Small, 2).expect("world"));
+    let mut env = ExplorationEnv::reset_sampled(world, 3, 4, EnvConfig::default()).expect("reset");
+    let goals = greedy(&env.observation());
+    env.step(&goals).expect("step");
+    let canvas = aim_sim::render::episode_png(&env, &goals, 2);
+    assert_eq!(canvas.width(), 960);
+    let path = std::env::temp_dir().join(format!("aim-episode-{}.png", std::process::id()));
+    canvas.save_png(&path).expect("write");
+    assert!(std::fs::metadata(&path).expect("written").len() > 1000);
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
 fn goals_are_checked() {
     let world = Arc::new(World::procedural(SizeClass::Small, 1).expect("world"));
     let mut env = ExplorationEnv::reset_sampled(world, 2, 5, EnvConfig::default()).expect("reset");
@@ -93,4 +107,32 @@ fn observation_distances_match_clusters() {
         .flatten()
         .any(|d| d.is_finite()));
     assert_eq!(obs.explorable.len(), obs.truth.cells().len());
+}
+
+#[test]
+fn a_batch_steps_in_parallel_like_one_by_one() {
+    let make = |seed| {
+        let world = Arc::new(World::procedural(SizeClass::Medium, seed).expect("world"));
+        ExplorationEnv::reset_sampled(world, 3, seed, EnvConfig::default()).expect("reset")
+    };
+    let mut batch = aim_sim::EnvBatch {
+        envs: (0..4).map(make).collect(),
+    };
+    let mut single: Vec<ExplorationEnv> = (0..4).map(make).collect();
+    for _ in 0..5 {
+        let goals: Vec<Vec<WorldPoint>> = batch
+            .envs
+            .iter()
+            .map(|e| greedy(&e.observation()))
+            .collect();
+        for r in batch.step(&goals) {
+            r.expect("step");
+        }
+        for (env, g) in single.iter_mut().zip(&goals) {
+            env.step(g).expect("step");
+        }
+    }
+    for (a, b) in batch.envs.iter().zip(&single) {
+        assert_eq!(a.metrics(), b.metrics());
+    }
 }

@@ -1,0 +1,27 @@
+//! Pictures of an episode: the joint map with frontiers, trajectories, robots and
+//! goals.
+
+use aim_mapping::render::{robot_colour, Canvas, FRONTIER};
+use aim_mapping::WorldPoint;
+
+use crate::{ExplorationEnv, ROBOT_RADIUS_M};
+
+/// Renders the environment's joint map at `scale` pixels per cell with frontier
+/// clusters, each robot's trajectory and position, and its current goal (X).
+pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Canvas {
+    let obs = env.observation();
+    let mut canvas = Canvas::from_grid(obs.joint, scale);
+    for c in obs.clusters {
+        canvas.fill_cells(&c.members, FRONTIER);
+    }
+    for (r, trajectory) in obs.trajectories.iter().enumerate() {
+        canvas.polyline(trajectory, robot_colour(r));
+    }
+    for (r, pose) in obs.poses.iter().enumerate() {
+        canvas.disc(pose.position(), ROBOT_RADIUS_M, robot_colour(r));
+        if let Some(goal) = goals.get(r) {
+            canvas.cross(*goal, 3 * scale as i64, robot_colour(r));
+        }
+    }
+    canvas
+}
