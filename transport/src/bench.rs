@@ -215,11 +215,11 @@ fn publish_side(
     // Warm-up, then paced messages for latency (no queueing), then a burst.
     for _ in 0..50 {
         send(PHASE_LATENCY)?;
-        std::thread::sleep(Duration::from_micros(300));
+        spin_for(Duration::from_micros(300));
     }
     for _ in 0..options.latency_samples {
         send(PHASE_LATENCY)?;
-        std::thread::sleep(Duration::from_micros(300));
+        spin_for(Duration::from_micros(300));
     }
     let burst_end = Instant::now() + Duration::from_secs_f64(options.throughput_secs);
     while Instant::now() < burst_end {
@@ -229,6 +229,15 @@ fn publish_side(
     send(PHASE_END)?;
     std::thread::sleep(Duration::from_millis(300));
     Ok(sent)
+}
+
+/// Paces the latency phase without sleeping, so both processes stay on the warm
+/// path (as ping-pong benchmarks do); idle wake-up cost is not measured here.
+fn spin_for(d: Duration) {
+    let end = Instant::now() + d;
+    while Instant::now() < end {
+        std::hint::spin_loop();
+    }
 }
 
 /// The subscriber process: prints `READY`, then one JSON [`PeerReport`] line.
