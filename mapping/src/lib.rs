@@ -5,6 +5,7 @@
 //! Method, path extraction, feature interpolation, map files and the procedural
 //! world generator. Nothing here knows about transports or processes.
 
+pub mod analysis;
 pub mod cluster;
 pub mod error;
 pub mod fmm;

@@ -9,13 +9,11 @@
 
 use std::sync::Arc;
 
-use aim_mapping::cluster::{cluster_frontiers, FrontierCluster};
-use aim_mapping::inflate::passable_mask;
+use aim_mapping::analysis::{analyze, AnalysisConfig};
+use aim_mapping::cluster::FrontierCluster;
 use aim_mapping::navigate::{follow, snap, Action};
 use aim_mapping::raycast::integrate_scan_with;
-use aim_mapping::{
-    frontier_cells, Cell, CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint,
-};
+use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -27,10 +25,8 @@ use crate::{EpisodeMetrics, SimError, Simulator, World, NAV_INFLATION_M};
 pub struct EnvConfig {
     pub max_steps: u64,
     pub horizon_steps: u32,
-    /// Frontier cluster diameter bound `r_clus` (Algorithm 1), metres.
-    pub r_clus_m: f64,
-    /// Clusters with fewer cells are ignored (single-cell specks at wall corners).
-    pub min_cluster_cells: usize,
+    /// Frontier clustering and path clearance.
+    pub analysis: AnalysisConfig,
     pub sensor: SensorConfig,
     /// A robot this close to its goal has reached it, metres.
     pub goal_tolerance_m: f64,
@@ -43,8 +39,10 @@ impl Default for EnvConfig {
         Self {
             max_steps: 3000,
             horizon_steps: 15,
-            r_clus_m: 1.0,
-            min_cluster_cells: 2,
+            analysis: AnalysisConfig {
+                inflation_m: NAV_INFLATION_M,
+                ..AnalysisConfig::default()
+            },
             sensor: SensorConfig::default(),
             goal_tolerance_m: 0.3,
             stuck_steps: 6,
@@ -342,31 +340,20 @@ impl ExplorationEnv {
 
     /// Recomputes passability, frontier clusters and robot-to-cluster distances.
     fn refresh(&mut self) {
-        let g = *self.joint.geometry();
-        self.passable = passable_mask(&self.joint, NAV_INFLATION_M);
-        let frontier = frontier_cells(&self.joint);
-        self.clusters = cluster_frontiers(&g, &frontier, self.cfg.r_clus_m);
-        self.clusters
-            .retain(|c| c.size() >= self.cfg.min_cluster_cells);
-        for (i, c) in self.clusters.iter_mut().enumerate() {
-            c.id = i as u32;
-        }
-        let mut any_reachable = false;
-        for r in 0..self.robots() {
-            let here = g.cell_of(self.sim.robots()[r].pose.position());
-            let field = self.fmm.solve_in_place(&g, &self.passable, &[here]);
-            let d: Vec<f64> = self
-                .clusters
-                .iter()
-                .map(|c| cluster_distance_cells(field, &g, c) * g.resolution_m)
-                .collect();
-            any_reachable |= d.iter().any(|v| v.is_finite());
-            self.cluster_distance_m[r] = d;
-        }
-        if !any_reachable {
+        let robots: Vec<WorldPoint> = self
+            .sim
+            .robots()
+            .iter()
+            .map(|r| r.pose.position())
+            .collect();
+        let a = analyze(&self.joint, &robots, &self.cfg.analysis, &mut self.fmm);
+        if !a.any_reachable() {
             self.done = true;
             self.complete = true;
         }
+        self.passable = a.passable;
+        self.clusters = a.clusters;
+        self.cluster_distance_m = a.distance_m;
     }
 
     pub fn metrics(&self) -> EpisodeMetrics {
@@ -389,32 +376,6 @@ impl ExplorationEnv {
             coverage_curve: self.coverage_curve.clone(),
         }
     }
-}
-
-/// Distance to a cluster: the best over its members of the field at a cell within
-/// four cells of the member plus the remaining straight step (frontier cells
-/// border unknown space, so they lie in the inflated zone; the robot sees them
-/// from nearby).
-pub fn cluster_distance_cells(
-    field: &[f32],
-    g: &aim_mapping::GridGeometry,
-    c: &FrontierCluster,
-) -> f64 {
-    let mut best = f32::INFINITY;
-    for m in &c.members {
-        for dy in -4..=4i32 {
-            for dx in -4..=4i32 {
-                let cell = Cell::new(m.x + dx, m.y + dy);
-                if let Some(i) = g.index(cell) {
-                    let d = field[i];
-                    if d.is_finite() {
-                        best = best.min(d + ((dx * dx + dy * dy) as f32).sqrt());
-                    }
-                }
-            }
-        }
-    }
-    best as f64
 }
 
 /// Many environments stepped in parallel (one rayon task each).
