@@ -12,6 +12,8 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Command {
+    /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
+    Eval(crate::eval::EvalArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
     Bench {
         #[command(subcommand)]
@@ -32,5 +34,6 @@ pub fn init_logging() {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which } => crate::bench::run(which),
+        Command::Eval(args) => crate::eval::run(args),
     }
 }

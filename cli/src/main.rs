@@ -3,6 +3,7 @@
 
 mod bench;
 mod cli;
+mod eval;
 
 fn main() -> std::process::ExitCode {
     cli::init_logging();

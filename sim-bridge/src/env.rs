@@ -55,6 +55,8 @@ impl Default for EnvConfig {
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
     pub joint: &'a OccupancyGrid,
+    /// Where robots may drive (the inflated joint map).
+    pub passable: &'a [bool],
     pub poses: &'a [Pose2],
     pub trajectories: &'a [Vec<WorldPoint>],
     pub clusters: &'a [FrontierCluster],
@@ -173,6 +175,7 @@ impl ExplorationEnv {
     pub fn observation(&self) -> Observation<'_> {
         Observation {
             joint: &self.joint,
+            passable: &self.passable,
             poses: &self.poses,
             trajectories: &self.trajectories,
             clusters: &self.clusters,

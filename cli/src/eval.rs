@@ -1,0 +1,97 @@
+use std::path::PathBuf;
+
+use aim_eval::{EvalOptions, MapSet};
+use aim_planners::PlannerConfig;
+use aim_sim::EnvConfig;
+use clap::Args;
+
+/// `aim eval`: planners x map sets x robot counts x episodes.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Comma-separated planners (default: all of them).
+    #[arg(long, value_delimiter = ',')]
+    planners: Vec<String>,
+    /// Map sets: `procedural:small|medium|large:N`, a directory of maps, or a map
+    /// file; comma-separated or repeated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "procedural:small:3,procedural:medium:3,procedural:large:3"
+    )]
+    maps: Vec<String>,
+    /// Robot counts, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "3,4,5")]
+    robots: Vec<usize>,
+    /// Episodes per map and robot count (seeds seed, seed+1, ...).
+    #[arg(long, default_value_t = 2)]
+    episodes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Step limit per episode.
+    #[arg(long, default_value_t = 3000)]
+    max_steps: u64,
+    #[arg(long, default_value = "aim-eval")]
+    out: PathBuf,
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let planners = if args.planners.is_empty() {
+        aim_planners::CLASSICAL
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    } else {
+        args.planners.clone()
+    };
+    let map_sets = args
+        .maps
+        .iter()
+        .map(|m| MapSet::parse(m))
+        .collect::<Result<Vec<_>, _>>()?;
+    let opts = EvalOptions {
+        planners: planners.clone(),
+        map_sets,
+        robots: args.robots.clone(),
+        episodes: args.episodes,
+        seed: args.seed,
+        env: EnvConfig {
+            max_steps: args.max_steps,
+            ..EnvConfig::default()
+        },
+        planner: PlannerConfig::default(),
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} eval [{elapsed_precise}] {bar:40} {pos}/{len} episodes (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let (records, pictures) = aim_eval::evaluate(
+        &opts,
+        &|name, cfg| aim_planners::classical(name, cfg),
+        &progress,
+    )?;
+    bar.finish_and_clear();
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let rows = aim_eval::report::write_all(
+        &args.out,
+        &records,
+        &pictures,
+        &planners,
+        &command,
+        args.max_steps,
+    )?;
+    println!(
+        "{} episodes, {} summary rows; wrote episodes.csv, summary.json, report.md, coverage.png and {} trajectory pictures to {}",
+        records.len(),
+        rows.len(),
+        pictures.len(),
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,90 @@
+//! One episode: a planner drives an environment until exploration is complete
+//! or the step limit is hit.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use aim_mapping::render::Canvas;
+use aim_planners::Planner;
+use aim_sim::{EnvConfig, ExplorationEnv, World};
+use serde::Serialize;
+
+use crate::{planner_view, EvalError};
+
+/// One row of `episodes.csv` (plus what the summary and plots need).
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeRecord {
+    pub planner: String,
+    pub map: String,
+    pub size_class: String,
+    pub robots: usize,
+    pub seed: u64,
+    pub steps: u64,
+    pub coverage: f64,
+    pub t90: Option<u64>,
+    pub t95: Option<u64>,
+    pub total_distance_m: f64,
+    pub overlap_ratio: f64,
+    pub decision_ms_p50: f64,
+    pub decision_ms_p99: f64,
+    pub complete: bool,
+    #[serde(skip)]
+    pub decision_ms: Vec<f64>,
+    #[serde(skip)]
+    pub coverage_curve: Vec<f64>,
+}
+
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Runs one episode; with `render`, also returns a picture of the final state.
+pub fn run_episode(
+    world: Arc<World>,
+    robots: usize,
+    seed: u64,
+    planner: &mut dyn Planner,
+    cfg: EnvConfig,
+    render: bool,
+) -> Result<(EpisodeRecord, Option<Canvas>), EvalError> {
+    let mut env = ExplorationEnv::reset_sampled(Arc::clone(&world), robots, seed, cfg)?;
+    planner.reset();
+    let mut decision_ms = Vec::new();
+    let mut last_goals = Vec::new();
+    while !env.is_done() {
+        let view = planner_view(&env, false);
+        let t = Instant::now();
+        let decision = planner.decide(&view);
+        decision_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        last_goals = decision.iter().map(|g| g.target).collect();
+        env.step(&last_goals)?;
+    }
+    let m = env.metrics();
+    let mut sorted = decision_ms.clone();
+    sorted.sort_by(f64::total_cmp);
+    let picture = render.then(|| aim_sim::render::episode_png(&env, &last_goals, 2));
+    Ok((
+        EpisodeRecord {
+            planner: planner.name().to_owned(),
+            map: world.name.clone(),
+            size_class: world.size_class.to_string(),
+            robots,
+            seed,
+            steps: m.steps,
+            coverage: m.coverage,
+            t90: m.t90,
+            t95: m.t95,
+            total_distance_m: m.total_distance_m,
+            overlap_ratio: m.overlap_ratio,
+            decision_ms_p50: percentile(&sorted, 0.5),
+            decision_ms_p99: percentile(&sorted, 0.99),
+            complete: m.complete,
+            decision_ms,
+            coverage_curve: m.coverage_curve,
+        },
+        picture,
+    ))
+}

@@ -1,0 +1,256 @@
+//! The outputs of `aim eval`: `episodes.csv`, `summary.json`, `report.md` and
+//! PNG plots.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
+use serde::Serialize;
+
+use crate::episode::percentile;
+use crate::{EpisodeRecord, EvalError};
+
+/// One aggregated row of `summary.json`: a planner on one size class with one
+/// robot count. An episode that never reached 95 % counts T95 as the step limit;
+/// `t95_missing` says how many did.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SummaryRow {
+    pub planner: String,
+    pub size_class: String,
+    pub robots: usize,
+    pub episodes: usize,
+    pub steps_mean: f64,
+    pub steps_std: f64,
+    pub coverage_mean: f64,
+    pub t90_mean: f64,
+    pub t95_mean: f64,
+    pub t95_missing: usize,
+    pub distance_mean: f64,
+    pub overlap_mean: f64,
+    pub complete: usize,
+    pub decision_ms_p99: f64,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        s / n as f64
+    }
+}
+
+pub fn summarize(records: &[EpisodeRecord], max_steps: u64) -> Vec<SummaryRow> {
+    let mut groups: BTreeMap<(String, usize, usize), Vec<&EpisodeRecord>> = BTreeMap::new();
+    let class_rank = |c: &str| match c {
+        "small" => 0,
+        "medium" => 1,
+        _ => 2,
+    };
+    for r in records {
+        groups
+            .entry((r.planner.clone(), class_rank(&r.size_class), r.robots))
+            .or_default()
+            .push(r);
+    }
+    groups
+        .into_values()
+        .map(|g| {
+            let steps_mean = mean(g.iter().map(|r| r.steps as f64));
+            let var = mean(g.iter().map(|r| (r.steps as f64 - steps_mean).powi(2)));
+            let mut latencies: Vec<f64> = g
+                .iter()
+                .flat_map(|r| r.decision_ms.iter().copied())
+                .collect();
+            latencies.sort_by(f64::total_cmp);
+            SummaryRow {
+                planner: g[0].planner.clone(),
+                size_class: g[0].size_class.clone(),
+                robots: g[0].robots,
+                episodes: g.len(),
+                steps_mean,
+                steps_std: var.sqrt(),
+                coverage_mean: mean(g.iter().map(|r| r.coverage)),
+                t90_mean: mean(g.iter().map(|r| r.t90.unwrap_or(max_steps) as f64)),
+                t95_mean: mean(g.iter().map(|r| r.t95.unwrap_or(max_steps) as f64)),
+                t95_missing: g.iter().filter(|r| r.t95.is_none()).count(),
+                distance_mean: mean(g.iter().map(|r| r.total_distance_m)),
+                overlap_mean: mean(g.iter().map(|r| r.overlap_ratio)),
+                complete: g.iter().filter(|r| r.complete).count(),
+                decision_ms_p99: percentile(&latencies, 0.99),
+            }
+        })
+        .collect()
+}
+
+fn write(path: &Path, data: &[u8]) -> Result<(), EvalError> {
+    std::fs::write(path, data).map_err(|e| EvalError::Write {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
+}
+
+pub const CSV_HEADER: &str = "planner,map,size_class,robots,seed,steps,coverage,t90,t95,total_distance_m,overlap_ratio,complete,decision_ms_p50,decision_ms_p99";
+
+/// `episodes.csv`: one row per episode. Everything but the two latency columns
+/// (wall clock) is a function of the seeds.
+pub fn episodes_csv(records: &[EpisodeRecord]) -> String {
+    let mut out = String::from(CSV_HEADER);
+    out.push('\n');
+    let opt = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
+    for r in records {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{:.6},{},{},{:.3},{:.6},{},{:.3},{:.3}",
+            r.planner,
+            r.map,
+            r.size_class,
+            r.robots,
+            r.seed,
+            r.steps,
+            r.coverage,
+            opt(r.t90),
+            opt(r.t95),
+            r.total_distance_m,
+            r.overlap_ratio,
+            r.complete,
+            r.decision_ms_p50,
+            r.decision_ms_p99
+        );
+    }
+    out
+}
+
+/// `report.md`: the paper's layout, by size class and by robot count.
+pub fn report_markdown(
+    rows: &[SummaryRow],
+    planners: &[String],
+    command: &str,
+    max_steps: u64,
+) -> String {
+    let mut out = format!(
+        "# Evaluation report\n\nCommand: `{command}`\n\nCells: mean steps (T95; an episode that never reached 95 % coverage counts {max_steps}) / mean final coverage. Lower steps are better.\n\n"
+    );
+    let cell = |f: &dyn Fn(&SummaryRow) -> bool, p: &str| {
+        let sel: Vec<&SummaryRow> = rows.iter().filter(|r| r.planner == p && f(r)).collect();
+        if sel.is_empty() {
+            return "–".to_owned();
+        }
+        let n: usize = sel.iter().map(|r| r.episodes).sum();
+        let w = |g: &dyn Fn(&SummaryRow) -> f64| {
+            sel.iter().map(|r| g(r) * r.episodes as f64).sum::<f64>() / n as f64
+        };
+        format!(
+            "{:.0} / {:.1} %",
+            w(&|r| r.t95_mean),
+            100.0 * w(&|r| r.coverage_mean)
+        )
+    };
+    let classes: Vec<String> = ["small", "medium", "large"]
+        .into_iter()
+        .filter(|c| rows.iter().any(|r| r.size_class == *c))
+        .map(String::from)
+        .collect();
+    let mut robots: Vec<usize> = rows.iter().map(|r| r.robots).collect();
+    robots.sort_unstable();
+    robots.dedup();
+    out.push_str("## By scene size\n\n| planner |");
+    for c in &classes {
+        let _ = write!(out, " {c} |");
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---:|".repeat(classes.len()));
+    out.push('\n');
+    for p in planners {
+        let _ = write!(out, "| {p} |");
+        for c in &classes {
+            let _ = write!(out, " {} |", cell(&|r: &SummaryRow| &r.size_class == c, p));
+        }
+        out.push('\n');
+    }
+    out.push_str("\n## By robot count\n\n| planner |");
+    for n in &robots {
+        let _ = write!(out, " {n} robots |");
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---:|".repeat(robots.len()));
+    out.push('\n');
+    for p in planners {
+        let _ = write!(out, "| {p} |");
+        for n in &robots {
+            let _ = write!(out, " {} |", cell(&|r: &SummaryRow| r.robots == *n, p));
+        }
+        out.push('\n');
+    }
+    out.push_str("\n## Plots\n\n`coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the step limit), one line per planner in these colours: ");
+    for (k, p) in planners.iter().enumerate() {
+        let [r, g, b] = robot_colour(k);
+        let _ = write!(out, "{p} = rgb({r},{g},{b}); ");
+    }
+    out.push_str("\n\n`trajectory-<planner>.png`: the first episode of each planner at its end (grey unknown, white free, black occupied, blue frontiers, one colour per robot).\n");
+    out
+}
+
+/// Mean coverage curve per planner (episodes padded with their last value).
+pub fn coverage_plot(records: &[EpisodeRecord], planners: &[String], max_steps: u64) -> Canvas {
+    let series: Vec<Series> = planners
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let eps: Vec<&EpisodeRecord> = records.iter().filter(|r| &r.planner == p).collect();
+            let stride = (max_steps / 300).max(1);
+            let points = (0..=max_steps)
+                .step_by(stride as usize)
+                .map(|s| {
+                    let m = mean(eps.iter().map(|r| {
+                        if s == 0 {
+                            0.0
+                        } else {
+                            let i = (s as usize - 1).min(r.coverage_curve.len().saturating_sub(1));
+                            r.coverage_curve.get(i).copied().unwrap_or(r.coverage)
+                        }
+                    }));
+                    (s as f64, m)
+                })
+                .collect();
+            Series {
+                label: p.clone(),
+                points,
+                colour: robot_colour(k),
+            }
+        })
+        .collect();
+    line_plot(&series, 800, 500, max_steps as f64, 1.0)
+}
+
+/// Writes all outputs into `out`.
+pub fn write_all(
+    out: &Path,
+    records: &[EpisodeRecord],
+    pictures: &[(String, Canvas)],
+    planners: &[String],
+    command: &str,
+    max_steps: u64,
+) -> Result<Vec<SummaryRow>, EvalError> {
+    std::fs::create_dir_all(out).map_err(|e| EvalError::Write {
+        path: out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    write(&out.join("episodes.csv"), episodes_csv(records).as_bytes())?;
+    let rows = summarize(records, max_steps);
+    let json = serde_json::to_string_pretty(&rows).map_err(|e| EvalError::Write {
+        path: "summary.json".into(),
+        reason: e.to_string(),
+    })?;
+    write(&out.join("summary.json"), json.as_bytes())?;
+    write(
+        &out.join("report.md"),
+        report_markdown(&rows, planners, command, max_steps).as_bytes(),
+    )?;
+    coverage_plot(records, planners, max_steps).save_png(&out.join("coverage.png"))?;
+    for (planner, canvas) in pictures {
+        canvas.save_png(&out.join(format!("trajectory-{planner}.png")))?;
+    }
+    Ok(rows)
+}

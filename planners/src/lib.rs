@@ -1,0 +1,46 @@
+//! Long-term goal selection.
+//!
+//! A [`Planner`] takes the planner's view of the fleet ([`PlannerView`]: joint map,
+//! robots, frontier clusters, geodesic distances, histories, and in training the
+//! privileged ground truth) and returns one goal per robot. The classical
+//! planners of the paper's Table II live here; the learned AIM planner
+//! implements the same trait in its own crate.
+
+mod assign;
+mod blacklist;
+pub mod coscan;
+pub mod error;
+pub mod hungarian;
+pub mod mtsp;
+pub mod nearest;
+pub mod utility;
+mod view;
+pub mod voronoi;
+
+pub use assign::assign_min_cost;
+pub use blacklist::{nearest_allowed, Blacklist};
+pub use error::PlannerError;
+pub use view::{Decision, Goal, Planner, PlannerConfig, PlannerView, Privileged};
+
+/// Names of the classical planners, as `aim eval --planners` spells them.
+pub const CLASSICAL: [&str; 6] = [
+    "nearest",
+    "utility",
+    "voronoi",
+    "coscan",
+    "mtsp",
+    "hungarian",
+];
+
+/// A classical planner by name.
+pub fn classical(name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
+    Ok(match name {
+        "nearest" => Box::new(nearest::Nearest::new(config)),
+        "utility" => Box::new(utility::Utility::new(config)),
+        "voronoi" => Box::new(voronoi::Voronoi::new(config)),
+        "coscan" => Box::new(coscan::CoScan::new(config)),
+        "mtsp" => Box::new(mtsp::Mtsp::new(config)),
+        "hungarian" => Box::new(hungarian::Hungarian::new(config)),
+        other => return Err(PlannerError::UnknownPlanner(other.to_owned())),
+    })
+}

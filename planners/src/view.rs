@@ -1,0 +1,112 @@
+use aim_mapping::cluster::FrontierCluster;
+use aim_mapping::{OccupancyGrid, Pose2, WorldPoint};
+use serde::{Deserialize, Serialize};
+
+/// Ground truth, for training only (the asymmetric critic and the MI estimator).
+#[derive(Debug, Clone, Copy)]
+pub struct Privileged<'a> {
+    pub truth: &'a OccupancyGrid,
+    pub explorable: &'a [bool],
+}
+
+/// Everything a planner may look at for one decision.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerView<'a> {
+    pub joint: &'a OccupancyGrid,
+    pub robots: &'a [Pose2],
+    /// Where robots may drive (inflated joint map), row-major.
+    pub passable: &'a [bool],
+    pub clusters: &'a [FrontierCluster],
+    /// Geodesic distance robot -> cluster, metres, `[robot][cluster]`; infinite
+    /// when unreachable.
+    pub distance_m: &'a [Vec<f64>],
+    pub trajectories: &'a [Vec<WorldPoint>],
+    /// The goals of every past decision, oldest first.
+    pub goal_history: &'a [Vec<WorldPoint>],
+    /// Environment step of this decision.
+    pub step: u64,
+    pub privileged: Option<Privileged<'a>>,
+}
+
+/// One robot's goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    pub target: WorldPoint,
+    /// The frontier cluster (index into the view's clusters), or `None` when the
+    /// robot holds position (nothing reachable for it).
+    pub cluster: Option<u32>,
+}
+
+/// One goal per robot, in the view's robot order.
+pub type Decision = Vec<Goal>;
+
+/// Settings shared by the classical planners.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Seed for planners with random parts (k-means initialisation).
+    pub seed: u64,
+    /// A goal towards which a robot made no progress for this many steps is
+    /// blacklisted for the rest of the episode.
+    pub blacklist_after_steps: u64,
+    /// Frontier clusters whose centre lies this close to a blacklisted goal are
+    /// skipped, metres.
+    pub blacklist_radius_m: f64,
+    /// Sensor range used by the information-gain planner, metres.
+    pub sensor_range_m: f64,
+    /// mTSP: at most this many clusters (the nearest ones) enter the tours.
+    pub mtsp_max_nodes: usize,
+    pub kmeans_iterations: usize,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            blacklist_after_steps: 90,
+            blacklist_radius_m: 0.5,
+            sensor_range_m: 3.0,
+            mtsp_max_nodes: 16,
+            kmeans_iterations: 20,
+        }
+    }
+}
+
+/// Long-term goal selection.
+pub trait Planner: Send {
+    /// The name `aim eval --planners` uses.
+    fn name(&self) -> &'static str;
+
+    /// One goal per robot of `view.robots`.
+    fn decide(&mut self, view: &PlannerView<'_>) -> Decision;
+
+    /// Forget per-episode state (blacklists, histories).
+    fn reset(&mut self);
+}
+
+impl PlannerView<'_> {
+    pub fn robot_count(&self) -> usize {
+        self.robots.len()
+    }
+
+    pub fn cluster_centre(&self, cluster: usize) -> WorldPoint {
+        self.joint
+            .geometry()
+            .center_of(self.clusters[cluster].center)
+    }
+
+    /// Hold position: the goal of a robot with nothing to do.
+    pub fn hold(&self, robot: usize) -> Goal {
+        Goal {
+            target: self.robots[robot].position(),
+            cluster: None,
+        }
+    }
+
+    pub fn goal_for(&self, cluster: usize) -> Goal {
+        Goal {
+            target: self.cluster_centre(cluster),
+            cluster: Some(self.clusters[cluster].id),
+        }
+    }
+}
