@@ -24,6 +24,10 @@ pub struct Blacklist {
 
 /// A robot gets this much closer to count as progress, metres.
 const PROGRESS_M: f64 = 0.1;
+/// A robot this close to its goal has reached it, metres.
+const REACHED_M: f64 = 0.5;
+/// Steps a robot may spend at a reached goal whose frontier persists.
+const REACHED_GRACE_STEPS: u64 = 30;
 /// A new goal this close to the old one continues the old track, metres.
 const SAME_GOAL_M: f64 = 0.3;
 
@@ -51,10 +55,14 @@ impl Blacklist {
         for (r, track) in self.tracks.iter_mut().enumerate() {
             let Some(t) = track else { continue };
             let d = view.robots[r].position().distance_m(t.target);
-            if d < t.best_m - PROGRESS_M {
+            let waited = view.step.saturating_sub(t.since_step);
+            // Reached but the frontier is still there: the robot has looked
+            // around for a while; what is left cannot be seen from here.
+            let reached_and_stuck = d < REACHED_M && waited >= REACHED_GRACE_STEPS;
+            if d < t.best_m - PROGRESS_M && !reached_and_stuck {
                 t.best_m = d;
                 t.since_step = view.step;
-            } else if view.step.saturating_sub(t.since_step) >= self.after_steps {
+            } else if waited >= self.after_steps || reached_and_stuck {
                 self.banned.push(t.target);
                 *track = None;
             }

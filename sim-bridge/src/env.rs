@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use aim_mapping::analysis::{analyze, AnalysisConfig};
 use aim_mapping::cluster::FrontierCluster;
-use aim_mapping::navigate::{follow, snap, Action};
+use aim_mapping::navigate::{face_then_forward, follow, snap, Action};
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
@@ -236,6 +236,14 @@ impl ExplorationEnv {
             })
             .collect();
         let tolerance_cells = (self.cfg.goal_tolerance_m / g.resolution_m) as f32;
+        let start_distance: Vec<f32> = fields
+            .iter()
+            .enumerate()
+            .map(|(r, f)| {
+                let here = g.cell_of(self.sim.robots()[r].pose.position());
+                f.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here))
+            })
+            .collect();
         let mut best = vec![f32::INFINITY; self.robots()];
         let mut since_progress = vec![0u32; self.robots()];
         let mut taken = 0;
@@ -243,22 +251,33 @@ impl ExplorationEnv {
             let mut end_horizon = false;
             for (r, field) in fields.iter().enumerate() {
                 let pose = self.sim.robots()[r].pose;
-                let action = field
+                let here = g.cell_of(pose.position());
+                let at_goal = field
                     .as_ref()
-                    .and_then(|f| follow(f, pose, self.sim.motion()))
-                    // No path: look around in place, which also reveals the map.
-                    .unwrap_or(Action::TurnLeft);
+                    .is_some_and(|f| f.cells_at(here) <= tolerance_cells);
+                let action = if at_goal {
+                    // At the goal: look at the unknown space it borders.
+                    self.look_towards_unknown(pose, goals[r])
+                } else {
+                    field
+                        .as_ref()
+                        .and_then(|f| follow(f, pose, self.sim.motion()))
+                        // No path: look around in place, which also reveals the map.
+                        .unwrap_or(Action::TurnLeft)
+                };
                 self.sim.act(r, action);
                 self.sense(r);
                 let here = g.cell_of(self.sim.robots()[r].pose.position());
                 let d = field.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here));
-                if d <= tolerance_cells {
+                // Arriving ends the horizon; a robot that started at its goal
+                // (holding, or sent back to the same frontier) does not.
+                if d <= tolerance_cells && start_distance[r] > tolerance_cells {
                     end_horizon = true;
                 }
                 if d < best[r] - 0.5 {
                     best[r] = d;
                     since_progress[r] = 0;
-                } else {
+                } else if start_distance[r] > tolerance_cells {
                     since_progress[r] += 1;
                     if since_progress[r] >= self.cfg.stuck_steps {
                         end_horizon = true;
@@ -285,6 +304,20 @@ impl ExplorationEnv {
         }
         self.refresh();
         Ok(self.outcome(taken, before))
+    }
+
+    /// Face the unknown cell nearest to `goal` (within 1 m), else turn in place.
+    fn look_towards_unknown(&self, pose: Pose2, goal: WorldPoint) -> Action {
+        let g = self.joint.geometry();
+        let centre = g.cell_of(goal);
+        let reach = (1.0 / g.resolution_m) as i32;
+        let target = snap(centre, reach, |c| {
+            self.joint.get(c) == CellState::Unknown && g.contains(c)
+        });
+        match target {
+            Some(c) => face_then_forward(pose, g.center_of(c), self.sim.motion()),
+            None => Action::TurnLeft,
+        }
     }
 
     fn outcome(&self, steps_taken: u32, explored_before: usize) -> StepOutcome {
