@@ -67,9 +67,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
+        // Without a terminal the bar is hidden: log every 10 %.
+        if !tty && (done * 10 / total.max(1)) != ((done - 1) * 10 / total.max(1)) {
+            eprintln!("eval: {done}/{total} episodes");
+        }
     };
     let (records, pictures) = aim_eval::evaluate(
         &opts,

@@ -168,6 +168,28 @@ impl Canvas {
         }
     }
 
+    /// The part of a map canvas showing the grid cells `region` (with its
+    /// placement kept for world-frame drawing).
+    pub fn crop_to_cells(&self, region: crate::CellRegion) -> Canvas {
+        let Some(g) = self.geometry else {
+            return self.clone();
+        };
+        let s = self.scale;
+        let x0 = region.x.min(g.width) * s;
+        let w = region.width.min(g.width.saturating_sub(region.x)) * s;
+        let top_row = (region.y + region.height).min(g.height);
+        let y0 = (g.height - top_row) * s;
+        let h = region.height.min(top_row) * s;
+        let mut out = Canvas::new(w, h, UNKNOWN);
+        for y in 0..h {
+            for x in 0..w {
+                out.pixels[(y * w + x) as usize] =
+                    self.pixels[((y0 + y) * self.width + x0 + x) as usize];
+            }
+        }
+        out
+    }
+
     pub fn save_png(&self, path: &Path) -> Result<(), MapError> {
         let io = |source| MapError::Io {
             path: path.to_owned(),

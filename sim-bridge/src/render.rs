@@ -1,8 +1,9 @@
 //! Pictures of an episode: the joint map with frontiers, trajectories, robots and
 //! goals.
 
+use aim_mapping::region::RegionBuilder;
 use aim_mapping::render::{robot_colour, Canvas, FRONTIER};
-use aim_mapping::WorldPoint;
+use aim_mapping::{CellRegion, CellState, WorldPoint};
 
 use crate::{ExplorationEnv, ROBOT_RADIUS_M};
 
@@ -23,5 +24,21 @@ pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Ca
             canvas.cross(*goal, 3 * scale as i64, robot_colour(r));
         }
     }
-    canvas
+    // Crop to the world's extent (its free space) plus a 2 m margin.
+    let mut bounds = RegionBuilder::default();
+    let g = obs.truth.geometry();
+    for (i, c) in obs.truth.cells().iter().enumerate() {
+        if *c == CellState::Free {
+            bounds.add(g.cell_at_index(i));
+        }
+    }
+    match bounds.region() {
+        Some(r) => {
+            let m = (2.0 / g.resolution_m) as u32;
+            let x = r.x.saturating_sub(m);
+            let y = r.y.saturating_sub(m);
+            canvas.crop_to_cells(CellRegion::new(x, y, r.width + 2 * m, r.height + 2 * m))
+        }
+        None => canvas,
+    }
 }

@@ -65,7 +65,10 @@ fn an_episode_renders_to_png() {
     let goals = greedy(&env.observation());
     env.step(&goals).expect("step");
     let canvas = aim_sim::render::episode_png(&env, &goals, 2);
-    assert_eq!(canvas.width(), 960);
+    assert!(
+        canvas.width() > 40 && canvas.width() < 960,
+        "cropped to the building"
+    );
     let path = std::env::temp_dir().join(format!("aim-episode-{}.png", std::process::id()));
     canvas.save_png(&path).expect("write");
     assert!(std::fs::metadata(&path).expect("written").len() > 1000);
