@@ -1,1 +1,19 @@
+//! The robot-side agent.
+//!
+//! Hardware sits behind [`RobotBackend`] (the simulator is one implementation).
+//! Every [`Agent::tick`] reads the sensor, fuses the scan into the local map,
+//! publishes the pose and the changed map region (with periodic full frames),
+//! takes in goals and joint-map updates from the planner, and drives one action
+//! along the FMM path to its goal with the face-then-forward controller. Without
+//! a planner the agent keeps going to its last goal.
 
+mod agent;
+mod backend;
+mod config;
+mod error;
+mod inbox;
+
+pub use agent::{Agent, AgentCounters};
+pub use backend::{Reading, RobotBackend};
+pub use config::AgentConfig;
+pub use error::AgentError;

@@ -12,6 +12,12 @@ pub struct Cli {
 
 #[derive(Subcommand)]
 pub enum Command {
+    /// The distributed demo: `aim planner` and `aim sim` as two processes.
+    Demo(crate::demo::DemoArgs),
+    /// The planner service.
+    Planner(crate::services::ConfigArg),
+    /// The sim-bridge: simulated robots, each a real agent, over the transport.
+    Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
     Eval(crate::eval::EvalArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
@@ -35,5 +41,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which } => crate::bench::run(which),
         Command::Eval(args) => crate::eval::run(args),
+        Command::Demo(args) => crate::demo::run(args),
+        Command::Planner(arg) => crate::services::planner(arg),
+        Command::Sim(arg) => crate::services::sim(arg),
     }
 }

@@ -3,7 +3,9 @@
 
 mod bench;
 mod cli;
+mod demo;
 mod eval;
+mod services;
 
 fn main() -> std::process::ExitCode {
     cli::init_logging();

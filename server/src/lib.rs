@@ -1,1 +1,20 @@
+//! The planner service (`aim planner`).
+//!
+//! Discovers agents through liveliness, validates every pose and map update
+//! (bad ones are dropped and counted), fuses the joint map, and every planning
+//! cycle runs the configured planner and publishes one goal per robot. It
+//! publishes the joint map as region updates with periodic full frames, and a
+//! status with coverage-free fleet figures, decision latency and counters. A
+//! robot whose liveliness disappears is dropped and the rest are reassigned at
+//! the next cycle.
 
+mod config;
+mod counters;
+mod error;
+mod events;
+mod service;
+
+pub use config::{PlannerProcessConfig, ServiceConfig};
+pub use counters::Counters;
+pub use error::ServiceError;
+pub use service::{run, PlannerFactory, ServiceReport};

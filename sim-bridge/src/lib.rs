@@ -7,6 +7,7 @@
 //! training and evaluation step one planning horizon at a time.
 
 pub mod bench;
+pub mod bridge;
 pub mod env;
 pub mod error;
 pub mod metrics;

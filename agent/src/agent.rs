@@ -1,0 +1,321 @@
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
+use std::sync::Arc;
+
+use aim_mapping::inflate::passable_mask;
+use aim_mapping::navigate::{face_then_forward, follow, snap, Action, MotionConfig};
+use aim_mapping::raycast::integrate_scan;
+use aim_mapping::{
+    CellRegion, CellState, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2,
+    WorldPoint,
+};
+use aim_proto::encode::{self, MapUpdateParts};
+use aim_proto::keys::FleetKeys;
+use aim_proto::pb;
+use aim_proto::validate::WireLimits;
+use aim_proto::{now_ns, RobotId};
+use aim_transport::{Publisher, Subscription, Token, Transport};
+use prost::Message;
+
+use crate::inbox::{self, Inbound, InboxCounters};
+use crate::{AgentConfig, AgentError, RobotBackend};
+
+/// What an agent has done, for status and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AgentCounters {
+    pub steps: u64,
+    pub map_updates_sent: u64,
+    pub poses_sent: u64,
+    pub goals_received: u64,
+    pub joint_updates_received: u64,
+    pub rejected: u64,
+    pub dropped: u64,
+    pub distance_m: f64,
+}
+
+pub struct Agent {
+    id: RobotId,
+    cfg: AgentConfig,
+    backend: Box<dyn RobotBackend>,
+    pose_pub: Box<dyn Publisher>,
+    map_pub: Box<dyn Publisher>,
+    status_pub: Box<dyn Publisher>,
+    _token: Box<dyn Token>,
+    _subs: Vec<Box<dyn Subscription>>,
+    rx: Receiver<Inbound>,
+    inbox: Arc<InboxCounters>,
+    planner_alive: Arc<AtomicBool>,
+    local: OccupancyGrid,
+    joint: OccupancyGrid,
+    pending: Option<CellRegion>,
+    goal: Option<(WorldPoint, u64)>,
+    field: Option<DistanceField>,
+    ticks_since_plan: u64,
+    fmm: FastMarching,
+    motion: MotionConfig,
+    pose: Pose2,
+    seq: u64,
+    counters: AgentCounters,
+}
+
+fn put_message(publisher: &dyn Publisher, msg: &impl Message) -> Result<(), AgentError> {
+    let len = msg.encoded_len();
+    publisher.put_with(len, &mut |buf| msg.encode_raw(buf))?;
+    Ok(())
+}
+
+impl Agent {
+    /// Connects an agent for robot `id` of the fleet: declares its liveliness
+    /// token, publishers and subscriptions, and takes a first reading.
+    pub fn new(
+        transport: &dyn Transport,
+        keys: &FleetKeys,
+        id: RobotId,
+        geometry: GridGeometry,
+        backend: Box<dyn RobotBackend>,
+        cfg: AgentConfig,
+    ) -> Result<Self, AgentError> {
+        let limits = WireLimits::default();
+        let (tx, rx) = inbox::channel(256);
+        let counters = Arc::new(InboxCounters::default());
+        let mut subs = Vec::new();
+        {
+            let (tx, counters) = (tx.clone(), Arc::clone(&counters));
+            subs.push(transport.subscribe(
+                &keys.planner_goals(),
+                Box::new(move |s| {
+                    if let Some(m) = inbox::decode_goals(s.payload, &limits, &counters) {
+                        inbox::push(&tx, &counters, m);
+                    }
+                }),
+            )?);
+        }
+        {
+            let (tx, counters) = (tx, Arc::clone(&counters));
+            subs.push(transport.subscribe(
+                &keys.planner_map(),
+                Box::new(move |s| {
+                    if let Some(m) = inbox::decode_joint_map(s.payload, &limits, &counters) {
+                        inbox::push(&tx, &counters, m);
+                    }
+                }),
+            )?);
+        }
+        let planner_alive = Arc::new(AtomicBool::new(false));
+        {
+            let alive = Arc::clone(&planner_alive);
+            subs.push(transport.watch_liveliness(
+                &keys.alive_planner(),
+                Box::new(move |e| alive.store(e.alive, Ordering::Relaxed)),
+            )?);
+        }
+        let mut agent = Self {
+            pose_pub: transport.publisher(&keys.agent_pose(&id))?,
+            map_pub: transport.publisher(&keys.agent_map(&id))?,
+            status_pub: transport.publisher(&keys.agent_status(&id))?,
+            _token: transport.declare_token(&keys.alive_agent(&id))?,
+            _subs: subs,
+            id,
+            cfg,
+            backend,
+            rx,
+            inbox: counters,
+            planner_alive,
+            local: OccupancyGrid::unknown(geometry),
+            joint: OccupancyGrid::unknown(geometry),
+            pending: None,
+            goal: None,
+            field: None,
+            ticks_since_plan: 0,
+            fmm: FastMarching::new(),
+            motion: MotionConfig::default(),
+            pose: Pose2::default(),
+            seq: 0,
+            counters: AgentCounters::default(),
+        };
+        agent.sense()?;
+        Ok(agent)
+    }
+
+    pub fn id(&self) -> &RobotId {
+        &self.id
+    }
+
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    pub fn goal(&self) -> Option<WorldPoint> {
+        self.goal.map(|g| g.0)
+    }
+
+    pub fn counters(&self) -> AgentCounters {
+        AgentCounters {
+            rejected: self.inbox.rejected.load(Ordering::Relaxed),
+            dropped: self.inbox.dropped.load(Ordering::Relaxed),
+            ..self.counters
+        }
+    }
+
+    pub fn local_map(&self) -> &OccupancyGrid {
+        &self.local
+    }
+
+    /// One control step: take in planner messages, act, sense, publish.
+    pub fn tick(&mut self) -> Result<(), AgentError> {
+        self.drain_inbox();
+        let action = self.choose_action();
+        if self.backend.act(action).map_err(AgentError::Backend)? && action == Action::Forward {
+            self.counters.distance_m += self.motion.step_m;
+        }
+        self.counters.steps += 1;
+        self.sense()?;
+        if self.counters.steps.is_multiple_of(10) {
+            self.publish_status()?;
+        }
+        Ok(())
+    }
+
+    fn drain_inbox(&mut self) {
+        while let Ok(msg) = self.rx.try_recv() {
+            match msg {
+                Inbound::Goals(set) => {
+                    self.counters.goals_received += 1;
+                    if set.complete {
+                        self.goal = None;
+                        self.field = None;
+                        continue;
+                    }
+                    let newer = self.goal.is_none_or(|(_, d)| set.decision_id != d);
+                    if let Some(g) = set.goals.iter().find(|g| g.robot == self.id) {
+                        if newer {
+                            self.goal = Some((g.target, set.decision_id));
+                            self.field = None;
+                        }
+                    }
+                }
+                Inbound::JointMap(delta) => {
+                    self.counters.joint_updates_received += 1;
+                    if delta.geometry != *self.joint.geometry() {
+                        self.inbox.rejected.fetch_add(1, Ordering::Relaxed);
+                        continue;
+                    }
+                    if self.joint.write_patch(&delta.patch).is_err() {
+                        self.inbox.rejected.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+    }
+
+    fn choose_action(&mut self) -> Action {
+        let Some((goal, _)) = self.goal else {
+            // No goal yet: look around, which also maps the surroundings.
+            return Action::TurnLeft;
+        };
+        if self.field.is_none() || self.ticks_since_plan >= self.cfg.replan_every_ticks {
+            self.replan(goal);
+        }
+        self.ticks_since_plan += 1;
+        let Some(field) = &self.field else {
+            return Action::TurnLeft;
+        };
+        let g = self.local.geometry();
+        let here = g.cell_of(self.pose.position());
+        if field.cells_at(here) <= (self.cfg.goal_tolerance_m / g.resolution_m) as f32 {
+            // At the goal: look at the unknown space it borders.
+            let reach = (1.0 / g.resolution_m) as i32;
+            return match snap(g.cell_of(goal), reach, |c| {
+                self.joint.get(c) == CellState::Unknown && self.local.get(c) == CellState::Unknown
+            }) {
+                Some(c) => face_then_forward(self.pose, g.center_of(c), &self.motion),
+                None => Action::TurnLeft,
+            };
+        }
+        follow(field, self.pose, &self.motion).unwrap_or(Action::TurnLeft)
+    }
+
+    /// FMM from the goal over the joint map fused with the local map.
+    fn replan(&mut self, goal: WorldPoint) {
+        self.ticks_since_plan = 0;
+        let mut nav = self.joint.clone();
+        for (n, &l) in nav.cells_mut().iter_mut().zip(self.local.cells()) {
+            *n = n.fuse(l);
+        }
+        let passable = passable_mask(&nav, self.cfg.inflation_m);
+        let g = *nav.geometry();
+        self.field = snap(g.cell_of(goal), 5, |c| {
+            g.index(c).is_some_and(|i| passable[i])
+        })
+        .map(|cell| self.fmm.solve(&g, &passable, &[cell]));
+    }
+
+    fn sense(&mut self) -> Result<(), AgentError> {
+        let reading = self.backend.read().map_err(AgentError::Backend)?;
+        if !reading.pose.is_finite() {
+            return Err(AgentError::Backend(
+                "the backend reported a non-finite pose".into(),
+            ));
+        }
+        self.pose = reading.pose;
+        if let Some(region) = integrate_scan(&mut self.local, reading.pose, &reading.scan) {
+            self.pending = Some(self.pending.map_or(region, |p| p.union(region)));
+        }
+        self.seq += 1;
+        let pose_msg = encode::robot_pose(&self.id, self.seq, now_ns(), self.pose);
+        put_message(self.pose_pub.as_ref(), &pose_msg)?;
+        self.counters.poses_sent += 1;
+        let full = self
+            .counters
+            .map_updates_sent
+            .is_multiple_of(self.cfg.full_frame_every.max(1));
+        let region = if full {
+            Some(self.local.full_region())
+        } else {
+            self.pending
+        };
+        if let Some(region) = region {
+            let patch = self
+                .local
+                .extract(region)
+                .map_err(|e| AgentError::Backend(e.to_string()))?;
+            let msg = encode::map_update(
+                &self.id,
+                MapUpdateParts {
+                    seq: self.seq,
+                    stamp_ns: now_ns(),
+                    geometry: self.local.geometry(),
+                    patch: &patch,
+                    full_frame: full,
+                    encoding: pb::CellEncoding::RleRosI8,
+                },
+            );
+            put_message(self.map_pub.as_ref(), &msg)?;
+            self.counters.map_updates_sent += 1;
+            self.pending = None;
+        }
+        Ok(())
+    }
+
+    fn publish_status(&self) -> Result<(), AgentError> {
+        let c = self.counters();
+        let state = match (self.goal, &self.field) {
+            (None, _) => pb::AgentState::Idle,
+            (Some(_), None) => pb::AgentState::Stuck,
+            (Some(_), Some(_)) => pb::AgentState::Navigating,
+        };
+        let msg = pb::AgentStatus {
+            robot_id: self.id.to_string(),
+            seq: self.seq,
+            stamp_ns: now_ns(),
+            state: state as i32,
+            goal_decision_id: self.goal.map_or(0, |g| g.1),
+            distance_travelled_m: c.distance_m,
+            steps: c.steps,
+            map_updates_sent: c.map_updates_sent,
+            messages_rejected: c.rejected,
+            planner_alive: self.planner_alive.load(Ordering::Relaxed),
+        };
+        put_message(self.status_pub.as_ref(), &msg)
+    }
+}

@@ -1,0 +1,26 @@
+use serde::{Deserialize, Serialize};
+
+/// `[agent]` settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// Every this many map updates one is a full frame.
+    pub full_frame_every: u64,
+    /// Paths keep this far from obstacles and unknown space, metres.
+    pub inflation_m: f64,
+    /// The goal counts as reached this close, metres.
+    pub goal_tolerance_m: f64,
+    /// Replan the path every this many ticks (and whenever the goal changes).
+    pub replan_every_ticks: u64,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            full_frame_every: 20,
+            inflation_m: 0.25,
+            goal_tolerance_m: 0.3,
+            replan_every_ticks: 5,
+        }
+    }
+}

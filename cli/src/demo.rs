@@ -1,0 +1,345 @@
+//! `aim demo`: starts `aim planner` and `aim sim` as two OS processes over the
+//! chosen transport on this host, watches the joint map as a third participant,
+//! shows coverage, stops when the planner reports exploration complete, and
+//! writes `map.png`, `coverage.png` and `summary.json`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use aim_mapping::generator::SizeClass;
+use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
+use aim_mapping::{CellState, OccupancyGrid, WorldPoint};
+use aim_proto::keys::FleetKeys;
+use aim_proto::validate::{self, WireLimits};
+use aim_proto::RobotId;
+use aim_sim::bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
+use aim_transport::{TransportConfig, TransportKind};
+use anyhow::Context;
+use clap::Args;
+
+#[derive(Args)]
+pub struct DemoArgs {
+    /// zenoh (tcp loopback), zenoh-shm or iceoryx2.
+    #[arg(long, default_value = "zenoh")]
+    transport: TransportKind,
+    #[arg(long, default_value_t = 3)]
+    robots: usize,
+    /// A map_server YAML or dungeon PNG; default: an embedded procedural world.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    #[arg(long, default_value = "hungarian")]
+    planner: String,
+    /// Seed of the procedural world and the start positions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Agent ticks per second.
+    #[arg(long, default_value_t = 40.0)]
+    rate_hz: f64,
+    /// Give up after this long.
+    #[arg(long, default_value_t = 600)]
+    max_secs: u64,
+    #[arg(long, default_value = "aim-demo")]
+    out: PathBuf,
+}
+
+struct Child2(Child, &'static str);
+
+impl Drop for Child2 {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child.
+        unsafe {
+            libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        tracing::warn!("{} did not stop on SIGTERM; killing it", self.1);
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[derive(Default)]
+struct Observed {
+    joint: Option<OccupancyGrid>,
+    complete: bool,
+    goals: BTreeMap<String, WorldPoint>,
+    trajectories: BTreeMap<String, Vec<WorldPoint>>,
+    topics: BTreeMap<String, (u64, u64)>,
+    rejected_by_planner: u64,
+    steps: u64,
+    rejected_here: u64,
+}
+
+fn transport_configs(kind: TransportKind) -> anyhow::Result<(TransportConfig, TransportConfig)> {
+    let mut listen = TransportConfig {
+        kind,
+        ..TransportConfig::default()
+    };
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    listen.zenoh.listen = vec![format!("tcp/127.0.0.1:{port}")];
+    listen.iceoryx2.prefix = format!("aimdemo{}_", std::process::id());
+    listen.iceoryx2.max_publishers = 8;
+    let mut connect = listen.clone();
+    connect.zenoh.listen = Vec::new();
+    connect.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
+    Ok((listen, connect))
+}
+
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let fleet = "demo".to_owned();
+    let keys = FleetKeys::new(RobotId::new(fleet.clone())?);
+    let (listen, connect) = transport_configs(args.transport)?;
+    let world_spec = WorldSpec {
+        map: args.map.clone(),
+        size_class: SizeClass::Medium,
+        world_seed: args.seed,
+    };
+    let world = world_spec.load()?;
+    let starts = world.sample_starts(args.robots, args.seed)?;
+    let (explorable, explorable_cells) = world.explorable(&starts);
+
+    let planner_cfg = aim_server::PlannerProcessConfig {
+        fleet: fleet.clone(),
+        transport: listen,
+        planner: aim_server::ServiceConfig {
+            planner: args.planner.clone(),
+            ..Default::default()
+        },
+    };
+    let sim_cfg = SimProcessConfig {
+        fleet: fleet.clone(),
+        transport: connect.clone(),
+        world: world_spec,
+        sim: BridgeConfig {
+            robots: args.robots,
+            rate_hz: args.rate_hz,
+            seed: args.seed,
+            ..Default::default()
+        },
+    };
+    let planner_path = args.out.join("planner.toml");
+    let sim_path = args.out.join("sim.toml");
+    std::fs::write(&planner_path, toml::to_string(&planner_cfg)?)?;
+    std::fs::write(&sim_path, toml::to_string(&sim_cfg)?)?;
+    let exe = std::env::current_exe()?;
+    let _planner = Child2(
+        Command::new(&exe)
+            .arg("planner")
+            .arg("--config")
+            .arg(&planner_path)
+            .spawn()?,
+        "aim planner",
+    );
+    let _sim = Child2(
+        Command::new(&exe)
+            .arg("sim")
+            .arg("--config")
+            .arg(&sim_path)
+            .spawn()?,
+        "aim sim",
+    );
+
+    // Watch as a third participant.
+    let transport = aim_transport::open(&connect)?;
+    let observed = Arc::new(Mutex::new(Observed::default()));
+    let limits = WireLimits::default();
+    let count = |o: &mut Observed, topic: &str, len: usize| {
+        let e = o.topics.entry(topic.to_owned()).or_default();
+        e.0 += 1;
+        e.1 += len as u64;
+    };
+    let mut subs = Vec::new();
+    let o = Arc::clone(&observed);
+    subs.push(transport.subscribe(
+        &keys.planner_map(),
+        Box::new(move |s| {
+            let Ok(mut o) = o.lock() else { return };
+            count(&mut o, "planner/map", s.payload.len());
+            match validate::joint_map_update(s.payload, &limits) {
+                Ok(d) => {
+                    let map = o
+                        .joint
+                        .get_or_insert_with(|| OccupancyGrid::unknown(d.geometry));
+                    if *map.geometry() == d.geometry && map.write_patch(&d.patch).is_ok() {
+                        return;
+                    }
+                    o.rejected_here += 1;
+                }
+                Err(_) => o.rejected_here += 1,
+            }
+        }),
+    )?);
+    let o = Arc::clone(&observed);
+    subs.push(transport.subscribe(
+        &keys.planner_goals(),
+        Box::new(move |s| {
+            let Ok(mut o) = o.lock() else { return };
+            count(&mut o, "planner/goals", s.payload.len());
+            match validate::goal_assignment(s.payload, &limits) {
+                Ok(g) => {
+                    o.complete |= g.complete;
+                    for goal in g.goals {
+                        o.goals.insert(goal.robot.to_string(), goal.target);
+                    }
+                }
+                Err(_) => o.rejected_here += 1,
+            }
+        }),
+    )?);
+    let o = Arc::clone(&observed);
+    subs.push(transport.subscribe(
+        &keys.planner_status(),
+        Box::new(move |s| {
+            let Ok(mut o) = o.lock() else { return };
+            count(&mut o, "planner/status", s.payload.len());
+            if let Ok(st) = validate::planner_status(s.payload) {
+                o.rejected_by_planner = st
+                    .counters
+                    .iter()
+                    .filter(|c| c.name.starts_with("rejected."))
+                    .map(|c| c.value)
+                    .sum();
+                for c in &st.counters {
+                    if let Some(topic) = c
+                        .name
+                        .strip_prefix("rx.")
+                        .and_then(|n| n.strip_suffix(".msgs"))
+                    {
+                        let bytes = st
+                            .counters
+                            .iter()
+                            .find(|b| b.name == format!("rx.{topic}.bytes"))
+                            .map_or(0, |b| b.value);
+                        o.topics
+                            .insert(format!("planner received {topic}"), (c.value, bytes));
+                    }
+                }
+            }
+        }),
+    )?);
+    let o = Arc::clone(&observed);
+    subs.push(transport.subscribe(
+        &format!("aim/{fleet}/agent/*/pose"),
+        Box::new(move |s| {
+            let Ok(mut o) = o.lock() else { return };
+            count(&mut o, "agent/*/pose", s.payload.len());
+            if let Ok(p) = validate::pose(s.payload) {
+                o.steps = o.steps.max(p.seq.saturating_sub(1));
+                o.trajectories
+                    .entry(p.robot.to_string())
+                    .or_default()
+                    .push(p.pose.position());
+            }
+        }),
+    )?);
+
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} demo [{elapsed_precise}] coverage {bar:40} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let start = Instant::now();
+    let mut curve: Vec<(f64, f64)> = Vec::new();
+    let coverage_of = |joint: &OccupancyGrid| {
+        let known = joint
+            .cells()
+            .iter()
+            .zip(&explorable)
+            .filter(|(c, e)| **e && **c == CellState::Free)
+            .count();
+        known as f64 / explorable_cells.max(1) as f64
+    };
+    let mut coverage = 0.0;
+    let mut complete = false;
+    while start.elapsed() < Duration::from_secs(args.max_secs) {
+        std::thread::sleep(Duration::from_millis(250));
+        let o = observed
+            .lock()
+            .map_err(|_| anyhow::anyhow!("observer lock poisoned"))?;
+        if let Some(j) = &o.joint {
+            coverage = coverage_of(j);
+        }
+        curve.push((start.elapsed().as_secs_f64(), coverage));
+        bar.set_position((coverage * 1000.0) as u64);
+        bar.set_message(format!("{:.1} %  steps {}", coverage * 100.0, o.steps));
+        if o.complete {
+            complete = true;
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    let wall_secs = start.elapsed().as_secs_f64();
+    drop(subs);
+    let o = observed
+        .lock()
+        .map_err(|_| anyhow::anyhow!("observer lock poisoned"))?;
+    if let Some(joint) = &o.joint {
+        let mut canvas = Canvas::from_grid(joint, 2);
+        for (k, (robot, t)) in o.trajectories.iter().enumerate() {
+            canvas.polyline(t, robot_colour(k));
+            if let Some(p) = t.last() {
+                canvas.disc(*p, aim_sim::ROBOT_RADIUS_M, robot_colour(k));
+            }
+            if let Some(g) = o.goals.get(robot) {
+                canvas.cross(*g, 6, robot_colour(k));
+            }
+        }
+        canvas.save_png(&args.out.join("map.png"))?;
+    }
+    let plot = line_plot(
+        &[Series {
+            label: "coverage".into(),
+            points: curve.clone(),
+            colour: robot_colour(2),
+        }],
+        800,
+        400,
+        wall_secs.max(1.0),
+        1.0,
+    );
+    plot.save_png(&args.out.join("coverage.png"))?;
+    let topics: serde_json::Map<String, serde_json::Value> = o
+        .topics
+        .iter()
+        .map(|(k, (m, b))| (k.clone(), serde_json::json!({"messages": m, "bytes": b})))
+        .collect();
+    let summary = serde_json::json!({
+        "transport": args.transport.name(),
+        "planner": args.planner,
+        "robots": args.robots,
+        "map": world.name,
+        "steps": o.steps,
+        "coverage": coverage,
+        "complete": complete,
+        "wall_secs": wall_secs,
+        "topics": topics,
+        "rejected": o.rejected_by_planner + o.rejected_here,
+    });
+    std::fs::write(
+        args.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    println!(
+        "{} after {:.1} s: coverage {:.1} %, {} steps; wrote map.png, coverage.png, summary.json to {}",
+        if complete { "exploration complete" } else { "stopped" },
+        wall_secs,
+        coverage * 100.0,
+        o.steps,
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,53 @@
+use aim_mapping::analysis::AnalysisConfig;
+use aim_planners::PlannerConfig;
+use serde::{Deserialize, Serialize};
+
+/// `[planner]` settings of `aim planner`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceConfig {
+    /// nearest, utility, voronoi, coscan, mtsp or hungarian.
+    pub planner: String,
+    /// Planning period, milliseconds.
+    pub cycle_ms: u64,
+    /// Every this many joint-map publications one is a full frame.
+    pub full_frame_every: u64,
+    pub status_period_ms: u64,
+    /// Largest number of robots served; more are rejected and counted.
+    pub max_robots: usize,
+    pub analysis: AnalysisConfig,
+    pub classical: PlannerConfig,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        Self {
+            planner: "hungarian".into(),
+            cycle_ms: 500,
+            full_frame_every: 10,
+            status_period_ms: 1000,
+            max_robots: 512,
+            analysis: AnalysisConfig::default(),
+            classical: PlannerConfig::default(),
+        }
+    }
+}
+
+/// The whole `aim planner` config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerProcessConfig {
+    pub fleet: String,
+    pub transport: aim_transport::TransportConfig,
+    pub planner: ServiceConfig,
+}
+
+impl Default for PlannerProcessConfig {
+    fn default() -> Self {
+        Self {
+            fleet: "fleet".into(),
+            transport: aim_transport::TransportConfig::default(),
+            planner: ServiceConfig::default(),
+        }
+    }
+}
