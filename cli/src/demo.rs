@@ -30,6 +30,9 @@ pub struct DemoArgs {
     /// A map_server YAML or dungeon PNG; default: an embedded procedural world.
     #[arg(long)]
     map: Option<PathBuf>,
+    /// Size class of the procedural world (when no --map is given).
+    #[arg(long, default_value = "medium")]
+    size_class: SizeClass,
     #[arg(long, default_value = "hungarian")]
     planner: String,
     /// Seed of the procedural world and the start positions.
@@ -103,7 +106,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let (listen, connect) = transport_configs(args.transport)?;
     let world_spec = WorldSpec {
         map: args.map.clone(),
-        size_class: SizeClass::Medium,
+        size_class: args.size_class,
         world_seed: args.seed,
     };
     let world = world_spec.load()?;

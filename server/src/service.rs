@@ -20,6 +20,9 @@ use crate::{Counters, ServiceConfig, ServiceError};
 /// Builds the configured planner by name.
 pub type PlannerFactory = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError>;
 
+/// Cycles in which every robot holds before exploration counts as complete.
+const HOLDING_CYCLES_DONE: u32 = 3;
+
 /// What a run of the service did.
 #[derive(Debug, Clone, Default)]
 pub struct ServiceReport {
@@ -94,6 +97,7 @@ pub fn run(
     let mut next_status = Instant::now();
     let mut status_seq = 0u64;
     let mut joint_seq = 0u64;
+    let mut holding_cycles = 0u32;
 
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
@@ -200,7 +204,15 @@ pub fn run(
         let decision = planner.decide(&view);
         report.decision_ms.push(t.elapsed().as_secs_f64() * 1e3);
         report.decisions += 1;
-        report.complete = !analysis.any_reachable();
+        // Complete when no frontier is reachable, or when the planner has had
+        // nothing to send any robot to for a few cycles (every reachable frontier
+        // left is blacklisted as one the robots cannot observe).
+        holding_cycles = if decision.iter().all(|g| g.cluster.is_none()) {
+            holding_cycles + 1
+        } else {
+            0
+        };
+        report.complete = !analysis.any_reachable() || holding_cycles >= HOLDING_CYCLES_DONE;
         goal_history.push(decision.iter().map(|g| g.target).collect());
         let set = GoalSet {
             decision_id: report.decisions,

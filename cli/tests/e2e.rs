@@ -1,0 +1,69 @@
+//! End to end with real processes: `aim demo` starts `aim planner` and `aim sim`
+//! as separate OS processes over a real transport and must explore a small
+//! procedural world to completion.
+
+use std::process::Command;
+
+fn demo(transport: &str, seed: u64) -> serde_json::Value {
+    let out = std::env::temp_dir().join(format!("aim-e2e-{transport}-{}", std::process::id()));
+    let status = Command::new(env!("CARGO_BIN_EXE_aim"))
+        .args([
+            "demo",
+            "--transport",
+            transport,
+            "--size-class",
+            "small",
+            "--robots",
+            "3",
+        ])
+        .args([
+            "--seed",
+            &seed.to_string(),
+            "--max-secs",
+            "240",
+            "--rate-hz",
+            "40",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .env("AIM_LOG", "warn")
+        .status()
+        .expect("aim demo runs");
+    assert!(status.success(), "aim demo exited with {status:?}");
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json written");
+    for f in ["map.png", "coverage.png"] {
+        assert!(out.join(f).exists(), "{f} written");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let _ = std::fs::remove_dir_all(&out);
+    summary
+}
+
+fn check(summary: &serde_json::Value, transport: &str) {
+    assert_eq!(summary["transport"], transport);
+    assert_eq!(summary["complete"], true, "{summary}");
+    assert!(
+        summary["coverage"].as_f64().unwrap_or(0.0) > 0.95,
+        "{summary}"
+    );
+    assert_eq!(summary["rejected"], 0, "{summary}");
+    assert!(summary["steps"].as_u64().unwrap_or(0) > 0);
+    for key in ["robots", "planner", "wall_secs", "topics"] {
+        assert!(!summary[key].is_null(), "summary has {key}");
+    }
+}
+
+#[test]
+fn zenoh_tcp_loopback_explores_a_small_world() {
+    check(&demo("zenoh", 1), "zenoh");
+}
+
+#[test]
+fn iceoryx2_explores_a_small_world() {
+    check(&demo("iceoryx2", 2), "iceoryx2");
+}
+
+#[test]
+fn zenoh_shm_explores_a_small_world() {
+    check(&demo("zenoh-shm", 3), "zenoh-shm");
+}
