@@ -75,11 +75,11 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<ServiceReport, ServiceError> {
     let mut planner = factory(&cfg.planner, cfg.classical)?;
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(8192);
-    let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;
     let goals_pub = transport.publisher(&keys.planner_goals())?;
     let map_pub = transport.publisher(&keys.planner_map())?;
     let status_pub = transport.publisher(&keys.planner_status())?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(8192);
+    let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;
     let _token = transport.declare_token(&keys.alive_planner())?;
     tracing::info!(planner = cfg.planner, transport = transport.kind(), fleet = %keys.fleet(), "planner service up");
 
