@@ -4,20 +4,24 @@
 use std::path::Path;
 
 fn read(name: &str) -> String {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy").join(name);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy")
+        .join(name);
     std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
 fn planner_toml_parses() {
-    let cfg: aim_server::PlannerProcessConfig = toml::from_str(&read("planner.toml")).expect("planner.toml");
+    let cfg: aim_server::PlannerProcessConfig =
+        toml::from_str(&read("planner.toml")).expect("planner.toml");
     assert_eq!(cfg.planner.planner, "hungarian");
     assert!(aim_planners::classical(&cfg.planner.planner, cfg.planner.classical).is_ok());
 }
 
 #[test]
 fn sim_toml_parses() {
-    let cfg: aim_sim::bridge::SimProcessConfig = toml::from_str(&read("sim.toml")).expect("sim.toml");
+    let cfg: aim_sim::bridge::SimProcessConfig =
+        toml::from_str(&read("sim.toml")).expect("sim.toml");
     assert_eq!(cfg.sim.robots, 3);
     assert!(cfg.world.load().is_ok());
 }

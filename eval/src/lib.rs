@@ -39,6 +39,9 @@ pub struct EvalOptions {
 pub type PlannerFactory = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_planners::Planner>, aim_planners::PlannerError>
     + Sync;
 
+/// A planner's name and a picture of its first episode.
+pub type Picture = (String, Canvas);
+
 /// Runs every job in parallel. `progress(done, total)` is called after each
 /// episode. Returns the records in job order (deterministic) and one picture per
 /// planner (its first episode).
@@ -46,7 +49,7 @@ pub fn evaluate(
     opts: &EvalOptions,
     factory: &PlannerFactory,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<(Vec<EpisodeRecord>, Vec<(String, Canvas)>), EvalError> {
+) -> Result<(Vec<EpisodeRecord>, Vec<Picture>), EvalError> {
     let mut worlds: Vec<Arc<World>> = Vec::new();
     for set in &opts.map_sets {
         worlds.extend(set.worlds(opts.seed)?);

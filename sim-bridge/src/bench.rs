@@ -249,7 +249,11 @@ fn random_poses(world: &World, n: usize) -> Vec<Pose2> {
     (0..n)
         .map(|_| {
             let p = g.center_of(g.cell_at_index(free[rng.random_range(0..free.len())]));
-            Pose2::new(p.x_m, p.y_m, rng.random_range(-3.14..3.14))
+            Pose2::new(
+                p.x_m,
+                p.y_m,
+                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            )
         })
         .collect()
 }
