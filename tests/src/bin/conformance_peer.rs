@@ -45,6 +45,9 @@ enum Role {
         expect: u64,
         #[arg(long, default_value_t = 60)]
         timeout_secs: u64,
+        /// Also watch liveliness on this pattern (printed as UP/DOWN lines).
+        #[arg(long)]
+        watch: Option<String>,
     },
     /// Declare a liveliness token and wait to be killed.
     Token {
@@ -124,7 +127,16 @@ fn main() -> anyhow::Result<()> {
             pattern,
             expect,
             timeout_secs,
+            watch,
         } => {
+            let _watch = watch
+                .map(|w| {
+                    transport.watch_liveliness(
+                        &w,
+                        Box::new(|e| println!("{} {}", if e.alive { "UP" } else { "DOWN" }, e.key)),
+                    )
+                })
+                .transpose()?;
             let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
             let _sub = transport.subscribe(
                 &pattern,
