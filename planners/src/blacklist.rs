@@ -101,6 +101,25 @@ impl Blacklist {
             .any(|b| b.distance_m(centre) < self.radius_m)
     }
 
+    /// `[robot][k]`: the distance from each robot to `clusters[k]`, infinite
+    /// where that robot may not be sent there.
+    pub fn distances(&self, view: &PlannerView<'_>, clusters: &[usize]) -> Vec<Vec<f64>> {
+        (0..view.robot_count())
+            .map(|r| {
+                clusters
+                    .iter()
+                    .map(|&c| {
+                        if self.allowed(view, r, c) {
+                            view.distance_m[r][c]
+                        } else {
+                            f64::INFINITY
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Clusters some robot may be sent to.
     pub fn allowed_clusters(&self, view: &PlannerView<'_>) -> Vec<usize> {
         (0..view.clusters.len())

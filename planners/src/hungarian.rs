@@ -25,20 +25,7 @@ impl Planner for Hungarian {
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
         self.blacklist.update(view);
         let candidates = self.blacklist.allowed_clusters(view);
-        let costs: Vec<Vec<f64>> = (0..view.robot_count())
-            .map(|r| {
-                candidates
-                    .iter()
-                    .map(|&c| {
-                        if self.blacklist.allowed(view, r, c) {
-                            view.distance_m[r][c]
-                        } else {
-                            f64::INFINITY
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
+        let costs = self.blacklist.distances(view, &candidates);
         let decision: Decision = assign_min_cost(&costs)
             .into_iter()
             .enumerate()

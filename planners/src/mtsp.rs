@@ -78,20 +78,7 @@ impl Planner for Mtsp {
                     .collect()
             })
             .collect();
-        let start: Vec<Vec<f64>> = (0..n_r)
-            .map(|r| {
-                nodes
-                    .iter()
-                    .map(|&c| {
-                        if self.blacklist.allowed(view, r, c) {
-                            view.distance_m[r][c]
-                        } else {
-                            f64::INFINITY
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
+        let start = self.blacklist.distances(view, &nodes);
         let mut tours: Vec<Vec<usize>> = vec![Vec::new(); n_r];
         for node in 0..nodes.len() {
             let lengths: Vec<f64> = (0..n_r)
