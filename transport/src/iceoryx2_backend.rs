@@ -112,6 +112,29 @@ impl Iceoryx2Transport {
     }
 }
 
+impl Iceoryx2Transport {
+    /// Adds an entry to the worker's registry under a fresh id and asks for an
+    /// immediate discovery pass.
+    fn register(
+        &self,
+        add: impl FnOnce(&mut Registry, u64),
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        let mut reg = self
+            .shared
+            .registry
+            .lock()
+            .map_err(|_| TransportError::Closed)?;
+        let id = reg.next_id;
+        reg.next_id += 1;
+        add(&mut reg, id);
+        self.shared.rediscover.store(true, Ordering::Release);
+        Ok(Box::new(Registered {
+            shared: Arc::clone(&self.shared),
+            id,
+        }))
+    }
+}
+
 impl Drop for Iceoryx2Transport {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
@@ -269,24 +292,15 @@ impl Transport for Iceoryx2Transport {
         if !pattern.split('/').any(|c| c == "*" || c == "**") {
             open.insert(pattern.to_owned(), self.shared.open_subscriber(pattern)?);
         }
-        let mut reg = self
-            .shared
-            .registry
-            .lock()
-            .map_err(|_| TransportError::Closed)?;
-        let id = reg.next_id;
-        reg.next_id += 1;
-        reg.subs.push(SubEntry {
-            id,
-            pattern: pattern.to_owned(),
-            handler,
-            open,
-        });
-        self.shared.rediscover.store(true, Ordering::Release);
-        Ok(Box::new(Registered {
-            shared: Arc::clone(&self.shared),
-            id,
-        }))
+        let pattern = pattern.to_owned();
+        self.register(|reg, id| {
+            reg.subs.push(SubEntry {
+                id,
+                pattern,
+                handler,
+                open,
+            })
+        })
     }
 
     fn declare_token(&self, key: &str) -> Result<Box<dyn Token>, TransportError> {
@@ -307,24 +321,15 @@ impl Transport for Iceoryx2Transport {
         handler: LivelinessHandler,
     ) -> Result<Box<dyn Subscription>, TransportError> {
         check_pattern(pattern)?;
-        let mut reg = self
-            .shared
-            .registry
-            .lock()
-            .map_err(|_| TransportError::Closed)?;
-        let id = reg.next_id;
-        reg.next_id += 1;
-        reg.watches.push(WatchEntry {
-            id,
-            pattern: pattern.to_owned(),
-            handler,
-            alive: HashSet::new(),
-        });
-        self.shared.rediscover.store(true, Ordering::Release);
-        Ok(Box::new(Registered {
-            shared: Arc::clone(&self.shared),
-            id,
-        }))
+        let pattern = pattern.to_owned();
+        self.register(|reg, id| {
+            reg.watches.push(WatchEntry {
+                id,
+                pattern,
+                handler,
+                alive: HashSet::new(),
+            })
+        })
     }
 }
 
