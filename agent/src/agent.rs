@@ -55,6 +55,8 @@ pub struct Agent {
     motion: MotionConfig,
     pose: Pose2,
     seq: u64,
+    ticks_since_full_frame: u64,
+    planner_was_alive: bool,
     counters: AgentCounters,
 }
 
@@ -131,6 +133,8 @@ impl Agent {
             motion: MotionConfig::default(),
             pose: Pose2::default(),
             seq: 0,
+            ticks_since_full_frame: 0,
+            planner_was_alive: false,
             counters: AgentCounters::default(),
         };
         agent.sense()?;
@@ -265,10 +269,20 @@ impl Agent {
         let pose_msg = encode::robot_pose(&self.id, self.seq, now_ns(), self.pose);
         put_message(self.pose_pub.as_ref(), &pose_msg)?;
         self.counters.poses_sent += 1;
-        let full = self
-            .counters
-            .map_updates_sent
-            .is_multiple_of(self.cfg.full_frame_every.max(1));
+        // Full frames on a period and whenever a planner appears, so a planner
+        // that starts (or restarts) after the agents gets the whole map even when
+        // nothing new is being seen.
+        let planner_alive = self.planner_alive.load(Ordering::Relaxed);
+        let planner_appeared = planner_alive && !self.planner_was_alive;
+        self.planner_was_alive = planner_alive;
+        let full = self.counters.map_updates_sent == 0
+            || planner_appeared
+            || self.ticks_since_full_frame >= self.cfg.full_frame_every;
+        self.ticks_since_full_frame = if full {
+            0
+        } else {
+            self.ticks_since_full_frame + 1
+        };
         let region = if full {
             Some(self.local.full_region())
         } else {

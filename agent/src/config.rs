@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentConfig {
-    /// Every this many map updates one is a full frame.
+    /// A full frame at least every this many ticks (and when a planner appears).
     pub full_frame_every: u64,
     /// Paths keep this far from obstacles and unknown space, metres.
     pub inflation_m: f64,
@@ -17,7 +17,7 @@ pub struct AgentConfig {
 impl Default for AgentConfig {
     fn default() -> Self {
         Self {
-            full_frame_every: 20,
+            full_frame_every: 40,
             inflation_m: 0.25,
             goal_tolerance_m: 0.3,
             replan_every_ticks: 5,

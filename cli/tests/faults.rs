@@ -1,7 +1,5 @@
 //! Faults with real processes over Zenoh on loopback: an agent process killed
-//! with SIGKILL mid-run. (A planner restart test is not here yet: a planner
-//! that starts after the agents receives their liveliness but none of their
-//! data; see the open issue notes.)
+//! with SIGKILL mid-run, and the planner killed and restarted mid-run.
 
 use std::process::Command;
 use std::sync::{Arc, Mutex};
@@ -140,4 +138,21 @@ fn a_killed_agent_is_dropped_and_the_rest_complete_the_map() {
         s.1.len() == 2 && s.1.iter().all(|r| r.starts_with('a'))
     });
     watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
+}
+
+#[test]
+fn agents_keep_going_while_the_planner_restarts() {
+    let fleet = Fleet::new("planner");
+    let mut planner = fleet.planner();
+    let watcher = Watcher::new(fleet.port);
+    let _sim = fleet.sim("r", 3, 3);
+    watcher.wait(Duration::from_secs(60), "first decisions", |s| s.2 >= 3);
+    planner.kill9();
+    std::thread::sleep(Duration::from_secs(2));
+    let _planner2 = fleet.planner();
+    watcher.wait(
+        Duration::from_secs(240),
+        "exploration complete after the restart",
+        |s| s.0,
+    );
 }
