@@ -16,6 +16,8 @@ pub enum Command {
     Demo(crate::demo::DemoArgs),
     /// The planner service.
     Planner(crate::services::ConfigArg),
+    /// One robot's agent (backend chosen in the config; today a simulated robot).
+    Agent(crate::services::ConfigArg),
     /// The sim-bridge: simulated robots, each a real agent, over the transport.
     Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
@@ -43,6 +45,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => crate::eval::run(args),
         Command::Demo(args) => crate::demo::run(args),
         Command::Planner(arg) => crate::services::planner(arg),
+        Command::Agent(arg) => crate::services::agent(arg),
         Command::Sim(arg) => crate::services::sim(arg),
     }
 }

@@ -83,3 +83,19 @@ pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
+    let cfg: aim_sim::bridge::AgentProcessConfig = read_config(&arg.config)?;
+    let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
+    let robot = RobotId::new(cfg.robot.clone())?;
+    let transport = aim_transport::open(&cfg.transport)?;
+    let stop = stop_on_signal()?;
+    let aim_sim::bridge::BackendConfig::Sim { world, sim } = &cfg.backend;
+    let world = Arc::new(world.load()?);
+    let agents = aim_sim::bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
+    for a in &agents {
+        let c = a.counters();
+        tracing::info!(robot = %a.id(), steps = c.steps, map_updates = c.map_updates_sent, rejected = c.rejected, "agent stopped");
+    }
+    Ok(())
+}

@@ -31,3 +31,12 @@ fn unknown_keys_are_rejected() {
     let bad = format!("{}\nspeed_of_light = 3\n", read("planner.toml"));
     assert!(toml::from_str::<aim_server::PlannerProcessConfig>(&bad).is_err());
 }
+
+#[test]
+fn agent_toml_parses() {
+    let cfg: aim_sim::bridge::AgentProcessConfig =
+        toml::from_str(&read("agent.toml")).expect("agent.toml");
+    assert_eq!(cfg.robot, "robot0");
+    let aim_sim::bridge::BackendConfig::Sim { world, .. } = &cfg.backend;
+    assert!(world.load().is_ok());
+}

@@ -1,5 +1,6 @@
-//! Faults with real processes over Zenoh on loopback: an agent process killed
-//! with SIGKILL mid-run, and the planner killed and restarted mid-run.
+//! Process topologies and faults with real processes over Zenoh on loopback:
+//! agents as separate `aim agent` processes, an agent process killed with
+//! SIGKILL mid-run, and the planner killed and restarted mid-run.
 
 use std::process::Command;
 use std::sync::{Arc, Mutex};
@@ -70,6 +71,26 @@ impl Fleet {
 
 /// (complete seen, robots of the last assignment, assignments seen)
 type WatchState = (bool, Vec<String>, u64);
+
+impl Fleet {
+    /// One `aim agent` process (a simulated robot) with its own id.
+    fn agent(&self, robot: &str, seed: u64) -> Proc {
+        let path = self.dir.join(format!("agent-{robot}.toml"));
+        let text = format!(
+            "fleet = \"faults\"\nrobot = \"{robot}\"\n{}[backend]\nkind = \"sim\"\n[backend.world]\nsize_class = \"medium\"\nworld_seed = 4\n[backend.sim]\nrate_hz = 40.0\nseed = {seed}\n",
+            self.transport(false)
+        );
+        std::fs::write(&path, text).expect("write");
+        Proc::spawn(
+            robot,
+            Command::new(env!("CARGO_BIN_EXE_aim"))
+                .args(["agent", "--config"])
+                .arg(&path)
+                .env("AIM_LOG", "warn"),
+        )
+        .expect("agent")
+    }
+}
 
 /// Watches goal assignments over a real Zenoh session.
 struct Watcher {
@@ -155,4 +176,17 @@ fn agents_keep_going_while_the_planner_restarts() {
         "exploration complete after the restart",
         |s| s.0,
     );
+}
+
+#[test]
+fn separate_agent_processes_explore_together() {
+    let fleet = Fleet::new("agents");
+    let _planner = fleet.planner();
+    let watcher = Watcher::new(fleet.port);
+    let _a = fleet.agent("left", 1);
+    let _b = fleet.agent("right", 2);
+    watcher.wait(Duration::from_secs(60), "both agents assigned", |s| {
+        s.1.len() == 2
+    });
+    watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
 }

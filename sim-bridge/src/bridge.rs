@@ -80,15 +80,30 @@ pub fn run(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
 ) -> Result<Vec<Agent>, AgentError> {
+    let ids = (0..cfg.robots)
+        .map(|i| RobotId::new(format!("{}{i}", cfg.robot_prefix)))
+        .collect::<Result<Vec<_>, _>>()?;
+    run_robots(transport, keys, world, &ids, cfg, stop)
+}
+
+/// [`run`] with explicit robot ids (one simulated robot per id).
+pub fn run_robots(
+    transport: Arc<dyn Transport>,
+    keys: &FleetKeys,
+    world: Arc<World>,
+    ids: &[RobotId],
+    cfg: &BridgeConfig,
+    stop: &AtomicBool,
+) -> Result<Vec<Agent>, AgentError> {
     let starts = world
-        .sample_starts(cfg.robots, cfg.seed)
+        .sample_starts(ids.len(), cfg.seed)
         .map_err(|e| AgentError::Backend(e.to_string()))?;
     let sim = Simulator::new(Arc::clone(&world), &starts, cfg.sensor, cfg.seed)
         .map_err(|e| AgentError::Backend(e.to_string()))?;
     let sim = Arc::new(Mutex::new(sim));
-    let mut agents = Vec::with_capacity(cfg.robots);
-    for i in 0..cfg.robots {
-        let id = RobotId::new(format!("{}{i}", cfg.robot_prefix))?;
+    let mut agents = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let id = id.clone();
         let backend = Box::new(SimBackend {
             sim: Arc::clone(&sim),
             robot: i,
@@ -163,4 +178,45 @@ pub struct SimProcessConfig {
     pub transport: aim_transport::TransportConfig,
     pub world: WorldSpec,
     pub sim: BridgeConfig,
+}
+
+/// The whole `aim agent` config file: one robot. The only backend today is a
+/// simulated robot (`[backend] kind = "sim"`); a hardware backend implements
+/// `aim_agent::RobotBackend` and plugs in here.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentProcessConfig {
+    pub fleet: String,
+    /// This robot's id (1-64 characters of [A-Za-z0-9_-]).
+    pub robot: String,
+    pub transport: aim_transport::TransportConfig,
+    pub backend: BackendConfig,
+}
+
+impl Default for AgentProcessConfig {
+    fn default() -> Self {
+        Self {
+            fleet: "fleet".into(),
+            robot: "robot0".into(),
+            transport: aim_transport::TransportConfig::default(),
+            backend: BackendConfig::default(),
+        }
+    }
+}
+
+/// `[backend]`: where the agent's sensor and motors are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
+pub enum BackendConfig {
+    /// A simulated robot in `world` (its start sampled with `sim.seed`).
+    Sim { world: WorldSpec, sim: BridgeConfig },
+}
+
+impl Default for BackendConfig {
+    fn default() -> Self {
+        BackendConfig::Sim {
+            world: WorldSpec::default(),
+            sim: BridgeConfig::default(),
+        }
+    }
 }
