@@ -23,6 +23,8 @@ pub enum BenchCommand {
         #[arg(long, default_value = "target")]
         work_dir: PathBuf,
     },
+    /// N simulated agents in one `aim sim` against one `aim planner`, per transport.
+    Fleet(crate::fleet::FleetArgs),
     /// The subscriber process of `bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer {
@@ -68,6 +70,7 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             print!("{}", aim_sim::bench::markdown(&report));
             Ok(())
         }
+        BenchCommand::Fleet(args) => crate::fleet::run(args),
         BenchCommand::TransportPeer { config, key } => {
             let text = std::fs::read_to_string(&config)
                 .with_context(|| format!("reading {}", config.display()))?;

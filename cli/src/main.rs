@@ -5,6 +5,7 @@ mod bench;
 mod cli;
 mod demo;
 mod eval;
+mod fleet;
 mod services;
 
 fn main() -> std::process::ExitCode {

@@ -14,7 +14,18 @@ use clap::Args;
 pub struct ConfigArg {
     /// TOML config file (see deploy/).
     #[arg(long)]
-    config: PathBuf,
+    pub config: PathBuf,
+    /// On exit, write a JSON report of what the process did to this file.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+fn write_report(path: &Option<PathBuf>, value: serde_json::Value) -> anyhow::Result<()> {
+    if let Some(p) = path {
+        std::fs::write(p, serde_json::to_string_pretty(&value)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
 }
 
 pub fn read_config<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
@@ -67,7 +78,36 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
         rejected = report.counters.rejected_total(),
         "planner service stopped"
     );
-    Ok(())
+    let mut sorted = report.decision_ms.clone();
+    sorted.sort_by(f64::total_cmp);
+    let pct = |p: f64| {
+        sorted
+            .get(((sorted.len().max(1) - 1) as f64 * p).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let received: serde_json::Map<String, serde_json::Value> = report
+        .counters
+        .received
+        .iter()
+        .map(|(k, (m, b))| {
+            (
+                k.to_string(),
+                serde_json::json!({"messages": m, "bytes": b}),
+            )
+        })
+        .collect();
+    write_report(
+        &arg.report,
+        serde_json::json!({
+            "decisions": report.decisions,
+            "complete": report.complete,
+            "decision_ms_p50": pct(0.5),
+            "decision_ms_p99": pct(0.99),
+            "received": received,
+            "rejected": report.counters.rejected_total(),
+        }),
+    )
 }
 
 pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
@@ -77,11 +117,22 @@ pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
     let agents = aim_sim::bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
-    for a in &agents {
+    report_agents(&agents, &arg.report)
+}
+
+fn report_agents(agents: &[aim_agent::Agent], report: &Option<PathBuf>) -> anyhow::Result<()> {
+    let mut map_updates = 0;
+    let mut poses = 0;
+    for a in agents {
         let c = a.counters();
+        map_updates += c.map_updates_sent;
+        poses += c.poses_sent;
         tracing::info!(robot = %a.id(), steps = c.steps, map_updates = c.map_updates_sent, rejected = c.rejected, "agent stopped");
     }
-    Ok(())
+    write_report(
+        report,
+        serde_json::json!({"robots": agents.len(), "map_updates_sent": map_updates, "poses_sent": poses}),
+    )
 }
 
 pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
@@ -93,9 +144,5 @@ pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
     let aim_sim::bridge::BackendConfig::Sim { world, sim } = &cfg.backend;
     let world = Arc::new(world.load()?);
     let agents = aim_sim::bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
-    for a in &agents {
-        let c = a.counters();
-        tracing::info!(robot = %a.id(), steps = c.steps, map_updates = c.map_updates_sent, rejected = c.rejected, "agent stopped");
-    }
-    Ok(())
+    report_agents(&agents, &arg.report)
 }

@@ -1,0 +1,183 @@
+//! `aim bench fleet`: one `aim sim` hosting N agents in real time against one
+//! `aim planner`, for each transport and N. Reports map updates sent (sim) vs
+//! delivered (planner), decision latency, planner CPU and peak RSS, and bytes per
+//! second per robot.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use aim_sim::bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
+use aim_transport::{TransportConfig, TransportKind};
+use anyhow::Context;
+use clap::Args;
+
+#[derive(Args)]
+pub struct FleetArgs {
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "zenoh,zenoh-shm,iceoryx2"
+    )]
+    transports: Vec<TransportKind>,
+    #[arg(long, value_delimiter = ',', default_value = "8,32,64,128")]
+    robots: Vec<usize>,
+    /// Seconds of running per case.
+    #[arg(long, default_value_t = 20)]
+    secs: u64,
+    /// Agent ticks per second.
+    #[arg(long, default_value_t = 10.0)]
+    rate_hz: f64,
+    #[arg(long, default_value = "target/aim-bench-fleet")]
+    work_dir: PathBuf,
+}
+
+fn terminate(child: &mut Child, timeout: Duration) {
+    // SAFETY: kill(2) on our own child.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+    }
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// (utime + stime seconds, peak RSS MiB) of a live process.
+fn cpu_and_peak_rss(pid: u32) -> (f64, f64) {
+    let ticks = 100.0; // USER_HZ on Linux
+    let cpu = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            let rest = s.rsplit_once(") ")?.1.to_owned();
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / ticks)
+        })
+        .unwrap_or(0.0);
+    let rss = std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("VmHWM:"))?.to_owned();
+            line.split_whitespace().nth(1)?.parse::<f64>().ok()
+        })
+        .map_or(0.0, |kb| kb / 1024.0);
+    (cpu, rss)
+}
+
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+pub fn run(args: FleetArgs) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&args.work_dir)?;
+    let exe = std::env::current_exe()?;
+    println!("| transport | robots | map updates sent | delivered | lost | decision p50 ms | p99 ms | planner CPU % | planner peak RSS MiB | bytes/s per robot |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &kind in &args.transports {
+        for &n in &args.robots {
+            eprintln!(
+                "bench fleet: {} with {n} robots for {} s ...",
+                kind.name(),
+                args.secs
+            );
+            let port = std::net::TcpListener::bind("127.0.0.1:0")?
+                .local_addr()?
+                .port();
+            let mut listen = TransportConfig {
+                kind,
+                ..TransportConfig::default()
+            };
+            listen.zenoh.listen = vec![format!("tcp/127.0.0.1:{port}")];
+            listen.iceoryx2.prefix = format!("aimfleet{}_{port}_", std::process::id());
+            let mut connect = listen.clone();
+            connect.zenoh.listen = Vec::new();
+            connect.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
+            let dir = args.work_dir.join(format!("{}-{n}", kind.name()));
+            std::fs::create_dir_all(&dir)?;
+            let planner_cfg = aim_server::PlannerProcessConfig {
+                fleet: "bench".into(),
+                transport: listen,
+                planner: aim_server::ServiceConfig::default(),
+            };
+            let sim_cfg = SimProcessConfig {
+                fleet: "bench".into(),
+                transport: connect,
+                world: WorldSpec {
+                    size_class: aim_mapping::generator::SizeClass::Large,
+                    ..WorldSpec::default()
+                },
+                sim: BridgeConfig {
+                    robots: n,
+                    rate_hz: args.rate_hz,
+                    ..BridgeConfig::default()
+                },
+            };
+            let (pc, sc) = (dir.join("planner.toml"), dir.join("sim.toml"));
+            let (pr, sr) = (dir.join("planner.json"), dir.join("sim.json"));
+            std::fs::write(&pc, toml::to_string(&planner_cfg)?)?;
+            std::fs::write(&sc, toml::to_string(&sim_cfg)?)?;
+            let _ = std::fs::remove_file(&pr);
+            let _ = std::fs::remove_file(&sr);
+            let mut planner = Command::new(&exe)
+                .arg("planner")
+                .arg("--config")
+                .arg(&pc)
+                .arg("--report")
+                .arg(&pr)
+                .env("AIM_LOG", "warn")
+                .spawn()?;
+            std::thread::sleep(Duration::from_secs(1));
+            let mut sim = Command::new(&exe)
+                .arg("sim")
+                .arg("--config")
+                .arg(&sc)
+                .arg("--report")
+                .arg(&sr)
+                .env("AIM_LOG", "warn")
+                .spawn()?;
+            let (cpu0, _) = cpu_and_peak_rss(planner.id());
+            let start = Instant::now();
+            std::thread::sleep(Duration::from_secs(args.secs));
+            let (cpu1, rss) = cpu_and_peak_rss(planner.id());
+            let elapsed = start.elapsed().as_secs_f64();
+            // Stop the senders first, let the last messages arrive, then the planner.
+            terminate(&mut sim, Duration::from_secs(20));
+            std::thread::sleep(Duration::from_secs(2));
+            terminate(&mut planner, Duration::from_secs(20));
+            let (p, s) = match (read_json(&pr), read_json(&sr)) {
+                (Ok(p), Ok(s)) => (p, s),
+                (p, s) => {
+                    println!(
+                        "| {} | {n} | failed: {:?} {:?} | | | | | | | |",
+                        kind.name(),
+                        p.err(),
+                        s.err()
+                    );
+                    continue;
+                }
+            };
+            let sent = s["map_updates_sent"].as_u64().unwrap_or(0);
+            let delivered = p["received"]["agent.map"]["messages"].as_u64().unwrap_or(0);
+            let bytes = p["received"]["agent.map"]["bytes"].as_u64().unwrap_or(0)
+                + p["received"]["agent.pose"]["bytes"].as_u64().unwrap_or(0);
+            println!(
+                "| {} | {n} | {sent} | {delivered} | {} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
+                kind.name(),
+                sent.saturating_sub(delivered),
+                p["decision_ms_p50"].as_f64().unwrap_or(0.0),
+                p["decision_ms_p99"].as_f64().unwrap_or(0.0),
+                100.0 * (cpu1 - cpu0) / elapsed,
+                rss,
+                bytes as f64 / elapsed / n as f64,
+            );
+        }
+    }
+    Ok(())
+}
