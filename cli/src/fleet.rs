@@ -96,6 +96,9 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
             };
             listen.zenoh.listen = vec![format!("tcp/127.0.0.1:{port}")];
             listen.iceoryx2.prefix = format!("aimfleet{}_{port}_", std::process::id());
+            // Every agent subscribes to the planner's goals and map on its own.
+            listen.iceoryx2.max_subscribers = n + 8;
+            listen.iceoryx2.max_nodes = n + 8;
             let mut connect = listen.clone();
             connect.zenoh.listen = Vec::new();
             connect.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
