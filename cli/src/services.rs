@@ -78,14 +78,7 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
         rejected = report.counters.rejected_total(),
         "planner service stopped"
     );
-    let mut sorted = report.decision_ms.clone();
-    sorted.sort_by(f64::total_cmp);
-    let pct = |p: f64| {
-        sorted
-            .get(((sorted.len().max(1) - 1) as f64 * p).round() as usize)
-            .copied()
-            .unwrap_or(0.0)
-    };
+    let pct = |p: f64| report.decision_ms_percentile(p);
     let received: serde_json::Map<String, serde_json::Value> = report
         .counters
         .received

@@ -35,6 +35,18 @@ pub struct ServiceReport {
     pub last_goals: Vec<(RobotId, WorldPoint)>,
 }
 
+impl ServiceReport {
+    /// A percentile (0..1) of the decision latencies, milliseconds (0 before any).
+    pub fn decision_ms_percentile(&self, p: f64) -> f64 {
+        let mut sorted = self.decision_ms.clone();
+        sorted.sort_by(f64::total_cmp);
+        let Some(last) = sorted.len().checked_sub(1) else {
+            return 0.0;
+        };
+        sorted[(last as f64 * p.clamp(0.0, 1.0)).round() as usize]
+    }
+}
+
 struct Robot {
     pose: Option<Pose2>,
     last_seq: Option<u64>,
@@ -128,14 +140,7 @@ pub fn run(
             let known_free_m2 = joint.as_ref().map_or(0.0, |j| {
                 j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()
             });
-            let mut sorted = report.decision_ms.clone();
-            sorted.sort_by(f64::total_cmp);
-            let pct = |p: f64| {
-                sorted
-                    .get(((sorted.len().max(1) - 1) as f64 * p).round() as usize)
-                    .copied()
-                    .unwrap_or(0.0)
-            };
+            let pct = |p: f64| report.decision_ms_percentile(p);
             let msg = pb::PlannerStatus {
                 seq: status_seq,
                 stamp_ns: now_ns(),

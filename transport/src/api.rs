@@ -26,7 +26,9 @@ pub type LivelinessHandler = Box<dyn FnMut(LivelinessEvent) + Send + 'static>;
 /// A publisher bound to one key.
 pub trait Publisher: Send + Sync {
     /// Publishes a copy of `payload`.
-    fn put(&self, payload: &[u8]) -> Result<(), TransportError>;
+    fn put(&self, payload: &[u8]) -> Result<(), TransportError> {
+        self.put_with(payload.len(), &mut |buf| buf.write(payload))
+    }
 
     /// Publishes a message of exactly `len` bytes written in place by `write` into
     /// the transport's own buffer (shared memory for zero-copy backends), avoiding

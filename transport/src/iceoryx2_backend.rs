@@ -184,10 +184,6 @@ struct IoxPublisher {
 }
 
 impl Publisher for IoxPublisher {
-    fn put(&self, payload: &[u8]) -> Result<(), TransportError> {
-        self.put_with(payload.len(), &mut |buf| buf.write(payload))
-    }
-
     fn put_with(
         &self,
         len: usize,

@@ -119,10 +119,6 @@ struct ZenohPublisher {
 }
 
 impl Publisher for ZenohPublisher {
-    fn put(&self, payload: &[u8]) -> Result<(), TransportError> {
-        self.put_with(payload.len(), &mut |buf| buf.write(payload))
-    }
-
     fn put_with(
         &self,
         len: usize,
