@@ -284,6 +284,16 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             break;
         }
     }
+    if complete {
+        // Let the last joint-map update in flight arrive before the final figure.
+        std::thread::sleep(Duration::from_millis(300));
+        let o = observed
+            .lock()
+            .map_err(|_| anyhow::anyhow!("observer lock poisoned"))?;
+        if let Some(j) = &o.joint {
+            coverage = coverage_of(j);
+        }
+    }
     bar.finish_and_clear();
     let wall_secs = start.elapsed().as_secs_f64();
     drop(subs);

@@ -30,9 +30,6 @@ pub struct ServiceReport {
     pub complete: bool,
     pub counters: Counters,
     pub decision_ms: Vec<f64>,
-    pub joint: Option<OccupancyGrid>,
-    pub trajectories: BTreeMap<RobotId, Vec<WorldPoint>>,
-    pub last_goals: Vec<(RobotId, WorldPoint)>,
 }
 
 impl ServiceReport {
@@ -77,8 +74,7 @@ fn put(
     Ok(())
 }
 
-/// Runs the planner service until `stop` is set. `on_decision` sees every
-/// assignment (tests and the demo use it).
+/// Runs the planner service until `stop` is set.
 pub fn run(
     transport: Arc<dyn Transport>,
     keys: &FleetKeys,
@@ -116,7 +112,12 @@ pub fn run(
         let wait = next_cycle
             .saturating_duration_since(now)
             .min(Duration::from_millis(50));
-        if let Ok(event) = rx.recv_timeout(wait) {
+        // Wait for the first event, then take whatever else is queued.
+        let first = rx.recv_timeout(wait).ok();
+        for event in first
+            .into_iter()
+            .chain(std::iter::from_fn(|| rx.try_recv().ok()))
+        {
             handle(
                 event,
                 &mut robots,
@@ -124,15 +125,6 @@ pub fn run(
                 &mut report.counters,
                 cfg.max_robots,
             );
-            while let Ok(event) = rx.try_recv() {
-                handle(
-                    event,
-                    &mut robots,
-                    &mut joint,
-                    &mut report.counters,
-                    cfg.max_robots,
-                );
-            }
         }
         if Instant::now() >= next_status {
             next_status += status_period;
@@ -234,18 +226,6 @@ pub fn run(
                 .collect(),
             complete: report.complete,
         };
-        report.last_goals = set
-            .goals
-            .iter()
-            .map(|g| (g.robot.clone(), g.target))
-            .collect();
-        put(
-            goals_pub.as_ref(),
-            &encode::goal_assignment(&set),
-            &mut report.counters,
-            "planner.goals",
-        )?;
-
         // Joint map: the region that changed since the last publication.
         let copy = published.get_or_insert_with(|| OccupancyGrid::unknown(*map.geometry()));
         let full = publications.is_multiple_of(cfg.full_frame_every.max(1));
@@ -270,12 +250,14 @@ pub fn run(
                 publications += 1;
             }
         }
+        // Goals after the map, so whoever sees `complete` has the final map.
+        put(
+            goals_pub.as_ref(),
+            &encode::goal_assignment(&set),
+            &mut report.counters,
+            "planner.goals",
+        )?;
     }
-    report.joint = joint;
-    report.trajectories = robots
-        .into_iter()
-        .map(|(id, r)| (id, r.trajectory))
-        .collect();
     Ok(report)
 }
 
