@@ -22,6 +22,8 @@ pub enum Command {
     Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
     Eval(crate::eval::EvalArgs),
+    /// Train the AIM policy: behaviour cloning, then PPO (asymmetric critic, MI reward).
+    Train(crate::train::TrainArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
     Bench {
         #[command(subcommand)]
@@ -43,6 +45,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which } => crate::bench::run(which),
         Command::Eval(args) => crate::eval::run(args),
+        Command::Train(args) => crate::train::run(args),
         Command::Demo(args) => crate::demo::run(args),
         Command::Planner(arg) => crate::services::planner(arg),
         Command::Agent(arg) => crate::services::agent(arg),

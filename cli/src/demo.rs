@@ -33,8 +33,13 @@ pub struct DemoArgs {
     /// Size class of the procedural world (when no --map is given).
     #[arg(long, default_value = "medium")]
     size_class: SizeClass,
+    /// A classical planner, or aim / ncm (the shipped models).
     #[arg(long, default_value = "hungarian")]
     planner: String,
+    /// Weights of a learned planner (`.safetensors` with its `.json`),
+    /// instead of the shipped model.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Seed of the procedural world and the start positions.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -118,6 +123,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         transport: listen,
         planner: aim_server::ServiceConfig {
             planner: args.planner.clone(),
+            model: match &args.model {
+                Some(m) => std::path::absolute(m)?.display().to_string(),
+                None => String::new(),
+            },
             ..Default::default()
         },
     };

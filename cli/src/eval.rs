@@ -8,9 +8,14 @@ use clap::Args;
 /// `aim eval`: planners x map sets x robot counts x episodes.
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Comma-separated planners (default: all of them).
+    /// Comma-separated planners (default: the classical ones, plus aim and
+    /// ncm when their models are shipped).
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
+    /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;
+    /// the label can then be listed in --planners).
+    #[arg(long = "model")]
+    models: Vec<aim_policy::ModelSpec>,
     /// Map sets: `procedural:small|medium|large:N`, a directory of maps, or a map
     /// file; comma-separated or repeated.
     #[arg(
@@ -35,14 +40,21 @@ pub struct EvalArgs {
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let planners = if args.planners.is_empty() {
+    let planners: Vec<String> = if args.planners.is_empty() {
         aim_planners::CLASSICAL
             .iter()
-            .map(|s| s.to_string())
+            .copied()
+            .chain(
+                ["aim", "ncm"]
+                    .into_iter()
+                    .filter(|n| aim_policy::registry::shipped_model(n).is_some()),
+            )
+            .map(str::to_owned)
             .collect()
     } else {
         args.planners.clone()
     };
+    let registry = aim_policy::Registry::load(&args.models, &planners)?;
     let map_sets = args
         .maps
         .iter()
@@ -76,11 +88,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             eprintln!("eval: {done}/{total} episodes");
         }
     };
-    let (records, pictures) = aim_eval::evaluate(
-        &opts,
-        &|name, cfg| aim_planners::classical(name, cfg),
-        &progress,
-    )?;
+    let (records, pictures) =
+        aim_eval::evaluate(&opts, &|name, cfg| registry.planner(name, cfg), &progress)?;
     bar.finish_and_clear();
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let rows = aim_eval::report::write_all(

@@ -7,6 +7,7 @@ mod demo;
 mod eval;
 mod fleet;
 mod services;
+mod train;
 
 fn main() -> std::process::ExitCode {
     cli::init_logging();

@@ -36,8 +36,9 @@ pub struct EvalOptions {
 
 /// Builds a planner by name (the classical ones; the learned ones register here
 /// when they exist).
-pub type PlannerFactory = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_planners::Planner>, aim_planners::PlannerError>
-    + Sync;
+pub type PlannerFactory<'a> = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_planners::Planner>, aim_planners::PlannerError>
+    + Sync
+    + 'a;
 
 /// A planner's name and a picture of its first episode.
 pub type Picture = (String, Canvas);
@@ -47,7 +48,7 @@ pub type Picture = (String, Canvas);
 /// planner (its first episode).
 pub fn evaluate(
     opts: &EvalOptions,
-    factory: &PlannerFactory,
+    factory: &PlannerFactory<'_>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(Vec<EpisodeRecord>, Vec<Picture>), EvalError> {
     let mut worlds: Vec<Arc<World>> = Vec::new();

@@ -6,8 +6,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServiceConfig {
-    /// nearest, utility, voronoi, coscan, mtsp or hungarian.
+    /// nearest, utility, voronoi, coscan, mtsp, hungarian, or a learned
+    /// planner: aim or ncm (the shipped models unless `model` is given).
     pub planner: String,
+    /// Weights (`.safetensors`, with its `.json` next to it) of a learned
+    /// planner; empty = the shipped model of `planner`.
+    pub model: String,
     /// Planning period, milliseconds.
     pub cycle_ms: u64,
     /// Every this many joint-map publications one is a full frame.
@@ -23,6 +27,7 @@ impl Default for ServiceConfig {
     fn default() -> Self {
         Self {
             planner: "hungarian".into(),
+            model: String::new(),
             cycle_ms: 500,
             full_frame_every: 10,
             status_period_ms: 1000,

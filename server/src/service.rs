@@ -18,7 +18,8 @@ use crate::events::{self, Event};
 use crate::{Counters, ServiceConfig, ServiceError};
 
 /// Builds the configured planner by name.
-pub type PlannerFactory = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError>;
+pub type PlannerFactory<'a> =
+    dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> + 'a;
 
 /// Cycles in which every robot holds before exploration counts as complete.
 const HOLDING_CYCLES_DONE: u32 = 3;
@@ -79,7 +80,7 @@ pub fn run(
     transport: Arc<dyn Transport>,
     keys: &FleetKeys,
     cfg: &ServiceConfig,
-    factory: &PlannerFactory,
+    factory: &PlannerFactory<'_>,
     stop: &AtomicBool,
 ) -> Result<ServiceReport, ServiceError> {
     let mut planner = factory(&cfg.planner, cfg.classical)?;

@@ -323,7 +323,9 @@ impl ExplorationEnv {
     fn outcome(&self, steps_taken: u32, explored_before: usize) -> StepOutcome {
         StepOutcome {
             steps_taken,
-            new_area_m2: (self.explored_cells - explored_before) as f64
+            // Signed: an occupied observation can override a free cell, so
+            // the explored count may shrink during a horizon.
+            new_area_m2: (self.explored_cells as f64 - explored_before as f64)
                 * self.joint.geometry().cell_area_m2(),
             coverage: self.coverage(),
             done: self.done,

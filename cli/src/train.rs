@@ -1,0 +1,137 @@
+//! `aim train`: trains the AIM policy (behaviour cloning, then PPO).
+
+use std::path::PathBuf;
+
+use aim_policy::train::{Options, RoundReport, TrainConfig};
+use clap::{Args, ValueEnum};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Preset {
+    /// 96 x 96 raster, small and medium worlds, ~2 h on 2 CPU cores.
+    Cpu,
+    /// The paper's scale and hyper-parameters (Table I).
+    Paper,
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    #[arg(long, value_enum, default_value = "cpu")]
+    preset: Preset,
+    /// A TOML file with a `TrainConfig` (replaces the preset; flags still apply).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long, default_value = "aim-train")]
+    out: PathBuf,
+    /// Continue from `<out>/model.safetensors`.
+    #[arg(long)]
+    resume: bool,
+    /// PPO rounds.
+    #[arg(long)]
+    rounds: Option<usize>,
+    /// Behaviour-cloning rounds.
+    #[arg(long)]
+    bc_rounds: Option<usize>,
+    /// Episodes per round.
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Training map sets (`aim eval --maps` syntax), comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    maps: Vec<String>,
+    /// Ablation: the critic sees F only, not F - F_hat.
+    #[arg(long)]
+    no_privileged: bool,
+    /// Ablation: no MI estimator, coverage reward only.
+    #[arg(long)]
+    no_mi: bool,
+    /// Train the NCM baseline (no map features in the actor).
+    #[arg(long)]
+    ncm: bool,
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+fn commit() -> String {
+    std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let mut cfg = match (&args.config, args.preset) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        }
+        (None, Preset::Cpu) => TrainConfig::cpu(),
+        (None, Preset::Paper) => TrainConfig::default(),
+    };
+    if let Some(r) = args.rounds {
+        cfg.rounds = r;
+    }
+    if let Some(r) = args.bc_rounds {
+        cfg.bc_rounds = r;
+    }
+    if let Some(e) = args.episodes {
+        cfg.episodes_per_round = e;
+    }
+    if !args.maps.is_empty() {
+        cfg.maps = args.maps.clone();
+    }
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    cfg.privileged &= !args.no_privileged;
+    cfg.mi &= !args.no_mi;
+    cfg.net.map_features &= !args.ncm;
+    cfg.validate()?;
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(args.out.join("train.toml"), toml::to_string(&cfg)?)?;
+
+    let total = (cfg.bc_rounds + cfg.rounds) as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} train [{elapsed_precise}] {bar:30} {pos}/{len} rounds (eta {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let opts = Options {
+        out: args.out.clone(),
+        resume: args.resume,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        commit: commit(),
+    };
+    let mut on_round = |r: &RoundReport| {
+        let line = format!(
+            "{} {}/{}: coverage {:.3}, steps {:.0}, return {:.2}, policy {:.3}, value {:.3}, entropy {:.3}, MI {:.3}, {:.1} s",
+            r.phase, r.round, r.rounds, r.coverage, r.steps, r.episode_return, r.policy_loss,
+            r.value_loss, r.entropy, r.mi_estimate, r.secs
+        );
+        bar.inc(1);
+        bar.set_message(format!(
+            "{} {}: cov {:.3} steps {:.0}",
+            r.phase, r.round, r.coverage, r.steps
+        ));
+        if !tty {
+            eprintln!("train: {line}");
+        }
+    };
+    let policy = aim_policy::train::train(&cfg, &opts, &mut on_round)?;
+    bar.finish_and_clear();
+    println!(
+        "trained {} parameters ({} behaviour-cloning + {} PPO rounds); wrote {}, curves.csv and curves.png to {}",
+        policy.parameter_count(),
+        policy.meta.bc_rounds_done,
+        policy.meta.ppo_rounds_done,
+        aim_policy::train::weights_path(&args.out).display(),
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,162 @@
+//! A policy on disk: `<stem>.safetensors` (the weights) next to `<stem>.json`
+//! (what the weights are: network config, how they were trained, from which
+//! commit).
+
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::config::NetConfig;
+use crate::model::AimNet;
+use crate::PolicyError;
+
+pub const FORMAT: &str = "aim-policy/1";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    pub format: String,
+    pub net: NetConfig,
+    /// The command line that produced the weights.
+    pub training_command: String,
+    /// Training data (map sets).
+    pub data: Vec<String>,
+    /// `git describe` of the tree that trained it, or "unknown".
+    pub commit: String,
+    pub bc_rounds_done: usize,
+    pub ppo_rounds_done: usize,
+    /// The full training configuration.
+    pub train: serde_json::Value,
+}
+
+impl ModelMeta {
+    pub fn new(net: NetConfig) -> Self {
+        Self {
+            format: FORMAT.into(),
+            net,
+            training_command: String::new(),
+            data: Vec::new(),
+            commit: "unknown".into(),
+            bc_rounds_done: 0,
+            ppo_rounds_done: 0,
+            train: serde_json::Value::Null,
+        }
+    }
+}
+
+/// The network with its variables and metadata.
+pub struct Policy {
+    pub net: AimNet,
+    pub varmap: VarMap,
+    pub meta: ModelMeta,
+}
+
+/// The metadata file next to a weights file.
+pub fn meta_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
+
+impl Policy {
+    /// Fresh weights, deterministic in `seed` (LeCun-uniform weights, zero
+    /// biases; candle's CPU generator cannot be seeded).
+    pub fn init(meta: ModelMeta, seed: u64) -> Result<Self, PolicyError> {
+        meta.net.validate()?;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let net = AimNet::new(&meta.net, vb)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut vars: Vec<(String, candle_core::Var)> = varmap
+            .data()
+            .lock()
+            .map_err(|_| PolicyError::Config("variable map lock poisoned".into()))?
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        for (_, var) in vars {
+            let dims = var.dims().to_vec();
+            let n: usize = dims.iter().product();
+            let values: Vec<f32> = if dims.len() == 1 {
+                vec![0.0; n]
+            } else {
+                let fan_in: usize = dims[1..].iter().product();
+                let bound = (3.0f32 / fan_in as f32).sqrt();
+                (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+            };
+            var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
+        }
+        Ok(Self { net, varmap, meta })
+    }
+
+    /// Loads `weights` (`.safetensors`) and its metadata (`.json` next to it).
+    pub fn load(weights: &Path) -> Result<Self, PolicyError> {
+        let err = |reason: String| PolicyError::Checkpoint {
+            path: weights.display().to_string(),
+            reason,
+        };
+        let meta_file = meta_path(weights);
+        let meta_text = std::fs::read_to_string(&meta_file)
+            .map_err(|e| err(format!("reading {}: {e}", meta_file.display())))?;
+        let bytes = std::fs::read(weights).map_err(|e| err(e.to_string()))?;
+        Self::from_bytes(&bytes, &meta_text).map_err(|e| err(e.to_string()))
+    }
+
+    /// From in-memory safetensors bytes and metadata JSON (the embedded models).
+    pub fn from_bytes(weights: &[u8], meta_json: &str) -> Result<Self, PolicyError> {
+        let meta: ModelMeta = serde_json::from_str(meta_json)?;
+        if meta.format != FORMAT {
+            return Err(PolicyError::Config(format!(
+                "model format {:?}, this build reads {FORMAT:?}",
+                meta.format
+            )));
+        }
+        let policy = Self::init(meta, 0)?;
+        let tensors = candle_core::safetensors::load_buffer(weights, &Device::Cpu)?;
+        let vars = policy
+            .varmap
+            .data()
+            .lock()
+            .map_err(|_| PolicyError::Config("variable map lock poisoned".into()))?;
+        for (name, var) in vars.iter() {
+            let t = tensors
+                .get(name)
+                .ok_or_else(|| PolicyError::Config(format!("weights lack tensor {name}")))?;
+            if t.dims() != var.dims() {
+                return Err(PolicyError::Config(format!(
+                    "tensor {name} has shape {:?}, the config expects {:?}",
+                    t.dims(),
+                    var.dims()
+                )));
+            }
+            var.set(t)?;
+        }
+        drop(vars);
+        Ok(policy)
+    }
+
+    /// Writes `weights` and its metadata next to it (through temporary files,
+    /// so an interrupted save never leaves a torn checkpoint).
+    pub fn save(&self, weights: &Path) -> Result<(), PolicyError> {
+        self.save_with_meta(weights, &self.meta)
+    }
+
+    /// Like [`Policy::save`] with other metadata (training updates it).
+    pub fn save_with_meta(&self, weights: &Path, meta: &ModelMeta) -> Result<(), PolicyError> {
+        if let Some(dir) = weights.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        let tmp = weights.with_extension("safetensors.tmp");
+        self.varmap.save(&tmp)?;
+        let meta_tmp = weights.with_extension("json.tmp");
+        std::fs::write(&meta_tmp, serde_json::to_string_pretty(meta)?)?;
+        std::fs::rename(&tmp, weights)?;
+        std::fs::rename(&meta_tmp, meta_path(weights))?;
+        Ok(())
+    }
+
+    pub fn parameter_count(&self) -> usize {
+        self.varmap.all_vars().iter().map(|v| v.elem_count()).sum()
+    }
+}

@@ -1,0 +1,111 @@
+//! Network sizes. The defaults are the paper's scale; `NetConfig::cpu()` is the
+//! reduced scale the shipped model is trained at on two CPU cores.
+
+use serde::{Deserialize, Serialize};
+
+use crate::PolicyError;
+
+/// Total stride of SCNet (three stride-2 convolutions).
+pub const SCNET_STRIDE: usize = 8;
+/// Input channels: obstacle, explored free, robots, frontier, trajectory.
+pub const MAP_CHANNELS: usize = 5;
+/// Node class one-hot (robot, frontier) + geometry (x, y, extra).
+pub const NODE_INPUT: usize = 5;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetConfig {
+    /// The joint map is max-pooled onto a square raster of this side before
+    /// SCNet, cells. 480 on the paper's 480 x 480 grid means no resampling.
+    pub raster_cells: usize,
+    /// SCNet output channels C_h (also the node-encoder output width).
+    pub feature_channels: usize,
+    /// Key, query and value width of the graph attention.
+    pub attention_width: usize,
+    /// Self-attention layers per graph.
+    pub self_layers: usize,
+    /// FUNet pools the feature difference to `funet_pool x funet_pool` before
+    /// flattening, so its MLP stays small at every raster size.
+    pub funet_pool: usize,
+    /// At most this many frontier clusters (the nearest by FMM distance) enter
+    /// the graph.
+    pub max_frontiers: usize,
+    /// Past decisions kept as history nodes (robot positions and goals).
+    pub history: usize,
+    pub sinkhorn_iterations: usize,
+    /// Distances enter the network divided by this, metres.
+    pub distance_scale_m: f64,
+    /// `false` is the NCM baseline: the same graph network without map
+    /// features (geometry and FMM distance only).
+    pub map_features: bool,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        Self {
+            raster_cells: 480,
+            feature_channels: 32,
+            attention_width: 32,
+            self_layers: 1,
+            funet_pool: 4,
+            max_frontiers: 32,
+            history: 4,
+            sinkhorn_iterations: 20,
+            distance_scale_m: 20.0,
+            map_features: true,
+        }
+    }
+}
+
+impl NetConfig {
+    /// The reduced scale for CPU training: a 64 x 64 raster (0.75 m per
+    /// pixel on a 48 m map), everything else as in the paper.
+    pub fn cpu() -> Self {
+        Self {
+            raster_cells: 64,
+            ..Self::default()
+        }
+    }
+
+    pub fn feature_cells(&self) -> usize {
+        self.raster_cells / SCNET_STRIDE
+    }
+
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        let bad = |reason: String| Err(PolicyError::Config(reason));
+        if self.raster_cells == 0 || self.raster_cells % SCNET_STRIDE != 0 {
+            return bad(format!(
+                "raster_cells = {} must be a positive multiple of {SCNET_STRIDE}",
+                self.raster_cells
+            ));
+        }
+        if self.funet_pool == 0 || self.feature_cells() % self.funet_pool != 0 {
+            return bad(format!(
+                "funet_pool = {} must divide raster_cells / {SCNET_STRIDE} = {}",
+                self.funet_pool,
+                self.feature_cells()
+            ));
+        }
+        if self.feature_cells() < 2 {
+            return bad(
+                "raster_cells must be at least 16 (the MI network halves it four times)".into(),
+            );
+        }
+        if self.feature_channels == 0 || self.attention_width == 0 {
+            return bad("feature_channels and attention_width must be positive".into());
+        }
+        if self.max_frontiers == 0 {
+            return bad("max_frontiers must be positive".into());
+        }
+        if self.sinkhorn_iterations == 0 {
+            return bad("sinkhorn_iterations must be positive".into());
+        }
+        if !(self.distance_scale_m.is_finite() && self.distance_scale_m > 0.0) {
+            return bad(format!(
+                "distance_scale_m = {} must be positive",
+                self.distance_scale_m
+            ));
+        }
+        Ok(())
+    }
+}

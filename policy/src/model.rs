@@ -1,0 +1,189 @@
+//! AimNet: SCNet + FUNet (asymmetric critic) + T_theta (MI estimator) + the
+//! multi-agent decision network (node encoder, self and cross graph
+//! attention, robot-frontier affinity, Sinkhorn).
+
+use candle_core::{DType, Device, Module, Result, Tensor};
+use candle_nn::VarBuilder;
+
+use crate::config::{NetConfig, SCNET_STRIDE};
+use crate::features::{Node, PolicyInput};
+use crate::nets::{
+    log_sinkhorn, Affinity, CrossAttention, FuNet, MiNet, NodeEncoder, ScNet, SelfAttention,
+};
+
+#[derive(Debug, Clone)]
+struct SelfLayers {
+    robots: Vec<SelfAttention>,
+    frontiers: Vec<SelfAttention>,
+    past_robots: Vec<SelfAttention>,
+    past_goals: Vec<SelfAttention>,
+}
+
+#[derive(Debug, Clone)]
+pub struct AimNet {
+    cfg: NetConfig,
+    device: Device,
+    scnet: ScNet,
+    funet: FuNet,
+    minet: MiNet,
+    encoder: NodeEncoder,
+    selfs: SelfLayers,
+    past_robot_to_robot: CrossAttention,
+    past_goal_to_frontier: CrossAttention,
+    robot_to_frontier: CrossAttention,
+    affinity: Affinity,
+}
+
+fn nodes_tensor(nodes: &[Node], device: &Device) -> Result<Tensor> {
+    let flat: Vec<f32> = nodes.iter().flat_map(|n| n.input).collect();
+    Tensor::from_vec(flat, (nodes.len(), crate::config::NODE_INPUT), device)
+}
+
+/// Bilinear interpolation weights of `nodes` on a `side x side` feature grid
+/// (pixel (i, j) centred at (i + 0.5, j + 0.5), clamped at the border), as a
+/// `[n, side * side]` matrix, so interpolation is one differentiable matmul.
+pub fn interpolation_weights(nodes: &[Node], side: usize) -> Vec<f32> {
+    let mut w = vec![0.0f32; nodes.len() * side * side];
+    let max = (side - 1) as f64;
+    for (n, node) in nodes.iter().enumerate() {
+        let u = (node.raster_xy.0 / SCNET_STRIDE as f64 - 0.5).clamp(0.0, max);
+        let v = (node.raster_xy.1 / SCNET_STRIDE as f64 - 0.5).clamp(0.0, max);
+        let (x0, y0) = (u.floor() as usize, v.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(side - 1), (y0 + 1).min(side - 1));
+        let (tx, ty) = ((u - x0 as f64) as f32, (v - y0 as f64) as f32);
+        let row = &mut w[n * side * side..(n + 1) * side * side];
+        row[y0 * side + x0] += (1.0 - tx) * (1.0 - ty);
+        row[y0 * side + x1] += tx * (1.0 - ty);
+        row[y1 * side + x0] += (1.0 - tx) * ty;
+        row[y1 * side + x1] += tx * ty;
+    }
+    w
+}
+
+impl AimNet {
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.validate()
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        let node = 2 * cfg.feature_channels;
+        let w = cfg.attention_width;
+        let layers = |name: &str| -> Result<Vec<SelfAttention>> {
+            (0..cfg.self_layers)
+                .map(|l| SelfAttention::new(node, w, vb.pp(format!("self_{name}.{l}"))))
+                .collect()
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            device: vb.device().clone(),
+            scnet: ScNet::new(cfg, vb.pp("scnet"))?,
+            funet: FuNet::new(cfg, vb.pp("funet"))?,
+            minet: MiNet::new(vb.pp("mi"))?,
+            encoder: NodeEncoder::new(cfg, vb.pp("node_encoder"))?,
+            selfs: SelfLayers {
+                robots: layers("robots")?,
+                frontiers: layers("frontiers")?,
+                past_robots: layers("past_robots")?,
+                past_goals: layers("past_goals")?,
+            },
+            past_robot_to_robot: CrossAttention::new(node, w, vb.pp("cross_past_robots"))?,
+            past_goal_to_frontier: CrossAttention::new(node, w, vb.pp("cross_past_goals"))?,
+            robot_to_frontier: CrossAttention::new(node, w, vb.pp("cross_robots_frontiers"))?,
+            affinity: Affinity::new(node, w, vb.pp("affinity"))?,
+        })
+    }
+
+    pub fn config(&self) -> &NetConfig {
+        &self.cfg
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Stacks rasters (`[5, S, S]` each) into `[B, 5, S, S]`.
+    pub fn rasters(&self, rasters: &[&[f32]], channels: usize) -> Result<Tensor> {
+        let s = self.cfg.raster_cells;
+        let plane = s * s;
+        let mut flat = Vec::with_capacity(rasters.len() * channels * plane);
+        for r in rasters {
+            flat.extend_from_slice(&r[..channels * plane]);
+        }
+        Tensor::from_vec(flat, (rasters.len(), channels, s, s), &self.device)
+    }
+
+    /// SCNet: `[B, 5, S, S] -> [B, C, S/8, S/8]`.
+    pub fn features(&self, rasters: &Tensor) -> Result<Tensor> {
+        self.scnet.forward(rasters)
+    }
+
+    /// State value `[B]`: FUNet(F - F_hat) with the privileged features, or
+    /// FUNet(F) without (the `--no-privileged` ablation and deployment).
+    pub fn value(&self, features: &Tensor, privileged: Option<&Tensor>) -> Result<Tensor> {
+        match privileged {
+            Some(f_hat) => self.funet.forward(&(features - f_hat)?),
+            None => self.funet.forward(features),
+        }
+    }
+
+    pub fn mi(&self) -> &MiNet {
+        &self.minet
+    }
+
+    fn node_features(&self, nodes: &[Node], features: Option<&Tensor>) -> Result<Tensor> {
+        let c = self.cfg.feature_channels;
+        let encoded = self.encoder.forward(&nodes_tensor(nodes, &self.device)?)?;
+        let rep = match (features, self.cfg.map_features) {
+            (Some(f), true) => {
+                let side = self.cfg.feature_cells();
+                let w = Tensor::from_vec(
+                    interpolation_weights(nodes, side),
+                    (nodes.len(), side * side),
+                    &self.device,
+                )?;
+                w.matmul(&f.reshape((c, side * side))?.t()?)?
+            }
+            _ => Tensor::zeros((nodes.len(), c), DType::F32, &self.device)?,
+        };
+        Tensor::cat(&[&encoded, &rep], 1)
+    }
+
+    /// Log assignment probabilities `[n_r, n_f]` for one decision. `features`
+    /// is this decision's SCNet output `[C, h, w]` (unused by NCM).
+    pub fn assignment(&self, input: &PolicyInput, features: Option<&Tensor>) -> Result<Tensor> {
+        let (nr, nf) = (input.robot_count(), input.frontier_count());
+        let dev = &self.device;
+        let mut robots = self.node_features(&input.robots, features)?;
+        let mut frontiers = self.node_features(&input.frontiers, features)?;
+        let mut past_robots = self.node_features(&input.past_robots, features)?;
+        let mut past_goals = self.node_features(&input.past_goals, features)?;
+        for l in 0..self.cfg.self_layers {
+            robots = self.selfs.robots[l].forward(&robots)?;
+            frontiers = self.selfs.frontiers[l].forward(&frontiers)?;
+            past_robots = self.selfs.past_robots[l].forward(&past_robots)?;
+            past_goals = self.selfs.past_goals[l].forward(&past_goals)?;
+        }
+        let (npr, npg) = (input.past_robots.len(), input.past_goals.len());
+        let d_rp = Tensor::from_slice(&input.robot_past, (nr, npr), dev)?;
+        let (robots, _) = self
+            .past_robot_to_robot
+            .forward(&robots, &past_robots, &d_rp, None)?;
+        let d_fp = Tensor::from_slice(&input.frontier_past, (nf, npg), dev)?;
+        let (frontiers, _) =
+            self.past_goal_to_frontier
+                .forward(&frontiers, &past_goals, &d_fp, None)?;
+        let d_rf = Tensor::from_slice(&input.robot_frontier, (nr, nf), dev)?;
+        let mask: Vec<f32> = input
+            .reachable
+            .iter()
+            .map(|&r| f32::from(u8::from(r)))
+            .collect();
+        let mask = Tensor::from_vec(mask, (nr, nf), dev)?;
+        let (frontiers, _) = self.robot_to_frontier.forward(
+            &frontiers,
+            &robots,
+            &d_rf.t()?.contiguous()?,
+            Some(&mask.t()?.contiguous()?),
+        )?;
+        let affinity = self.affinity.forward(&robots, &frontiers, &d_rf, &mask)?;
+        log_sinkhorn(&affinity, self.cfg.sinkhorn_iterations)
+    }
+}

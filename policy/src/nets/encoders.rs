@@ -1,0 +1,216 @@
+//! Convolutional map encoders (SCNet, the MI network T_theta), the feature
+//! utilisation MLP (FUNet) and the node encoder.
+
+use candle_core::{Module, Result, Tensor, D};
+use candle_nn::{conv2d, linear, linear_no_bias, Conv2d, Conv2dConfig, Linear, VarBuilder};
+
+use crate::config::{NetConfig, MAP_CHANNELS, NODE_INPUT};
+
+/// Linear layers with ReLU between them (none after the last).
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// `widths = [in, hidden..., out]`.
+    pub fn new(widths: &[usize], vb: VarBuilder) -> Result<Self> {
+        Self::build(widths, true, vb)
+    }
+
+    /// Without a bias on the output layer: for scores that feed a softmax or
+    /// Sinkhorn, which ignore a constant shift (the bias would get no
+    /// gradient).
+    pub fn without_output_bias(widths: &[usize], vb: VarBuilder) -> Result<Self> {
+        Self::build(widths, false, vb)
+    }
+
+    fn build(widths: &[usize], output_bias: bool, vb: VarBuilder) -> Result<Self> {
+        let last = widths.len().saturating_sub(2);
+        let layers = widths
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                if i == last && !output_bias {
+                    linear_no_bias(w[0], w[1], vb.pp(i.to_string()))
+                } else {
+                    linear(w[0], w[1], vb.pp(i.to_string()))
+                }
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self { layers })
+    }
+}
+
+impl Module for Mlp {
+    fn forward(&self, xs: &Tensor) -> Result<Tensor> {
+        let mut x = xs.clone();
+        for (i, l) in self.layers.iter().enumerate() {
+            x = l.forward(&x)?;
+            if i + 1 < self.layers.len() {
+                x = x.relu()?;
+            }
+        }
+        Ok(x)
+    }
+}
+
+fn conv(cin: usize, cout: usize, stride: usize, vb: VarBuilder) -> Result<Conv2d> {
+    conv2d(
+        cin,
+        cout,
+        3,
+        Conv2dConfig {
+            padding: 1,
+            stride,
+            ..Default::default()
+        },
+        vb,
+    )
+}
+
+fn conv_stack(convs: &[Conv2d], xs: &Tensor, relu_last: bool) -> Result<Tensor> {
+    let mut x = xs.clone();
+    for (i, c) in convs.iter().enumerate() {
+        x = c.forward(&x)?;
+        if relu_last || i + 1 < convs.len() {
+            x = x.relu()?;
+        }
+    }
+    Ok(x)
+}
+
+/// Structural convolutional network: 5 conv layers, total stride 8,
+/// `[B, 5, S, S] -> [B, C_h, S/8, S/8]`.
+#[derive(Debug, Clone)]
+pub struct ScNet {
+    convs: Vec<Conv2d>,
+}
+
+impl ScNet {
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        let c = cfg.feature_channels;
+        let spec = [
+            (MAP_CHANNELS, 16, 2),
+            (16, c, 2),
+            (c, c, 2),
+            (c, c, 1),
+            (c, c, 1),
+        ];
+        let convs = spec
+            .iter()
+            .enumerate()
+            .map(|(i, &(cin, cout, s))| conv(cin, cout, s, vb.pp(i.to_string())))
+            .collect::<Result<_>>()?;
+        Ok(Self { convs })
+    }
+}
+
+impl Module for ScNet {
+    fn forward(&self, xs: &Tensor) -> Result<Tensor> {
+        conv_stack(&self.convs, xs, false)
+    }
+}
+
+/// Feature utilisation network: average-pool the feature difference to
+/// `funet_pool x funet_pool`, flatten, 3-layer MLP to the state value.
+#[derive(Debug, Clone)]
+pub struct FuNet {
+    pool: usize,
+    mlp: Mlp,
+}
+
+impl FuNet {
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        let pool = cfg.feature_cells() / cfg.funet_pool;
+        let flat = cfg.feature_channels * cfg.funet_pool * cfg.funet_pool;
+        Ok(Self {
+            pool,
+            mlp: Mlp::new(&[flat, 128, 64, 1], vb.pp("mlp"))?,
+        })
+    }
+}
+
+impl Module for FuNet {
+    /// `[B, C, h, w] -> [B]`.
+    fn forward(&self, delta: &Tensor) -> Result<Tensor> {
+        let pooled = delta.avg_pool2d(self.pool)?.flatten_from(1)?;
+        self.mlp.forward(&pooled)?.squeeze(D::Minus1)
+    }
+}
+
+/// The mutual-information network T_theta(M, m): a 4-layer conv encoder
+/// (shared by the global map M and the partial map m, obstacle + free
+/// channels), then a 3-layer MLP on the two embeddings (64, 64, 1).
+///
+/// Encoding M and m separately lets the Donsker-Varadhan loss score all
+/// B x B shuffled pairs with B encoder passes instead of B^2.
+#[derive(Debug, Clone)]
+pub struct MiNet {
+    convs: Vec<Conv2d>,
+    mlp: Mlp,
+}
+
+/// Embedding grid side of the MI encoder.
+const MI_POOL: usize = 2;
+
+impl MiNet {
+    pub fn new(vb: VarBuilder) -> Result<Self> {
+        let spec = [(2, 16), (16, 32), (32, 32), (32, 32)];
+        let convs = spec
+            .iter()
+            .enumerate()
+            .map(|(i, &(cin, cout))| conv(cin, cout, 2, vb.pp(format!("conv{i}"))))
+            .collect::<Result<_>>()?;
+        let embed = 32 * MI_POOL * MI_POOL;
+        Ok(Self {
+            convs,
+            mlp: Mlp::new(&[2 * embed, 64, 64, 1], vb.pp("mlp"))?,
+        })
+    }
+
+    /// `[B, 2, S, S] -> [B, E]`.
+    pub fn embed(&self, maps: &Tensor) -> Result<Tensor> {
+        let x = conv_stack(&self.convs, maps, true)?;
+        let side = x.dim(2)?;
+        x.avg_pool2d(side / MI_POOL)?.flatten_from(1)
+    }
+
+    /// T for every pair: `[i, j] = T(M_j, m_i)`, from embeddings `[B, E]`.
+    pub fn score_pairs(&self, global: &Tensor, partial: &Tensor) -> Result<Tensor> {
+        let b = global.dim(0)?;
+        let e = global.dim(1)?;
+        let g = global.unsqueeze(0)?.broadcast_as((b, b, e))?;
+        let p = partial.unsqueeze(1)?.broadcast_as((b, b, e))?;
+        let pairs = Tensor::cat(&[&g, &p], 2)?.reshape((b * b, 2 * e))?;
+        self.mlp.forward(&pairs)?.reshape((b, b))
+    }
+
+    /// T for matching pairs only: `[B]`.
+    pub fn score(&self, global: &Tensor, partial: &Tensor) -> Result<Tensor> {
+        self.mlp
+            .forward(&Tensor::cat(&[global, partial], 1)?)?
+            .squeeze(D::Minus1)
+    }
+}
+
+/// MLP([class one-hot, geometry]) -> C_h.
+#[derive(Debug, Clone)]
+pub struct NodeEncoder {
+    mlp: Mlp,
+}
+
+impl NodeEncoder {
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        let c = cfg.feature_channels;
+        Ok(Self {
+            mlp: Mlp::new(&[NODE_INPUT, c, c], vb.pp("mlp"))?,
+        })
+    }
+}
+
+impl Module for NodeEncoder {
+    fn forward(&self, xs: &Tensor) -> Result<Tensor> {
+        self.mlp.forward(xs)
+    }
+}

@@ -1,0 +1,249 @@
+//! The learned planner behind the `Planner` trait: `aim` (map features on)
+//! and `ncm` (the same network without map features).
+
+use std::sync::Arc;
+
+use aim_planners::{Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use candle_core::{Result, Tensor};
+use rand::Rng;
+
+use crate::checkpoint::Policy;
+use crate::features::{build_input, History, PolicyInput};
+
+/// How robots pick their frontier from the assignment probabilities.
+pub enum Choice<'a> {
+    /// The most probable frontier (deployment, evaluation).
+    Greedy,
+    /// Sampled (PPO rollouts).
+    Sample(&'a mut dyn rand::RngCore),
+    /// Given per robot (behaviour cloning replays the expert's choice).
+    Given(&'a [Option<usize>]),
+}
+
+/// One decision as the trainer needs it.
+pub struct Step {
+    pub input: PolicyInput,
+    /// Frontier node index per robot; `None` for a robot with no reachable
+    /// candidate (it holds and is not part of the log-probability).
+    pub actions: Vec<Option<usize>>,
+    pub log_prob: f32,
+}
+
+pub struct AimPlanner {
+    name: &'static str,
+    policy: Arc<Policy>,
+    blacklist: Blacklist,
+    history: History,
+}
+
+/// Log-probability of `actions` under `log_probs` (`[n_r, n_f]`), summed over
+/// robots that act.
+pub fn action_log_prob(log_probs: &Tensor, actions: &[Option<usize>]) -> Result<Tensor> {
+    let mut terms = Vec::new();
+    for (r, a) in actions.iter().enumerate() {
+        if let Some(a) = a {
+            terms.push(log_probs.get(r)?.get(*a)?);
+        }
+    }
+    if terms.is_empty() {
+        return Tensor::zeros((), log_probs.dtype(), log_probs.device());
+    }
+    Tensor::stack(&terms, 0)?.sum_all()
+}
+
+/// Entropy of each acting robot's choice, summed.
+pub fn choice_entropy(log_probs: &Tensor, actions: &[Option<usize>]) -> Result<Tensor> {
+    let rows: Vec<u32> = actions
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| a.is_some())
+        .map(|(r, _)| r as u32)
+        .collect();
+    if rows.is_empty() {
+        return Tensor::zeros((), log_probs.dtype(), log_probs.device());
+    }
+    let idx = Tensor::new(rows.as_slice(), log_probs.device())?;
+    let lp = log_probs.index_select(&idx, 0)?;
+    (lp.exp()? * &lp)?.sum_all()?.neg()
+}
+
+impl AimPlanner {
+    pub fn new(policy: Arc<Policy>, config: PlannerConfig) -> Self {
+        let name = if policy.meta.net.map_features {
+            "aim"
+        } else {
+            "ncm"
+        };
+        let history = History::new(policy.meta.net.history);
+        Self {
+            name,
+            policy,
+            blacklist: Blacklist::new(&config),
+            history,
+        }
+    }
+
+    /// The same planner reported under another name (ablation rows of
+    /// `aim eval`).
+    pub fn named(name: &'static str, policy: Arc<Policy>, config: PlannerConfig) -> Self {
+        Self {
+            name,
+            ..Self::new(policy, config)
+        }
+    }
+
+    pub fn policy(&self) -> &Arc<Policy> {
+        &self.policy
+    }
+
+    /// Log assignment probabilities for `input`.
+    pub fn log_probs(&self, input: &PolicyInput) -> Result<Tensor> {
+        let net = &self.policy.net;
+        let features = if net.config().map_features {
+            let raster = net.rasters(&[&input.raster], crate::config::MAP_CHANNELS)?;
+            Some(net.features(&raster)?.squeeze(0)?)
+        } else {
+            None
+        };
+        net.assignment(input, features.as_ref())
+    }
+
+    /// Updates the blacklist and history with `view` and builds the network
+    /// input (the first half of a decision).
+    pub fn prepare(&mut self, view: &PlannerView<'_>) -> PolicyInput {
+        self.blacklist.update(view);
+        let allowed = self.blacklist.allowed_clusters(view);
+        let input = build_input(view, &allowed, &self.history, &self.policy.meta.net);
+        self.history
+            .push(view.robots.iter().map(|p| p.position()).collect());
+        input
+    }
+
+    /// Picks a frontier node per robot; returns the choices and their joint
+    /// log-probability.
+    pub fn choose(
+        &self,
+        input: &PolicyInput,
+        choice: Choice<'_>,
+    ) -> Result<(Vec<Option<usize>>, f32)> {
+        let nf = input.frontier_count();
+        if nf == 0 {
+            return Ok((vec![None; input.robot_count()], 0.0));
+        }
+        let lp = self.log_probs(input)?;
+        let rows: Vec<Vec<f32>> = lp.to_vec2()?;
+        let mut actions = Vec::with_capacity(rows.len());
+        let mut choice = choice;
+        for (r, row) in rows.iter().enumerate() {
+            let reachable = &input.reachable[r * nf..(r + 1) * nf];
+            let mut open = (0..nf).filter(|&j| reachable[j]).peekable();
+            if open.peek().is_none() {
+                actions.push(None);
+                continue;
+            }
+            let a = match &mut choice {
+                Choice::Greedy => open.max_by(|&a, &b| row[a].total_cmp(&row[b]).then(b.cmp(&a))),
+                Choice::Sample(rng) => {
+                    let u: f32 = rng.random();
+                    let mut acc = 0.0;
+                    let mut pick = None;
+                    for j in open {
+                        acc += row[j].exp();
+                        pick = Some(j);
+                        if u < acc {
+                            break;
+                        }
+                    }
+                    pick
+                }
+                Choice::Given(given) => given
+                    .get(r)
+                    .copied()
+                    .flatten()
+                    .filter(|&j| j < nf && reachable[j]),
+            };
+            actions.push(a);
+        }
+        let log_prob = action_log_prob(&lp, &actions)?.to_scalar::<f32>()?;
+        Ok((actions, log_prob))
+    }
+
+    /// Turns choices into goals and records them (the second half).
+    pub fn finish(
+        &mut self,
+        view: &PlannerView<'_>,
+        input: &PolicyInput,
+        actions: &[Option<usize>],
+    ) -> Decision {
+        let decision: Decision = actions
+            .iter()
+            .enumerate()
+            .map(|(r, a)| a.map_or(view.hold(r), |j| view.goal_for(input.candidates[j])))
+            .collect();
+        self.blacklist.record(view, &decision);
+        decision
+    }
+
+    /// Records a decision made by someone else (the expert in behaviour
+    /// cloning) and returns it as frontier-node choices of `input`.
+    pub fn follow(
+        &mut self,
+        view: &PlannerView<'_>,
+        input: &PolicyInput,
+        decision: &Decision,
+    ) -> Vec<Option<usize>> {
+        self.blacklist.record(view, decision);
+        decision
+            .iter()
+            .map(|g| {
+                let cluster = g.cluster?;
+                input
+                    .candidates
+                    .iter()
+                    .position(|&c| view.clusters[c].id == cluster)
+            })
+            .collect()
+    }
+
+    /// A whole decision.
+    pub fn decide_with(
+        &mut self,
+        view: &PlannerView<'_>,
+        choice: Choice<'_>,
+    ) -> Result<(Decision, Step)> {
+        let input = self.prepare(view);
+        let (actions, log_prob) = self.choose(&input, choice)?;
+        let decision = self.finish(view, &input, &actions);
+        Ok((
+            decision,
+            Step {
+                input,
+                actions,
+                log_prob,
+            },
+        ))
+    }
+}
+
+impl Planner for AimPlanner {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
+        match self.decide_with(view, Choice::Greedy) {
+            Ok((d, _)) => d,
+            Err(e) => {
+                // The network failing on a valid view is a bug; hold rather
+                // than panic inside a running service, and say so.
+                tracing::error!("aim planner: {e}; robots hold this cycle");
+                (0..view.robot_count()).map(|r| view.hold(r)).collect()
+            }
+        }
+    }
+
+    fn reset(&mut self) {
+        self.blacklist.reset();
+        self.history.clear();
+    }
+}

@@ -1,0 +1,95 @@
+//! Planners by name: the classical ones, plus learned ones backed by model
+//! files (`aim` and `ncm` by default, or any label given a model path).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use aim_planners::{Planner, PlannerConfig, PlannerError};
+
+use crate::{AimPlanner, Policy, PolicyError};
+
+/// Learned planners known by label.
+#[derive(Default, Clone)]
+pub struct Registry {
+    models: BTreeMap<String, (&'static str, Arc<Policy>)>,
+}
+
+/// Where a learned planner's weights come from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelSpec {
+    pub label: String,
+    pub weights: PathBuf,
+}
+
+impl std::str::FromStr for ModelSpec {
+    type Err = String;
+    /// `LABEL=PATH`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (label, path) = s
+            .split_once('=')
+            .ok_or_else(|| format!("expected LABEL=PATH.safetensors, got {s:?}"))?;
+        if label.is_empty() || path.is_empty() {
+            return Err(format!("expected LABEL=PATH.safetensors, got {s:?}"));
+        }
+        Ok(Self {
+            label: label.to_owned(),
+            weights: PathBuf::from(path),
+        })
+    }
+}
+
+/// The default weights of a learned planner shipped in the repository
+/// (`policy/models/<label>.safetensors`), for `aim` and `ncm`.
+pub fn shipped_model(label: &str) -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let path = dir.join(format!("{label}.safetensors"));
+    (matches!(label, "aim" | "ncm") && path.exists()).then_some(path)
+}
+
+impl Registry {
+    /// Registers `specs`; `aim` and `ncm` fall back to the shipped models
+    /// when they are asked for in `wanted` and not given.
+    pub fn load(specs: &[ModelSpec], wanted: &[String]) -> Result<Self, PolicyError> {
+        let mut r = Registry::default();
+        for s in specs {
+            r.insert(&s.label, Policy::load(&s.weights)?);
+        }
+        for w in wanted {
+            if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w.as_str()) {
+                match shipped_model(w) {
+                    Some(path) => r.insert(w, Policy::load(&path)?),
+                    None => return Err(PolicyError::Config(format!(
+                        "unknown planner {w:?}: not a classical planner ({}) and no model given \
+                             (pass --model {w}=PATH.safetensors)",
+                        aim_planners::CLASSICAL.join(", ")
+                    ))),
+                }
+            }
+        }
+        Ok(r)
+    }
+
+    fn insert(&mut self, label: &str, policy: Policy) {
+        // Planner names are 'static; one small leak per registered model.
+        let name: &'static str = Box::leak(label.to_owned().into_boxed_str());
+        self.models
+            .insert(label.to_owned(), (name, Arc::new(policy)));
+    }
+
+    /// A planner by name (classical or registered).
+    pub fn planner(
+        &self,
+        name: &str,
+        config: PlannerConfig,
+    ) -> Result<Box<dyn Planner>, PlannerError> {
+        match self.models.get(name) {
+            Some((label, policy)) => Ok(Box::new(AimPlanner::named(
+                label,
+                Arc::clone(policy),
+                config,
+            ))),
+            None => aim_planners::classical(name, config),
+        }
+    }
+}

@@ -1,0 +1,170 @@
+//! Training settings. `TrainConfig::default()` is the paper's scale (Table I,
+//! 480 x 480 grid); `TrainConfig::cpu()` is the reduced scale that trains a
+//! useful model on two CPU cores in about two hours.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{NetConfig, PolicyError};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub net: NetConfig,
+    /// Training map sets (`aim eval --maps` syntax). Procedural worlds are
+    /// seeded from `world_seed`, far from the evaluation seeds.
+    pub maps: Vec<String>,
+    pub world_seed: u64,
+    /// Robot counts drawn per episode.
+    pub robots: Vec<usize>,
+    /// Step limit per training episode.
+    pub max_steps: u64,
+    /// The classical planner imitated in the warm start.
+    pub expert: String,
+    /// Behaviour-cloning rounds (episodes driven by the expert).
+    pub bc_rounds: usize,
+    /// PPO rounds (the paper's "training rounds").
+    pub rounds: usize,
+    pub episodes_per_round: usize,
+    /// Passes over a round's transitions.
+    pub epochs: usize,
+    pub minibatch: usize,
+    pub lr: f64,
+    pub bc_lr: f64,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    pub clip: f64,
+    /// Value-loss weight c1.
+    pub value_coef: f64,
+    /// Entropy weight c2.
+    pub entropy_coef: f64,
+    /// MI-loss weight c3 = mi_coef * exp(mi_growth * t), t = 10 * training
+    /// progress (0 at the first PPO round, 10 at the last).
+    pub mi_coef: f64,
+    pub mi_growth: f64,
+    /// Coverage-reward weight d_t = coverage_weight * exp(-coverage_decay * t).
+    pub coverage_weight: f64,
+    pub coverage_decay: f64,
+    /// Reward per m² of newly explored area (before d_t).
+    pub reward_per_m2: f64,
+    /// Reward per decision (R_time).
+    pub time_reward: f64,
+    /// Critic on F - F_hat (privileged) or on F only (`--no-privileged`).
+    pub privileged: bool,
+    /// MI estimator and reward on (`--no-mi` turns both off).
+    pub mi: bool,
+    pub seed: u64,
+    /// Checkpoint every this many rounds (and at the end).
+    pub checkpoint_every: usize,
+    pub grad_clip: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            net: NetConfig::default(),
+            maps: vec![
+                "procedural:small:60".into(),
+                "procedural:medium:60".into(),
+                "procedural:large:20".into(),
+            ],
+            world_seed: 1_000_000,
+            robots: vec![3, 4, 5],
+            max_steps: 1800,
+            expert: "hungarian".into(),
+            bc_rounds: 50,
+            rounds: 1100,
+            episodes_per_round: 8,
+            epochs: 4,
+            minibatch: 32,
+            lr: 1e-5,
+            bc_lr: 1e-3,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            value_coef: 3.0,
+            entropy_coef: 1.0,
+            mi_coef: 1.0,
+            mi_growth: 0.1,
+            coverage_weight: 1.0,
+            coverage_decay: 0.1,
+            reward_per_m2: 0.1,
+            time_reward: -0.01,
+            privileged: true,
+            mi: true,
+            seed: 0,
+            checkpoint_every: 10,
+            grad_clip: 1.0,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Two CPU cores, about two hours: a 64 x 64 raster, small and medium
+    /// worlds, fewer and shorter rounds, CoScan (the best classical planner
+    /// on small and large scenes) as the expert, a larger learning rate, and
+    /// an entropy weight scaled to the shorter run.
+    pub fn cpu() -> Self {
+        Self {
+            net: NetConfig::cpu(),
+            maps: vec!["procedural:small:40".into(), "procedural:medium:40".into()],
+            max_steps: 900,
+            expert: "coscan".into(),
+            bc_rounds: 60,
+            rounds: 60,
+            episodes_per_round: 4,
+            epochs: 2,
+            lr: 5e-5,
+            entropy_coef: 0.01,
+            checkpoint_every: 5,
+            ..Self::default()
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        self.net.validate()?;
+        let bad = |r: &str| Err(PolicyError::Train(r.to_owned()));
+        if self.maps.is_empty() {
+            return bad("maps is empty");
+        }
+        if self.robots.is_empty() || self.robots.contains(&0) {
+            return bad("robots must list positive robot counts");
+        }
+        if self.episodes_per_round == 0 || self.minibatch < 2 || self.epochs == 0 {
+            return bad("episodes_per_round and epochs must be positive, minibatch at least 2");
+        }
+        for (name, v) in [
+            ("lr", self.lr),
+            ("bc_lr", self.bc_lr),
+            ("gamma", self.gamma),
+            ("gae_lambda", self.gae_lambda),
+            ("clip", self.clip),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(PolicyError::Train(format!("{name} = {v} must be positive")));
+            }
+        }
+        if self.checkpoint_every == 0 {
+            return bad("checkpoint_every must be positive");
+        }
+        Ok(())
+    }
+
+    /// Training progress t in [0, 10] at PPO round `round`.
+    pub fn schedule_t(&self, round: usize) -> f64 {
+        10.0 * round as f64 / self.rounds.max(1) as f64
+    }
+
+    pub fn coverage_weight_at(&self, round: usize) -> f64 {
+        if !self.mi {
+            return 1.0;
+        }
+        self.coverage_weight * (-self.coverage_decay * self.schedule_t(round)).exp()
+    }
+
+    pub fn mi_coef_at(&self, round: usize) -> f64 {
+        if !self.mi {
+            return 0.0;
+        }
+        self.mi_coef * (self.mi_growth * self.schedule_t(round)).exp()
+    }
+}

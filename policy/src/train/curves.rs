@@ -1,0 +1,75 @@
+//! Training curves: `curves.csv` back into memory (for resume) and
+//! `curves.png`.
+
+use std::path::Path;
+
+use aim_mapping::render::{line_plot, Series};
+
+use super::RoundReport;
+use crate::PolicyError;
+
+/// Reads the rows of a previous run (for the picture after a resume).
+pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut rows = Vec::new();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() < 14 {
+            continue;
+        }
+        let num = |i: usize| f[i].parse::<f64>().unwrap_or(f64::NAN);
+        rows.push(RoundReport {
+            phase: if f[0] == "ppo" { "ppo" } else { "bc" },
+            round: num(1) as usize,
+            rounds: 0,
+            episodes: num(2) as usize,
+            transitions: num(3) as usize,
+            coverage: num(4),
+            steps: num(5),
+            t95: num(6),
+            episode_return: num(7),
+            policy_loss: num(8),
+            value_loss: num(9),
+            entropy: num(10),
+            mi_loss: num(11),
+            mi_estimate: num(12),
+            secs: num(13),
+        });
+    }
+    Some(rows)
+}
+
+/// x: round (behaviour cloning, then PPO); y in [0, 1]: mean episode steps /
+/// max_steps (blue), mean coverage (green), mean episode return / its
+/// maximum (red), policy entropy / its maximum (grey).
+pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<(), PolicyError> {
+    let xs = rows.len().max(1) as f64;
+    let series = |f: &dyn Fn(&RoundReport) -> f64, scale: f64, colour| Series {
+        label: String::new(),
+        points: rows
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| f(r).is_finite())
+            .map(|(i, r)| (i as f64, f(r) / scale))
+            .collect(),
+        colour,
+    };
+    let max_of = |f: &dyn Fn(&RoundReport) -> f64| {
+        rows.iter()
+            .map(f)
+            .filter(|v| v.is_finite())
+            .fold(1e-9f64, |a, v| a.max(v.abs()))
+    };
+    let plots = [
+        series(&|r| r.steps, max_steps as f64, [30, 90, 200]),
+        series(&|r| r.coverage, 1.0, [30, 160, 60]),
+        series(
+            &|r| r.episode_return,
+            max_of(&|r| r.episode_return),
+            [200, 40, 40],
+        ),
+        series(&|r| r.entropy, max_of(&|r| r.entropy), [140, 140, 140]),
+    ];
+    line_plot(&plots, 640, 360, xs, 1.0).save_png(path)?;
+    Ok(())
+}

@@ -1,0 +1,445 @@
+//! `aim train`: behaviour cloning from a classical expert, then PPO with the
+//! asymmetric critic and the MI reward, on the in-process environment.
+//!
+//! Every round: run `episodes_per_round` episodes in parallel (rayon), turn
+//! them into targets (returns; GAE advantages for PPO), then `epochs` passes
+//! of minibatch updates. Curves go to `curves.csv` and `curves.png`, the
+//! model to `model.safetensors` + `model.json` every `checkpoint_every`
+//! rounds; `resume` continues from that checkpoint (Adam's moment estimates
+//! restart).
+
+mod config;
+pub mod curves;
+pub mod rollout;
+pub mod update;
+
+pub use config::TrainConfig;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use aim_eval::MapSet;
+use aim_sim::{EnvConfig, World};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+
+use crate::{ModelMeta, Policy, PolicyError};
+use rollout::{Driver, EpisodeLog, Transition};
+use update::{Losses, Objective, Target};
+
+/// What one round did (a row of `curves.csv`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RoundReport {
+    pub phase: &'static str,
+    /// Round within the phase, from 1.
+    pub round: usize,
+    pub rounds: usize,
+    pub episodes: usize,
+    pub transitions: usize,
+    pub coverage: f64,
+    pub steps: f64,
+    /// Mean T95 over episodes that reached 95 % (NaN if none did).
+    pub t95: f64,
+    /// Mean undiscounted episode return.
+    pub episode_return: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub mi_loss: f64,
+    pub mi_estimate: f64,
+    pub secs: f64,
+}
+
+pub struct Options {
+    pub out: PathBuf,
+    pub resume: bool,
+    /// Recorded in the model metadata.
+    pub command: String,
+    pub commit: String,
+}
+
+pub fn weights_path(out: &Path) -> PathBuf {
+    out.join("model.safetensors")
+}
+
+fn load_worlds(cfg: &TrainConfig) -> Result<Vec<Arc<World>>, PolicyError> {
+    let mut worlds = Vec::new();
+    for spec in &cfg.maps {
+        worlds.extend(MapSet::parse(spec)?.worlds(cfg.world_seed)?);
+    }
+    if worlds.is_empty() {
+        return Err(PolicyError::Train("the training maps hold no world".into()));
+    }
+    Ok(worlds)
+}
+
+/// Discounted returns and GAE advantages of one episode.
+fn gae(rewards: &[f64], values: &[f64], gamma: f64, lambda: f64) -> (Vec<f64>, Vec<f64>) {
+    let n = rewards.len();
+    let mut adv = vec![0.0; n];
+    let mut next_value = 0.0;
+    let mut running = 0.0;
+    for t in (0..n).rev() {
+        let delta = rewards[t] + gamma * next_value - values[t];
+        running = delta + gamma * lambda * running;
+        adv[t] = running;
+        next_value = values[t];
+    }
+    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, ret)
+}
+
+/// Values `V(s_t)` for all transitions (no gradient), in chunks.
+fn values(policy: &Policy, ts: &[&Transition], cfg: &TrainConfig) -> Result<Vec<f64>, PolicyError> {
+    let net = &policy.net;
+    let mut out = Vec::with_capacity(ts.len());
+    for chunk in ts.chunks(cfg.minibatch) {
+        let partial: Vec<&[f32]> = chunk.iter().map(|t| t.input.raster.as_slice()).collect();
+        let f = net.features(&net.rasters(&partial, crate::config::MAP_CHANNELS)?)?;
+        let v = if cfg.privileged {
+            let truth: Vec<&[f32]> = chunk
+                .iter()
+                .map(|t| t.input.privileged.as_deref().unwrap_or(&t.input.raster))
+                .collect();
+            let f_hat = net.features(&net.rasters(&truth, crate::config::MAP_CHANNELS)?)?;
+            net.value(&f, Some(&f_hat))?
+        } else {
+            net.value(&f, None)?
+        };
+        out.extend(v.to_vec1::<f32>()?.into_iter().map(f64::from));
+    }
+    Ok(out)
+}
+
+/// T(M, m_t) for every transition (the pointwise MI estimate), in chunks.
+fn mi_scores(policy: &Policy, ts: &[&Transition], chunk: usize) -> Result<Vec<f64>, PolicyError> {
+    let mut out = Vec::with_capacity(ts.len());
+    for c in ts.chunks(chunk) {
+        match update::mi_embeddings(&policy.net, c)? {
+            Some((g, p)) => out.extend(
+                policy
+                    .net
+                    .mi()
+                    .score(&g, &p)?
+                    .to_vec1::<f32>()?
+                    .into_iter()
+                    .map(f64::from),
+            ),
+            None => out.extend(std::iter::repeat_n(0.0, c.len())),
+        }
+    }
+    Ok(out)
+}
+
+struct Trainer<'a> {
+    cfg: &'a TrainConfig,
+    policy: Arc<Policy>,
+    meta: ModelMeta,
+    worlds: Vec<Arc<World>>,
+    opt: AdamW,
+    opts: &'a Options,
+    csv: std::fs::File,
+    history: Vec<RoundReport>,
+}
+
+impl Trainer<'_> {
+    fn env_cfg(&self) -> EnvConfig {
+        EnvConfig {
+            max_steps: self.cfg.max_steps,
+            ..EnvConfig::default()
+        }
+    }
+
+    fn episodes(&self, phase: u64, round: usize) -> Result<Vec<EpisodeLog>, PolicyError> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+            self.cfg.seed ^ (phase << 40) ^ (round as u64).wrapping_mul(0x9E37_79B9),
+        );
+        let jobs: Vec<(Arc<World>, usize, u64)> = (0..self.cfg.episodes_per_round)
+            .map(|_| {
+                let w = Arc::clone(&self.worlds[rng.random_range(0..self.worlds.len())]);
+                let n = self.cfg.robots[rng.random_range(0..self.cfg.robots.len())];
+                (w, n, rng.random_range(0..1_000_000u64))
+            })
+            .collect();
+        let env_cfg = self.env_cfg();
+        jobs.into_par_iter()
+            .map(|(world, robots, seed)| {
+                let driver = if phase == 0 {
+                    Driver::Expert(
+                        aim_planners::classical(
+                            &self.cfg.expert,
+                            aim_planners::PlannerConfig {
+                                seed,
+                                ..Default::default()
+                            },
+                        )
+                        .map_err(|e| PolicyError::Train(e.to_string()))?,
+                    )
+                } else {
+                    Driver::Policy {
+                        seed: seed ^ 0xA5A5,
+                    }
+                };
+                rollout::run(
+                    world,
+                    robots,
+                    seed,
+                    Arc::clone(&self.policy),
+                    driver,
+                    env_cfg,
+                )
+            })
+            .collect()
+    }
+
+    fn round(&mut self, phase: u64, round: usize) -> Result<RoundReport, PolicyError> {
+        let started = Instant::now();
+        let cfg = self.cfg;
+        let episodes = self.episodes(phase, round)?;
+        let ts: Vec<&Transition> = episodes.iter().flat_map(|e| e.transitions.iter()).collect();
+        let ppo = phase == 1;
+        let mi_on = cfg.mi && ppo;
+        let d = if ppo {
+            cfg.coverage_weight_at(round)
+        } else {
+            1.0
+        };
+        let mi = if mi_on {
+            mi_scores(&self.policy, &ts, cfg.minibatch)?
+        } else {
+            vec![0.0; ts.len()]
+        };
+        let vals = values(&self.policy, &ts, cfg)?;
+        let mut targets = Vec::with_capacity(ts.len());
+        let mut returns_sum = 0.0;
+        let mut k = 0;
+        for e in &episodes {
+            let n = e.transitions.len();
+            let rewards: Vec<f64> = (0..n)
+                .map(|i| {
+                    let t = &e.transitions[i];
+                    let coverage = cfg.reward_per_m2 * t.new_area_m2;
+                    let gain = if mi_on && i + 1 < n {
+                        mi[k + i + 1] - mi[k + i]
+                    } else {
+                        0.0
+                    };
+                    cfg.time_reward + d * coverage + (1.0 - d) * gain
+                })
+                .collect();
+            returns_sum += rewards.iter().sum::<f64>();
+            let (adv, ret) = gae(&rewards, &vals[k..k + n], cfg.gamma, cfg.gae_lambda);
+            for (i, t) in e.transitions.iter().enumerate() {
+                targets.push(Target {
+                    t,
+                    advantage: adv[i] as f32,
+                    ret: ret[i] as f32,
+                });
+            }
+            k += n;
+        }
+        if ppo && targets.len() > 1 {
+            let n = targets.len() as f64;
+            let m = targets.iter().map(|t| t.advantage as f64).sum::<f64>() / n;
+            let s = (targets
+                .iter()
+                .map(|t| (t.advantage as f64 - m).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt();
+            for t in &mut targets {
+                t.advantage = ((t.advantage as f64 - m) / (s + 1e-8)) as f32;
+            }
+        }
+        let objective = if ppo {
+            Objective::Ppo
+        } else {
+            Objective::Imitation
+        };
+        let mi_coef = if ppo {
+            cfg.mi_coef_at(round)
+        } else if cfg.mi {
+            cfg.mi_coef
+        } else {
+            0.0
+        };
+        let vars = self.policy.varmap.all_vars();
+        let mut order: Vec<usize> = (0..targets.len()).collect();
+        let mut rng =
+            rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ round as u64 ^ (phase << 50));
+        let mut losses = Losses::default();
+        let mut batches = 0usize;
+        let epochs = cfg.epochs;
+        for _ in 0..epochs {
+            for i in (1..order.len()).rev() {
+                order.swap(i, rng.random_range(0..=i));
+            }
+            for chunk in order.chunks(cfg.minibatch) {
+                if chunk.len() < 2 {
+                    continue;
+                }
+                let batch: Vec<Target> = chunk
+                    .iter()
+                    .map(|&i| Target {
+                        t: targets[i].t,
+                        advantage: targets[i].advantage,
+                        ret: targets[i].ret,
+                    })
+                    .collect();
+                let (loss, l) =
+                    update::minibatch_loss(&self.policy.net, &batch, cfg, &objective, mi_coef)?;
+                update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
+                losses.add(&l, 1.0);
+                batches += 1;
+            }
+        }
+        let w = 1.0 / batches.max(1) as f64;
+        let mut mean_losses = Losses::default();
+        mean_losses.add(&losses, w);
+        let n = episodes.len() as f64;
+        let t95: Vec<f64> = episodes
+            .iter()
+            .filter_map(|e| e.t95.map(|t| t as f64))
+            .collect();
+        Ok(RoundReport {
+            phase: if ppo { "ppo" } else { "bc" },
+            round: round + 1,
+            rounds: if ppo { cfg.rounds } else { cfg.bc_rounds },
+            episodes: episodes.len(),
+            transitions: ts.len(),
+            coverage: episodes.iter().map(|e| e.coverage).sum::<f64>() / n,
+            steps: episodes.iter().map(|e| e.steps as f64).sum::<f64>() / n,
+            t95: if t95.is_empty() {
+                f64::NAN
+            } else {
+                t95.iter().sum::<f64>() / t95.len() as f64
+            },
+            episode_return: returns_sum / n,
+            policy_loss: mean_losses.policy,
+            value_loss: mean_losses.value,
+            entropy: mean_losses.entropy,
+            mi_loss: mean_losses.mi,
+            mi_estimate: mean_losses.mi_estimate,
+            secs: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn record(&mut self, r: RoundReport) -> Result<(), PolicyError> {
+        use std::io::Write;
+        writeln!(
+            self.csv,
+            "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2}",
+            r.phase,
+            r.round,
+            r.episodes,
+            r.transitions,
+            r.coverage,
+            r.steps,
+            r.t95,
+            r.episode_return,
+            r.policy_loss,
+            r.value_loss,
+            r.entropy,
+            r.mi_loss,
+            r.mi_estimate,
+            r.secs
+        )?;
+        self.history.push(r);
+        Ok(())
+    }
+
+    fn checkpoint(&self) -> Result<(), PolicyError> {
+        self.policy
+            .save_with_meta(&weights_path(&self.opts.out), &self.meta)?;
+        curves::write_png(
+            &self.opts.out.join("curves.png"),
+            &self.history,
+            self.cfg.max_steps,
+        )?;
+        Ok(())
+    }
+}
+
+const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs";
+
+/// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
+/// the final policy.
+pub fn train(
+    cfg: &TrainConfig,
+    opts: &Options,
+    on_round: &mut dyn FnMut(&RoundReport),
+) -> Result<Arc<Policy>, PolicyError> {
+    cfg.validate()?;
+    std::fs::create_dir_all(&opts.out)?;
+    let worlds = load_worlds(cfg)?;
+    let weights = weights_path(&opts.out);
+    let csv_path = opts.out.join("curves.csv");
+    let (policy, history) = if opts.resume && weights.exists() {
+        let p = Policy::load(&weights)?;
+        if p.meta.net != cfg.net {
+            return Err(PolicyError::Train(format!(
+                "{} was trained with a different network config; train into a new --out",
+                weights.display()
+            )));
+        }
+        (p, curves::read_csv(&csv_path).unwrap_or_default())
+    } else {
+        let mut meta = ModelMeta::new(cfg.net.clone());
+        meta.train = serde_json::to_value(cfg)?;
+        std::fs::write(&csv_path, format!("{CSV_HEADER}\n"))?;
+        (Policy::init(meta, cfg.seed)?, Vec::new())
+    };
+    let mut meta = policy.meta.clone();
+    meta.training_command = opts.command.clone();
+    meta.commit = opts.commit.clone();
+    meta.data = cfg.maps.clone();
+    meta.train = serde_json::to_value(cfg)?;
+    let opt = AdamW::new(
+        policy.varmap.all_vars(),
+        ParamsAdamW {
+            lr: cfg.bc_lr,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )?;
+    let csv = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&csv_path)?;
+    let mut t = Trainer {
+        cfg,
+        policy: Arc::new(policy),
+        meta,
+        worlds,
+        opt,
+        opts,
+        csv,
+        history,
+    };
+    for round in t.meta.bc_rounds_done..cfg.bc_rounds {
+        let r = t.round(0, round)?;
+        on_round(&r);
+        t.record(r)?;
+        t.meta.bc_rounds_done = round + 1;
+        if (round + 1) % cfg.checkpoint_every == 0 {
+            t.checkpoint()?;
+        }
+    }
+    t.opt.set_learning_rate(cfg.lr);
+    for round in t.meta.ppo_rounds_done..cfg.rounds {
+        let r = t.round(1, round)?;
+        on_round(&r);
+        t.record(r)?;
+        t.meta.ppo_rounds_done = round + 1;
+        if (round + 1) % cfg.checkpoint_every == 0 {
+            t.checkpoint()?;
+        }
+    }
+    t.checkpoint()?;
+    let mut out =
+        Arc::try_unwrap(t.policy).map_err(|_| PolicyError::Train("policy still shared".into()))?;
+    out.meta = t.meta;
+    Ok(Arc::new(out))
+}
