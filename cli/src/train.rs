@@ -37,6 +37,9 @@ pub struct TrainArgs {
     /// Training map sets (`aim eval --maps` syntax), comma-separated.
     #[arg(long, value_delimiter = ',')]
     maps: Vec<String>,
+    /// The classical planner imitated in behaviour cloning.
+    #[arg(long)]
+    expert: Option<String>,
     /// Ablation: the critic sees F only, not F - F_hat.
     #[arg(long)]
     no_privileged: bool,
@@ -82,6 +85,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     if !args.maps.is_empty() {
         cfg.maps = args.maps.clone();
+    }
+    if let Some(e) = &args.expert {
+        cfg.expert = e.clone();
     }
     if let Some(s) = args.seed {
         cfg.seed = s;

@@ -32,6 +32,8 @@ pub struct AimNet {
     past_goal_to_frontier: CrossAttention,
     robot_to_frontier: CrossAttention,
     affinity: Affinity,
+    /// Sinkhorn's dustbin score (a learned scalar).
+    dustbin: Tensor,
 }
 
 fn nodes_tensor(nodes: &[Node], device: &Device) -> Result<Tensor> {
@@ -88,6 +90,7 @@ impl AimNet {
             past_goal_to_frontier: CrossAttention::new(node, w, vb.pp("cross_past_goals"))?,
             robot_to_frontier: CrossAttention::new(node, w, vb.pp("cross_robots_frontiers"))?,
             affinity: Affinity::new(node, w, vb.pp("affinity"))?,
+            dustbin: vb.get_with_hints(1, "sinkhorn.dustbin", candle_nn::Init::Const(0.0))?,
         })
     }
 
@@ -184,6 +187,6 @@ impl AimNet {
             Some(&mask.t()?.contiguous()?),
         )?;
         let affinity = self.affinity.forward(&robots, &frontiers, &d_rf, &mask)?;
-        log_sinkhorn(&affinity, self.cfg.sinkhorn_iterations)
+        log_sinkhorn(&affinity, &self.dustbin, self.cfg.sinkhorn_iterations)
     }
 }

@@ -110,20 +110,37 @@ fn sinkhorn_marginals() {
     for (nr, nf) in [(4, 4), (3, 7), (5, 2)] {
         let a: Vec<f32> = (0..nr * nf).map(|_| rng.random_range(-3.0..3.0)).collect();
         let a = Tensor::from_vec(a, (nr, nf), &Device::Cpu).expect("tensor");
-        let p = log_sinkhorn(&a, 200).expect("sinkhorn").exp().expect("exp");
+        let bin = Tensor::new(&[0.5f32], &Device::Cpu).expect("bin");
+        let p = log_sinkhorn(&a, &bin, 300).expect("sinkhorn").exp().expect("exp");
         let rows: Vec<f32> = p.sum(1).expect("rows").to_vec1().expect("v");
         let cols: Vec<f32> = p.sum(0).expect("cols").to_vec1().expect("v");
         for r in rows {
             assert!((r - 1.0).abs() < 1e-4, "row sum {r} ({nr}x{nf})");
         }
-        let want = nr as f32 / nf as f32;
+        // Square: doubly stochastic. More frontiers: each taken at most once
+        // (the dustbin holds the rest). More robots: frontiers shared evenly.
+        let total: f32 = cols.iter().sum();
+        assert!((total - nr as f32).abs() < 1e-3);
         for c in cols {
-            assert!(
-                (c - want).abs() < 1e-3,
-                "column sum {c}, want {want} ({nr}x{nf})"
-            );
+            if nr == nf {
+                assert!((c - 1.0).abs() < 1e-3, "column sum {c} ({nr}x{nf})");
+            } else if nf > nr {
+                assert!(c <= 1.0 + 1e-3, "column sum {c} ({nr}x{nf})");
+            } else {
+                let want = nr as f32 / nf as f32;
+                assert!((c - want).abs() < 1e-3, "column sum {c}, want {want} ({nr}x{nf})");
+            }
         }
     }
+    // A robot may commit to one frontier: one dominant score per row gives
+    // probabilities near 1, which uniform column marginals would forbid.
+    let mut a = vec![-5.0f32; 2 * 10];
+    a[3] = 5.0;
+    a[10 + 7] = 5.0;
+    let a = Tensor::from_vec(a, (2, 10), &Device::Cpu).expect("tensor");
+    let bin = Tensor::new(&[0.0f32], &Device::Cpu).expect("bin");
+    let p: Vec<Vec<f32>> = log_sinkhorn(&a, &bin, 50).expect("sinkhorn").exp().expect("exp").to_vec2().expect("v");
+    assert!(p[0][3] > 0.95 && p[1][7] > 0.95, "{p:?}");
 }
 
 #[test]
