@@ -59,11 +59,13 @@ impl Registry {
             if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w.as_str()) {
                 match shipped_model(w) {
                     Some(path) => r.insert(w, Policy::load(&path)?),
-                    None => return Err(PolicyError::Config(format!(
+                    None => {
+                        return Err(PolicyError::Config(format!(
                         "unknown planner {w:?}: not a classical planner ({}) and no model given \
                              (pass --model {w}=PATH.safetensors)",
                         aim_planners::CLASSICAL.join(", ")
-                    ))),
+                    )))
+                    }
                 }
             }
         }

@@ -111,7 +111,10 @@ fn sinkhorn_marginals() {
         let a: Vec<f32> = (0..nr * nf).map(|_| rng.random_range(-3.0..3.0)).collect();
         let a = Tensor::from_vec(a, (nr, nf), &Device::Cpu).expect("tensor");
         let bin = Tensor::new(&[0.5f32], &Device::Cpu).expect("bin");
-        let p = log_sinkhorn(&a, &bin, 300).expect("sinkhorn").exp().expect("exp");
+        let p = log_sinkhorn(&a, &bin, 300)
+            .expect("sinkhorn")
+            .exp()
+            .expect("exp");
         let rows: Vec<f32> = p.sum(1).expect("rows").to_vec1().expect("v");
         let cols: Vec<f32> = p.sum(0).expect("cols").to_vec1().expect("v");
         for r in rows {
@@ -128,7 +131,10 @@ fn sinkhorn_marginals() {
                 assert!(c <= 1.0 + 1e-3, "column sum {c} ({nr}x{nf})");
             } else {
                 let want = nr as f32 / nf as f32;
-                assert!((c - want).abs() < 1e-3, "column sum {c}, want {want} ({nr}x{nf})");
+                assert!(
+                    (c - want).abs() < 1e-3,
+                    "column sum {c}, want {want} ({nr}x{nf})"
+                );
             }
         }
     }
@@ -139,7 +145,12 @@ fn sinkhorn_marginals() {
     a[10 + 7] = 5.0;
     let a = Tensor::from_vec(a, (2, 10), &Device::Cpu).expect("tensor");
     let bin = Tensor::new(&[0.0f32], &Device::Cpu).expect("bin");
-    let p: Vec<Vec<f32>> = log_sinkhorn(&a, &bin, 50).expect("sinkhorn").exp().expect("exp").to_vec2().expect("v");
+    let p: Vec<Vec<f32>> = log_sinkhorn(&a, &bin, 50)
+        .expect("sinkhorn")
+        .exp()
+        .expect("exp")
+        .to_vec2()
+        .expect("v");
     assert!(p[0][3] > 0.95 && p[1][7] > 0.95, "{p:?}");
 }
 

@@ -72,7 +72,13 @@ pub struct Affinity {
     query: Linear,
     phi: Mlp,
     width: usize,
+    /// Log of the weight of a direct `-d_ij` term.
+    log_distance_weight: Tensor,
 }
+
+/// The affinity starts as this much `-d_ij` (a nearest-frontier prior), so an
+/// untrained network already prefers near frontiers and learning refines it.
+const INITIAL_DISTANCE_WEIGHT: f64 = 4.0;
 
 impl Affinity {
     pub fn new(node: usize, width: usize, vb: VarBuilder) -> Result<Self> {
@@ -81,10 +87,15 @@ impl Affinity {
             query: linear_no_bias(node, width, vb.pp("query"))?,
             phi: Mlp::without_output_bias(&[2 * width + 1, width, 1], vb.pp("phi"))?,
             width,
+            log_distance_weight: vb.get_with_hints(
+                1,
+                "log_distance_weight",
+                candle_nn::Init::Const(INITIAL_DISTANCE_WEIGHT.ln()),
+            )?,
         })
     }
 
-    /// `[ni, nj]` scores, masked pairs set to [`MASKED_SCORE`].
+    /// `[ni, nj]` scores phi([k_j || q_i || d_ij]) - w d_ij, masked pairs set to [`MASKED_SCORE`].
     pub fn forward(
         &self,
         targets: &Tensor,
@@ -101,6 +112,8 @@ impl Affinity {
             sources,
             distance,
         )?;
+        let w = self.log_distance_weight.exp()?.reshape((1, 1))?;
+        let e = (e - distance.broadcast_mul(&w)?)?;
         (e * mask)? + (mask.affine(-1.0, 1.0)? * MASKED_SCORE)?
     }
 }

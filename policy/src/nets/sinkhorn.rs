@@ -41,7 +41,9 @@ pub fn log_sinkhorn(affinity: &Tensor, dustbin: &Tensor, iterations: usize) -> R
     let log_row = Tensor::from_vec(row_mass, (rows, 1), affinity.device())?;
     let log_col = col_mass.ln();
     for _ in 0..iterations {
-        p = p.broadcast_sub(&p.log_sum_exp(1)?.unsqueeze(1)?)?.broadcast_add(&log_row)?;
+        p = p
+            .broadcast_sub(&p.log_sum_exp(1)?.unsqueeze(1)?)?
+            .broadcast_add(&log_row)?;
         p = (p.broadcast_sub(&p.log_sum_exp(0)?.unsqueeze(0)?)? + log_col)?;
     }
     let p = p.narrow(0, 0, nr)?;

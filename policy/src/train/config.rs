@@ -25,8 +25,11 @@ pub struct TrainConfig {
     /// PPO rounds (the paper's "training rounds").
     pub rounds: usize,
     pub episodes_per_round: usize,
-    /// Passes over a round's transitions.
+    /// Passes over a round's transitions (PPO).
     pub epochs: usize,
+    /// Passes over a behaviour-cloning round's transitions (expert data is
+    /// cheap to collect, gradient steps are not the bottleneck of imitation).
+    pub bc_epochs: usize,
     pub minibatch: usize,
     pub lr: f64,
     pub bc_lr: f64,
@@ -75,6 +78,7 @@ impl Default for TrainConfig {
             rounds: 1100,
             episodes_per_round: 8,
             epochs: 4,
+            bc_epochs: 4,
             minibatch: 32,
             lr: 1e-5,
             bc_lr: 1e-3,
@@ -100,16 +104,15 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     /// Two CPU cores, about two hours: a 64 x 64 raster, small and medium
-    /// worlds, fewer and shorter rounds, CoScan (the best classical planner
-    /// on small and large scenes) as the expert, a larger learning rate, and
-    /// an entropy weight scaled to the shorter run.
+    /// worlds, fewer and shorter rounds, a larger learning rate, and an
+    /// entropy weight scaled to the shorter run.
     pub fn cpu() -> Self {
         Self {
             net: NetConfig::cpu(),
             maps: vec!["procedural:small:40".into(), "procedural:medium:40".into()],
             max_steps: 900,
-            expert: "coscan".into(),
             bc_rounds: 60,
+            bc_lr: 3e-3,
             rounds: 60,
             episodes_per_round: 4,
             epochs: 2,

@@ -271,7 +271,7 @@ impl Trainer<'_> {
             rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ round as u64 ^ (phase << 50));
         let mut losses = Losses::default();
         let mut batches = 0usize;
-        let epochs = cfg.epochs;
+        let epochs = if ppo { cfg.epochs } else { cfg.bc_epochs };
         for _ in 0..epochs {
             for i in (1..order.len()).rev() {
                 order.swap(i, rng.random_range(0..=i));
