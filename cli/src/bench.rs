@@ -23,6 +23,21 @@ pub enum BenchCommand {
         #[arg(long, default_value = "target")]
         work_dir: PathBuf,
     },
+    /// Learned-planner decision latency on a 480 x 480 map; SCNet in candle vs PyTorch.
+    Policy {
+        /// Where the PyTorch venv goes.
+        #[arg(long, default_value = "target")]
+        work_dir: PathBuf,
+        /// Timed decisions per case.
+        #[arg(long, default_value_t = 100)]
+        decisions: usize,
+        /// Timed SCNet forwards per case.
+        #[arg(long, default_value_t = 30)]
+        forwards: usize,
+        /// Weights to measure besides the paper-scale network (default: the shipped aim model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
     /// N simulated agents in one `aim sim` against one `aim planner`, per transport.
     Fleet(crate::fleet::FleetArgs),
     /// The subscriber process of `bench transport` (started by it).
@@ -68,6 +83,29 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
                 aim_sim::bench::run(&work_dir, &mut |step| eprintln!("bench mapping: {step}"))
                     .map_err(anyhow::Error::msg)?;
             print!("{}", aim_sim::bench::markdown(&report));
+            Ok(())
+        }
+        BenchCommand::Policy {
+            work_dir,
+            decisions,
+            forwards,
+            model,
+        } => {
+            std::fs::create_dir_all(&work_dir)
+                .with_context(|| format!("creating {}", work_dir.display()))?;
+            let policy = match model {
+                Some(path) => aim_policy::Policy::load(&path)?,
+                None => aim_policy::registry::shipped("aim").context("no shipped aim model")??,
+            };
+            let model = Some(std::sync::Arc::new(policy));
+            let opts = aim_policy::bench::BenchOptions {
+                work_dir,
+                decisions,
+                forwards,
+                model,
+            };
+            let r = aim_policy::bench::run(&opts, &|s| eprintln!("bench policy: {s}"))?;
+            print!("{}", aim_policy::bench::markdown(&r));
             Ok(())
         }
         BenchCommand::Fleet(args) => crate::fleet::run(args),

@@ -44,11 +44,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         aim_planners::CLASSICAL
             .iter()
             .copied()
-            .chain(
-                ["aim", "ncm"]
-                    .into_iter()
-                    .filter(|n| aim_policy::registry::shipped_model(n).is_some()),
-            )
+            .chain(aim_policy::registry::SHIPPED_MODELS)
             .map(str::to_owned)
             .collect()
     } else {

@@ -10,6 +10,7 @@
 //! - [`train`]: behaviour cloning, then PPO with the asymmetric critic and the
 //!   MI reward.
 
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
 mod error;

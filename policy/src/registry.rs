@@ -2,7 +2,7 @@
 //! files (`aim` and `ncm` by default, or any label given a model path).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use aim_planners::{Planner, PlannerConfig, PlannerError};
@@ -39,12 +39,30 @@ impl std::str::FromStr for ModelSpec {
     }
 }
 
-/// The default weights of a learned planner shipped in the repository
-/// (`policy/models/<label>.safetensors`), for `aim` and `ncm`.
-pub fn shipped_model(label: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    let path = dir.join(format!("{label}.safetensors"));
-    (matches!(label, "aim" | "ncm") && path.exists()).then_some(path)
+/// The models shipped in the binary: `policy/models/<label>.safetensors`
+/// and `.json`, for `aim` and `ncm`.
+const SHIPPED: [(&str, &[u8], &str); 2] = [
+    (
+        "aim",
+        include_bytes!("../models/aim.safetensors"),
+        include_str!("../models/aim.json"),
+    ),
+    (
+        "ncm",
+        include_bytes!("../models/ncm.safetensors"),
+        include_str!("../models/ncm.json"),
+    ),
+];
+
+/// Names of the learned planners that have a shipped model.
+pub const SHIPPED_MODELS: [&str; 2] = ["aim", "ncm"];
+
+/// The shipped model of `label`, if there is one.
+pub fn shipped(label: &str) -> Option<Result<Policy, PolicyError>> {
+    SHIPPED
+        .iter()
+        .find(|(l, _, _)| *l == label)
+        .map(|(_, weights, meta)| Policy::from_bytes(weights, meta))
 }
 
 impl Registry {
@@ -57,8 +75,8 @@ impl Registry {
         }
         for w in wanted {
             if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w.as_str()) {
-                match shipped_model(w) {
-                    Some(path) => r.insert(w, Policy::load(&path)?),
+                match shipped(w) {
+                    Some(policy) => r.insert(w, policy?),
                     None => {
                         return Err(PolicyError::Config(format!(
                         "unknown planner {w:?}: not a classical planner ({}) and no model given \
