@@ -3,11 +3,10 @@ use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
 use aim_mapping::inflate::passable_mask;
-use aim_mapping::navigate::{face_then_forward, follow, snap, Action, MotionConfig};
+use aim_mapping::navigate::{follow, snap, Action, MotionConfig};
 use aim_mapping::raycast::integrate_scan;
 use aim_mapping::{
-    CellRegion, CellState, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2,
-    WorldPoint,
+    CellRegion, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint,
 };
 use aim_proto::encode::{self, MapUpdateParts};
 use aim_proto::keys::FleetKeys;
@@ -58,6 +57,22 @@ pub struct Agent {
     ticks_since_full_frame: u64,
     planner_was_alive: bool,
     counters: AgentCounters,
+    /// seq of the last map update sent (0 = none).
+    map_seq: u64,
+    /// seq of the last joint-map update applied.
+    joint_seq: u64,
+    /// Lockstep: the last goal set received that answers a barrier
+    /// (boundary, joint_map_seq, complete).
+    answered: Option<(u64, u64, bool)>,
+}
+
+/// Lockstep: what the planner answered at a barrier.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundaryAnswer {
+    /// Goals are in; the horizon can start.
+    Goals,
+    /// The planner reports exploration complete.
+    Complete,
 }
 
 fn put_message(publisher: &dyn Publisher, msg: &impl Message) -> Result<(), AgentError> {
@@ -136,6 +151,9 @@ impl Agent {
             ticks_since_full_frame: 0,
             planner_was_alive: false,
             counters: AgentCounters::default(),
+            map_seq: 0,
+            joint_seq: 0,
+            answered: None,
         };
         agent.sense()?;
         Ok(agent)
@@ -180,11 +198,77 @@ impl Agent {
         Ok(())
     }
 
+    /// Publishes the current pose and a full frame of the local map again
+    /// (lockstep: for a planner that subscribed after they were first sent,
+    /// or restarted; the planner's fusion makes repeats harmless).
+    pub fn republish(&mut self) -> Result<(), AgentError> {
+        self.seq += 1;
+        let pose_msg = encode::robot_pose(&self.id, self.seq, now_ns(), self.pose);
+        put_message(self.pose_pub.as_ref(), &pose_msg)?;
+        self.counters.poses_sent += 1;
+        self.publish_map(true)
+    }
+
+    /// seqs of the last pose and map update sent (for a lockstep barrier).
+    pub fn last_seqs(&self) -> (u64, u64) {
+        (self.seq, self.map_seq)
+    }
+
+    /// Lockstep: takes in planner messages and says whether the answer to
+    /// barrier `boundary` is complete here (its goals and the joint map they
+    /// were decided on have both arrived).
+    pub fn poll_boundary(&mut self, boundary: u64) -> Option<BoundaryAnswer> {
+        self.drain_inbox();
+        match self.answered {
+            Some((b, map_seq, complete)) if b == boundary && self.joint_seq >= map_seq => {
+                Some(if complete {
+                    BoundaryAnswer::Complete
+                } else {
+                    BoundaryAnswer::Goals
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// Lockstep: plans the path to the current goal once, on the joint map
+    /// of the decision; returns the distance to the goal, cells (infinite
+    /// without a goal or path).
+    pub fn begin_horizon(&mut self) -> f32 {
+        self.field = None;
+        if let Some((goal, _)) = self.goal {
+            self.replan(goal);
+        }
+        self.distance_to_goal_cells()
+    }
+
+    /// Lockstep: one step of the horizon without replanning (act, sense,
+    /// publish); returns the distance to the goal afterwards, cells.
+    pub fn step_in_horizon(&mut self) -> Result<f32, AgentError> {
+        let action = self.horizon_action();
+        if self.backend.act(action).map_err(AgentError::Backend)? && action == Action::Forward {
+            self.counters.distance_m += self.motion.step_m;
+        }
+        self.counters.steps += 1;
+        self.sense()?;
+        Ok(self.distance_to_goal_cells())
+    }
+
+    fn distance_to_goal_cells(&self) -> f32 {
+        let here = self.local.geometry().cell_of(self.pose.position());
+        self.field
+            .as_ref()
+            .map_or(f32::INFINITY, |f| f.cells_at(here))
+    }
+
     fn drain_inbox(&mut self) {
         while let Ok(msg) = self.rx.try_recv() {
             match msg {
                 Inbound::Goals(set) => {
                     self.counters.goals_received += 1;
+                    if set.boundary > 0 {
+                        self.answered = Some((set.boundary, set.joint_map_seq, set.complete));
+                    }
                     if set.complete {
                         self.goal = None;
                         self.field = None;
@@ -206,6 +290,8 @@ impl Agent {
                     }
                     if self.joint.write_patch(&delta.patch).is_err() {
                         self.inbox.rejected.fetch_add(1, Ordering::Relaxed);
+                    } else {
+                        self.joint_seq = self.joint_seq.max(delta.seq);
                     }
                 }
             }
@@ -221,6 +307,14 @@ impl Agent {
             self.replan(goal);
         }
         self.ticks_since_plan += 1;
+        self.horizon_action()
+    }
+
+    /// The action towards the goal on the current path (no replanning).
+    fn horizon_action(&self) -> Action {
+        let Some((goal, _)) = self.goal else {
+            return Action::TurnLeft;
+        };
         let Some(field) = &self.field else {
             return Action::TurnLeft;
         };
@@ -228,13 +322,13 @@ impl Agent {
         let here = g.cell_of(self.pose.position());
         if field.cells_at(here) <= (self.cfg.goal_tolerance_m / g.resolution_m) as f32 {
             // At the goal: look at the unknown space it borders.
-            let reach = (1.0 / g.resolution_m) as i32;
-            return match snap(g.cell_of(goal), reach, |c| {
-                self.joint.get(c) == CellState::Unknown && self.local.get(c) == CellState::Unknown
-            }) {
-                Some(c) => face_then_forward(self.pose, g.center_of(c), &self.motion),
-                None => Action::TurnLeft,
-            };
+            return aim_mapping::navigate::look_towards_unknown(
+                &self.joint,
+                &self.local,
+                self.pose,
+                goal,
+                &self.motion,
+            );
         }
         follow(field, self.pose, &self.motion).unwrap_or(Action::TurnLeft)
     }
@@ -283,6 +377,11 @@ impl Agent {
         } else {
             self.ticks_since_full_frame + 1
         };
+        self.publish_map(full)
+    }
+
+    /// Sends the pending changed region (or a full frame) with the current seq.
+    fn publish_map(&mut self, full: bool) -> Result<(), AgentError> {
         let region = if full {
             Some(self.local.full_region())
         } else {
@@ -306,6 +405,7 @@ impl Agent {
             );
             put_message(self.map_pub.as_ref(), &msg)?;
             self.counters.map_updates_sent += 1;
+            self.map_seq = self.seq;
             self.pending = None;
         }
         Ok(())

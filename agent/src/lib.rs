@@ -13,7 +13,7 @@ mod config;
 mod error;
 mod inbox;
 
-pub use agent::{Agent, AgentCounters};
+pub use agent::{Agent, AgentCounters, BoundaryAnswer};
 pub use backend::{Reading, RobotBackend};
 pub use config::AgentConfig;
 pub use error::AgentError;

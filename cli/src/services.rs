@@ -127,11 +127,28 @@ pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
     let world = Arc::new(cfg.world.load()?);
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let agents = aim_sim::bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
-    report_agents(&agents, &arg.report)
+    match cfg.sim.mode {
+        aim_sim::bridge::SimMode::RealTime => {
+            let agents = aim_sim::bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
+            report_agents(&agents, &arg.report, serde_json::Value::Null)
+        }
+        aim_sim::bridge::SimMode::Lockstep => {
+            let (agents, run) =
+                aim_sim::bridge::run_lockstep(transport, &keys, world, &cfg.sim, &stop)?;
+            println!(
+                "lockstep: {} steps, coverage {:.4}, complete {}, {} planning boundaries",
+                run.steps, run.coverage, run.complete, run.boundaries
+            );
+            report_agents(&agents, &arg.report, serde_json::to_value(&run)?)
+        }
+    }
 }
 
-fn report_agents(agents: &[aim_agent::Agent], report: &Option<PathBuf>) -> anyhow::Result<()> {
+fn report_agents(
+    agents: &[aim_agent::Agent],
+    report: &Option<PathBuf>,
+    lockstep: serde_json::Value,
+) -> anyhow::Result<()> {
     let mut map_updates = 0;
     let mut poses = 0;
     for a in agents {
@@ -142,7 +159,7 @@ fn report_agents(agents: &[aim_agent::Agent], report: &Option<PathBuf>) -> anyho
     }
     write_report(
         report,
-        serde_json::json!({"robots": agents.len(), "map_updates_sent": map_updates, "poses_sent": poses}),
+        serde_json::json!({"robots": agents.len(), "map_updates_sent": map_updates, "poses_sent": poses, "lockstep": lockstep}),
     )
 }
 
@@ -154,6 +171,11 @@ pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
     let stop = stop_on_signal()?;
     let aim_sim::bridge::BackendConfig::Sim { world, sim } = &cfg.backend;
     let world = Arc::new(world.load()?);
+    if sim.mode != aim_sim::bridge::SimMode::RealTime {
+        anyhow::bail!(
+            "aim agent runs in real time only; lockstep mode is for aim sim (it steps every robot)"
+        );
+    }
     let agents = aim_sim::bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
-    report_agents(&agents, &arg.report)
+    report_agents(&agents, &arg.report, serde_json::Value::Null)
 }

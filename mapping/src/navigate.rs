@@ -2,7 +2,7 @@
 //! next waypoint down that field, and the paper's face-then-forward controller.
 
 use crate::path::{best_neighbour, nearest_reachable};
-use crate::{Cell, DistanceField, Pose2, WorldPoint};
+use crate::{Cell, CellState, DistanceField, OccupancyGrid, Pose2, WorldPoint};
 
 /// One discrete robot action (SPEC section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -154,5 +154,28 @@ mod tests {
             snap(Cell::new(0, 0), 3, |c| c.x >= 2),
             Some(Cell::new(2, 0))
         );
+    }
+}
+
+/// At its goal, a robot faces the cell nearest to `goal` (within 1 m) that
+/// is unknown both in the joint map of the decision and in its own map, else
+/// turns in place. The in-process environment and the agents both use it.
+pub fn look_towards_unknown(
+    decision_map: &OccupancyGrid,
+    own: &OccupancyGrid,
+    pose: Pose2,
+    goal: WorldPoint,
+    motion: &MotionConfig,
+) -> Action {
+    let g = decision_map.geometry();
+    let reach = (1.0 / g.resolution_m) as i32;
+    let target = snap(g.cell_of(goal), reach, |c| {
+        g.contains(c)
+            && decision_map.get(c) == CellState::Unknown
+            && own.get(c) == CellState::Unknown
+    });
+    match target {
+        Some(c) => face_then_forward(pose, g.center_of(c), motion),
+        None => Action::TurnLeft,
     }
 }

@@ -92,5 +92,24 @@ pub fn goal_assignment(set: &GoalSet) -> pb::GoalAssignment {
             })
             .collect(),
         complete: set.complete,
+        boundary: set.boundary,
+        joint_map_seq: set.joint_map_seq,
+    }
+}
+
+pub fn lockstep_barrier(b: &crate::validate::Barrier, stamp_ns: u64) -> pb::LockstepBarrier {
+    pb::LockstepBarrier {
+        boundary: b.boundary,
+        stamp_ns,
+        step: b.step,
+        robots: b
+            .robots
+            .iter()
+            .map(|(id, pose_seq, map_seq)| pb::BarrierRobot {
+                robot_id: id.to_string(),
+                pose_seq: *pose_seq,
+                map_seq: *map_seq,
+            })
+            .collect(),
     }
 }

@@ -43,6 +43,11 @@ impl FleetKeys {
         format!("aim/{}/planner/map", self.fleet)
     }
 
+    /// `aim/<fleet>/sim/barrier` (lockstep mode)
+    pub fn sim_barrier(&self) -> String {
+        format!("aim/{}/sim/barrier", self.fleet)
+    }
+
     /// `aim/<fleet>/planner/status`
     pub fn planner_status(&self) -> String {
         format!("aim/{}/planner/status", self.fleet)

@@ -21,7 +21,7 @@ pub mod pb {
 
 pub use error::WireError;
 pub use robot_id::RobotId;
-pub use validate::{GoalSet, MapDelta, PoseSample, RobotGoal, WireLimits};
+pub use validate::{Barrier, GoalSet, MapDelta, PoseSample, RobotGoal, WireLimits};
 
 /// Nanoseconds since the UNIX epoch, now.
 pub fn now_ns() -> u64 {

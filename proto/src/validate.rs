@@ -66,6 +66,19 @@ pub struct GoalSet {
     pub planner: String,
     pub goals: Vec<RobotGoal>,
     pub complete: bool,
+    /// Lockstep: the barrier answered (0 in real-time mode).
+    pub boundary: u64,
+    /// Lockstep: the joint-map update this decision was made on.
+    pub joint_map_seq: u64,
+}
+
+/// A validated `LockstepBarrier`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Barrier {
+    pub boundary: u64,
+    pub step: u64,
+    /// `(robot, pose_seq, map_seq)` in the order the planner must use.
+    pub robots: Vec<(RobotId, u64, u64)>,
 }
 
 fn finite(field: &'static str, v: f64) -> Result<f64, WireError> {
@@ -217,6 +230,34 @@ pub fn goal_assignment(bytes: &[u8], limits: &WireLimits) -> Result<GoalSet, Wir
         planner: msg.planner,
         goals,
         complete: msg.complete,
+        boundary: msg.boundary,
+        joint_map_seq: msg.joint_map_seq,
+    })
+}
+
+pub fn lockstep_barrier(bytes: &[u8], limits: &WireLimits) -> Result<Barrier, WireError> {
+    let msg = pb::LockstepBarrier::decode(bytes)?;
+    if msg.robots.len() > limits.max_goals {
+        return Err(WireError::TooManyGoals {
+            got: msg.robots.len(),
+            limit: limits.max_goals,
+        });
+    }
+    if msg.boundary == 0 {
+        return Err(WireError::OutOfRange {
+            field: "barrier.boundary",
+            value: 0.0,
+        });
+    }
+    let robots = msg
+        .robots
+        .into_iter()
+        .map(|r| Ok((RobotId::new(r.robot_id)?, r.pose_seq, r.map_seq)))
+        .collect::<Result<Vec<_>, WireError>>()?;
+    Ok(Barrier {
+        boundary: msg.boundary,
+        step: msg.step,
+        robots,
     })
 }
 

@@ -102,12 +102,39 @@ fn goal_assignment_round_trip() {
             },
         ],
         complete: false,
+        boundary: 3,
+        joint_map_seq: 9,
     };
     let bytes = encode::goal_assignment(&set).encode_to_vec();
     assert_eq!(
         validate::goal_assignment(&bytes, &WireLimits::default()),
         Ok(set)
     );
+}
+
+#[test]
+fn lockstep_barrier_round_trip_and_rejections() {
+    let b = validate::Barrier {
+        boundary: 2,
+        step: 30,
+        robots: vec![(rid("robot0"), 31, 30), (rid("robot1"), 31, 0)],
+    };
+    let bytes = encode::lockstep_barrier(&b, 7).encode_to_vec();
+    assert_eq!(
+        validate::lockstep_barrier(&bytes, &WireLimits::default()),
+        Ok(b.clone())
+    );
+    let zero = encode::lockstep_barrier(
+        &validate::Barrier {
+            boundary: 0,
+            ..b.clone()
+        },
+        7,
+    );
+    assert!(validate::lockstep_barrier(&zero.encode_to_vec(), &WireLimits::default()).is_err());
+    let mut bad_id = encode::lockstep_barrier(&b, 7);
+    bad_id.robots[0].robot_id = "no spaces allowed".into();
+    assert!(validate::lockstep_barrier(&bad_id.encode_to_vec(), &WireLimits::default()).is_err());
 }
 
 #[test]
@@ -295,6 +322,7 @@ fn random_bytes_never_panic_any_decoder() {
         let _ = validate::map_update(&bytes, &limits);
         let _ = validate::joint_map_update(&bytes, &limits);
         let _ = validate::goal_assignment(&bytes, &limits);
+        let _ = validate::lockstep_barrier(&bytes, &limits);
         let _ = validate::agent_status(&bytes);
         let _ = validate::planner_status(&bytes);
     }

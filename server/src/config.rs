@@ -12,8 +12,12 @@ pub struct ServiceConfig {
     /// Weights (`.safetensors`, with its `.json` next to it) of a learned
     /// planner; empty = the shipped model of `planner`.
     pub model: String,
-    /// Planning period, milliseconds.
+    /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,
+    /// Lockstep mode: decide once per `LockstepBarrier` from the sim (on
+    /// exactly the data it lists) instead of on a timer; exploration is
+    /// complete exactly when no frontier is reachable.
+    pub lockstep: bool,
     /// Every this many joint-map publications one is a full frame.
     pub full_frame_every: u64,
     pub status_period_ms: u64,
@@ -29,6 +33,7 @@ impl Default for ServiceConfig {
             planner: "hungarian".into(),
             model: String::new(),
             cycle_ms: 500,
+            lockstep: false,
             full_frame_every: 10,
             status_period_ms: 1000,
             max_robots: 512,

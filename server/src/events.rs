@@ -4,7 +4,7 @@
 use std::sync::mpsc::SyncSender;
 
 use aim_proto::keys::FleetKeys;
-use aim_proto::validate::{self, MapDelta, PoseSample, WireLimits};
+use aim_proto::validate::{self, Barrier, MapDelta, PoseSample, WireLimits};
 use aim_proto::RobotId;
 use aim_transport::{Subscription, Transport, TransportError};
 
@@ -22,6 +22,11 @@ pub enum Event {
     Alive {
         robot: RobotId,
         alive: bool,
+    },
+    /// Lockstep: the sim waits at a planning boundary.
+    Barrier {
+        barrier: Barrier,
+        bytes: usize,
     },
     Rejected {
         topic: &'static str,
@@ -83,6 +88,24 @@ pub fn subscribe(
                 },
             };
             let _ = map_tx.send(event);
+        }),
+    )?);
+    let barrier_tx = tx.clone();
+    subs.push(transport.subscribe(
+        &keys.sim_barrier(),
+        Box::new(move |s| {
+            let event = match validate::lockstep_barrier(s.payload, &limits) {
+                Ok(barrier) => Event::Barrier {
+                    barrier,
+                    bytes: s.payload.len(),
+                },
+                Err(e) => Event::Rejected {
+                    topic: "barrier",
+                    kind: e.kind(),
+                    bytes: s.payload.len(),
+                },
+            };
+            let _ = barrier_tx.send(event);
         }),
     )?);
     let prefix = keys.clone();

@@ -9,7 +9,7 @@ use aim_planners::{Planner, PlannerConfig, PlannerError, PlannerView};
 use aim_proto::encode::{self, MapUpdateParts};
 use aim_proto::keys::FleetKeys;
 use aim_proto::pb;
-use aim_proto::validate::WireLimits;
+use aim_proto::validate::{Barrier, WireLimits};
 use aim_proto::{now_ns, GoalSet, RobotGoal, RobotId};
 use aim_transport::{Publisher, Transport};
 use prost::Message;
@@ -50,6 +50,8 @@ struct Robot {
     last_seq: Option<u64>,
     alive: bool,
     trajectory: Vec<WorldPoint>,
+    /// seq of the last map update fused (0 = none).
+    map_seq: u64,
 }
 
 impl Robot {
@@ -59,6 +61,7 @@ impl Robot {
             last_seq: None,
             alive: false,
             trajectory: Vec::new(),
+            map_seq: 0,
         }
     }
 }
@@ -75,6 +78,34 @@ fn put(
     Ok(())
 }
 
+struct Publishers {
+    goals: Box<dyn Publisher>,
+    map: Box<dyn Publisher>,
+    status: Box<dyn Publisher>,
+}
+
+/// The service's state between events.
+struct Service<'a> {
+    cfg: &'a ServiceConfig,
+    planner: Box<dyn Planner>,
+    report: ServiceReport,
+    robots: BTreeMap<RobotId, Robot>,
+    joint: Option<OccupancyGrid>,
+    /// What agents have of the joint map (the last publications).
+    published: Option<OccupancyGrid>,
+    publications: u64,
+    joint_seq: u64,
+    goal_history: Vec<Vec<WorldPoint>>,
+    active_set: Vec<RobotId>,
+    fmm: FastMarching,
+    holding_cycles: u32,
+    status_seq: u64,
+    /// Lockstep: the barrier waiting for its data.
+    barrier: Option<Barrier>,
+    /// Lockstep: the last answer, resent when its barrier is resent.
+    answered: Option<GoalSet>,
+}
+
 /// Runs the planner service until `stop` is set.
 pub fn run(
     transport: Arc<dyn Transport>,
@@ -83,111 +114,211 @@ pub fn run(
     factory: &PlannerFactory<'_>,
     stop: &AtomicBool,
 ) -> Result<ServiceReport, ServiceError> {
-    let mut planner = factory(&cfg.planner, cfg.classical)?;
-    let goals_pub = transport.publisher(&keys.planner_goals())?;
-    let map_pub = transport.publisher(&keys.planner_map())?;
-    let status_pub = transport.publisher(&keys.planner_status())?;
+    let planner = factory(&cfg.planner, cfg.classical)?;
+    let pubs = Publishers {
+        goals: transport.publisher(&keys.planner_goals())?,
+        map: transport.publisher(&keys.planner_map())?,
+        status: transport.publisher(&keys.planner_status())?,
+    };
     let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(8192);
     let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;
     let _token = transport.declare_token(&keys.alive_planner())?;
-    tracing::info!(planner = cfg.planner, transport = transport.kind(), fleet = %keys.fleet(), "planner service up");
+    tracing::info!(planner = cfg.planner, transport = transport.kind(), fleet = %keys.fleet(), lockstep = cfg.lockstep, "planner service up");
 
-    let mut report = ServiceReport::default();
-    let mut robots: BTreeMap<RobotId, Robot> = BTreeMap::new();
-    let mut joint: Option<OccupancyGrid> = None;
-    let mut published: Option<OccupancyGrid> = None;
-    let mut publications = 0u64;
-    let mut goal_history: Vec<Vec<WorldPoint>> = Vec::new();
-    let mut active_set: Vec<RobotId> = Vec::new();
-    let mut fmm = FastMarching::new();
+    let mut svc = Service {
+        cfg,
+        planner,
+        report: ServiceReport::default(),
+        robots: BTreeMap::new(),
+        joint: None,
+        published: None,
+        publications: 0,
+        joint_seq: 0,
+        goal_history: Vec::new(),
+        active_set: Vec::new(),
+        fmm: FastMarching::new(),
+        holding_cycles: 0,
+        status_seq: 0,
+        barrier: None,
+        answered: None,
+    };
     let cycle = Duration::from_millis(cfg.cycle_ms.max(10));
     let status_period = Duration::from_millis(cfg.status_period_ms.max(100));
     let mut next_cycle = Instant::now() + cycle;
     let mut next_status = Instant::now();
-    let mut status_seq = 0u64;
-    let mut joint_seq = 0u64;
-    let mut holding_cycles = 0u32;
 
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
-        let wait = next_cycle
-            .saturating_duration_since(now)
-            .min(Duration::from_millis(50));
+        let wait = if cfg.lockstep {
+            Duration::from_millis(20)
+        } else {
+            next_cycle
+                .saturating_duration_since(now)
+                .min(Duration::from_millis(50))
+        };
         // Wait for the first event, then take whatever else is queued.
         let first = rx.recv_timeout(wait).ok();
         for event in first
             .into_iter()
             .chain(std::iter::from_fn(|| rx.try_recv().ok()))
         {
-            handle(
-                event,
-                &mut robots,
-                &mut joint,
-                &mut report.counters,
-                cfg.max_robots,
-            );
+            svc.handle(event);
         }
         if Instant::now() >= next_status {
             next_status += status_period;
-            status_seq += 1;
-            let known_free_m2 = joint.as_ref().map_or(0.0, |j| {
-                j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()
-            });
-            let pct = |p: f64| report.decision_ms_percentile(p);
-            let msg = pb::PlannerStatus {
-                seq: status_seq,
-                stamp_ns: now_ns(),
-                planner: cfg.planner.clone(),
-                robots: robots
-                    .iter()
-                    .filter(|(_, r)| r.alive)
-                    .map(|(id, _)| id.to_string())
-                    .collect(),
-                known_free_m2,
-                coverage: -1.0,
-                frontier_clusters: 0,
-                decisions: report.decisions,
-                decision_ms_p50: pct(0.5),
-                decision_ms_p99: pct(0.99),
-                counters: report.counters.to_wire(),
-                complete: report.complete,
-            };
-            put(
-                status_pub.as_ref(),
-                &msg,
-                &mut report.counters,
-                "planner.status",
-            )?;
+            svc.publish_status(&pubs)?;
+        }
+        if cfg.lockstep {
+            svc.lockstep(&pubs)?;
+            continue;
         }
         if Instant::now() < next_cycle {
             continue;
         }
         next_cycle += cycle;
-        let Some(map) = joint.as_ref() else { continue };
         // Planning cycle over the robots that are alive and have a pose.
-        let active: Vec<RobotId> = robots
+        let active: Vec<RobotId> = svc
+            .robots
             .iter()
             .filter(|(_, r)| r.alive && r.pose.is_some())
             .map(|(id, _)| id.clone())
             .collect();
-        if active.is_empty() {
-            continue;
+        if !active.is_empty() {
+            let step = svc.report.decisions * 15;
+            svc.decide(active, step, 0, &pubs)?;
         }
-        if active != active_set {
+    }
+    Ok(svc.report)
+}
+
+impl Service<'_> {
+    fn handle(&mut self, event: Event) {
+        if let Event::Barrier { barrier, bytes } = event {
+            self.report.counters.received("sim.barrier", bytes);
+            self.barrier = Some(barrier);
+            return;
+        }
+        handle(
+            event,
+            &mut self.robots,
+            &mut self.joint,
+            &mut self.report.counters,
+            self.cfg.max_robots,
+        );
+    }
+
+    fn publish_status(&mut self, pubs: &Publishers) -> Result<(), ServiceError> {
+        self.status_seq += 1;
+        let known_free_m2 = self.joint.as_ref().map_or(0.0, |j| {
+            j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()
+        });
+        let pct = |p: f64| self.report.decision_ms_percentile(p);
+        let msg = pb::PlannerStatus {
+            seq: self.status_seq,
+            stamp_ns: now_ns(),
+            planner: self.cfg.planner.clone(),
+            robots: self
+                .robots
+                .iter()
+                .filter(|(_, r)| r.alive)
+                .map(|(id, _)| id.to_string())
+                .collect(),
+            known_free_m2,
+            coverage: -1.0,
+            frontier_clusters: 0,
+            decisions: self.report.decisions,
+            decision_ms_p50: pct(0.5),
+            decision_ms_p99: pct(0.99),
+            counters: self.report.counters.to_wire(),
+            complete: self.report.complete,
+        };
+        put(
+            pubs.status.as_ref(),
+            &msg,
+            &mut self.report.counters,
+            "planner.status",
+        )
+    }
+
+    /// Lockstep: answer the pending barrier once its data is in.
+    fn lockstep(&mut self, pubs: &Publishers) -> Result<(), ServiceError> {
+        let Some(barrier) = self.barrier.as_ref() else {
+            return Ok(());
+        };
+        let last = self.answered.as_ref().map_or(0, |a| a.boundary);
+        if barrier.boundary == last {
+            // The sim resent a barrier we answered: answer again.
+            if let Some(set) = &self.answered {
+                put(
+                    pubs.goals.as_ref(),
+                    &encode::goal_assignment(set),
+                    &mut self.report.counters,
+                    "planner.goals",
+                )?;
+            }
+            self.barrier = None;
+            return Ok(());
+        }
+        if barrier.boundary < last && barrier.boundary != 1 {
+            self.barrier = None;
+            return Ok(());
+        }
+        let ready = barrier.robots.iter().all(|(id, pose_seq, map_seq)| {
+            self.robots.get(id).is_some_and(|r| {
+                r.pose.is_some()
+                    && r.last_seq.is_some_and(|s| s >= *pose_seq)
+                    && r.map_seq >= *map_seq
+            })
+        });
+        if !ready || self.joint.is_none() {
+            return Ok(());
+        }
+        let Some(barrier) = self.barrier.take() else {
+            return Ok(());
+        };
+        if barrier.boundary == 1 && last > 0 {
+            tracing::info!("lockstep: a new simulation run, the planner starts afresh");
+            self.planner.reset();
+            self.goal_history.clear();
+            self.active_set.clear();
+        }
+        let active = barrier.robots.iter().map(|(id, _, _)| id.clone()).collect();
+        self.decide(active, barrier.step, barrier.boundary, pubs)
+    }
+
+    /// One decision for `active` (in this order): analysis, planner, joint
+    /// map publication, goals.
+    fn decide(
+        &mut self,
+        active: Vec<RobotId>,
+        step: u64,
+        boundary: u64,
+        pubs: &Publishers,
+    ) -> Result<(), ServiceError> {
+        let Some(map) = self.joint.as_ref() else {
+            return Ok(());
+        };
+        if active != self.active_set {
             // Robot indices change: start the planner afresh (reassignment).
             tracing::info!(robots = active.len(), "fleet changed, reassigning");
-            planner.reset();
-            goal_history.clear();
-            active_set = active.clone();
+            self.planner.reset();
+            self.goal_history.clear();
+            self.active_set = active.clone();
         }
-        let poses: Vec<Pose2> = active.iter().filter_map(|id| robots[id].pose).collect();
+        let poses: Vec<Pose2> = active
+            .iter()
+            .filter_map(|id| self.robots.get(id).and_then(|r| r.pose))
+            .collect();
+        if poses.len() != active.len() {
+            return Ok(());
+        }
         let positions: Vec<WorldPoint> = poses.iter().map(|p| p.position()).collect();
         let trajectories: Vec<Vec<WorldPoint>> = active
             .iter()
-            .map(|id| robots[id].trajectory.clone())
+            .map(|id| self.robots[id].trajectory.clone())
             .collect();
         let t = Instant::now();
-        let analysis = analyze(map, &positions, &cfg.analysis, &mut fmm);
+        let analysis = analyze(map, &positions, &self.cfg.analysis, &mut self.fmm);
         let view = PlannerView {
             joint: map,
             robots: &poses,
@@ -195,27 +326,65 @@ pub fn run(
             clusters: &analysis.clusters,
             distance_m: &analysis.distance_m,
             trajectories: &trajectories,
-            goal_history: &goal_history,
-            step: report.decisions * 15,
+            goal_history: &self.goal_history,
+            step,
             privileged: None,
         };
-        let decision = planner.decide(&view);
-        report.decision_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        report.decisions += 1;
-        // Complete when no frontier is reachable, or when the planner has had
-        // nothing to send any robot to for a few cycles (every reachable frontier
-        // left is blacklisted as one the robots cannot observe).
-        holding_cycles = if decision.iter().all(|g| g.cluster.is_none()) {
-            holding_cycles + 1
+        let decision = self.planner.decide(&view);
+        self.report
+            .decision_ms
+            .push(t.elapsed().as_secs_f64() * 1e3);
+        self.report.decisions += 1;
+        // Complete when no frontier is reachable, or (real-time mode) when the
+        // planner has had nothing to send any robot to for a few cycles (every
+        // reachable frontier left is blacklisted as one the robots cannot
+        // observe). Lockstep mode keeps the in-process environment's rule.
+        self.holding_cycles = if decision.iter().all(|g| g.cluster.is_none()) {
+            self.holding_cycles + 1
         } else {
             0
         };
-        report.complete = !analysis.any_reachable() || holding_cycles >= HOLDING_CYCLES_DONE;
-        goal_history.push(decision.iter().map(|g| g.target).collect());
+        let holding_done = !self.cfg.lockstep && self.holding_cycles >= HOLDING_CYCLES_DONE;
+        self.report.complete = !analysis.any_reachable() || holding_done;
+        self.goal_history
+            .push(decision.iter().map(|g| g.target).collect());
+        // Joint map: the region that changed since the last publication.
+        let copy = self
+            .published
+            .get_or_insert_with(|| OccupancyGrid::unknown(*map.geometry()));
+        let full = self
+            .publications
+            .is_multiple_of(self.cfg.full_frame_every.max(1));
+        let region = if full {
+            Some(map.full_region())
+        } else {
+            map.diff_region(copy)
+        };
+        if let Some(region) = region {
+            if let Ok(patch) = map.extract(region) {
+                self.joint_seq += 1;
+                let msg = encode::joint_map_update(MapUpdateParts {
+                    seq: self.joint_seq,
+                    stamp_ns: now_ns(),
+                    geometry: map.geometry(),
+                    patch: &patch,
+                    full_frame: full,
+                    encoding: pb::CellEncoding::RleRosI8,
+                });
+                put(
+                    pubs.map.as_ref(),
+                    &msg,
+                    &mut self.report.counters,
+                    "planner.map",
+                )?;
+                let _ = copy.write_patch(&patch);
+                self.publications += 1;
+            }
+        }
         let set = GoalSet {
-            decision_id: report.decisions,
+            decision_id: self.report.decisions,
             stamp_ns: now_ns(),
-            planner: cfg.planner.clone(),
+            planner: self.cfg.planner.clone(),
             goals: active
                 .iter()
                 .zip(&decision)
@@ -225,41 +394,22 @@ pub fn run(
                     cluster_id: g.cluster,
                 })
                 .collect(),
-            complete: report.complete,
+            complete: self.report.complete,
+            boundary,
+            joint_map_seq: self.joint_seq,
         };
-        // Joint map: the region that changed since the last publication.
-        let copy = published.get_or_insert_with(|| OccupancyGrid::unknown(*map.geometry()));
-        let full = publications.is_multiple_of(cfg.full_frame_every.max(1));
-        let region = if full {
-            Some(map.full_region())
-        } else {
-            map.diff_region(copy)
-        };
-        if let Some(region) = region {
-            if let Ok(patch) = map.extract(region) {
-                joint_seq += 1;
-                let msg = encode::joint_map_update(MapUpdateParts {
-                    seq: joint_seq,
-                    stamp_ns: now_ns(),
-                    geometry: map.geometry(),
-                    patch: &patch,
-                    full_frame: full,
-                    encoding: pb::CellEncoding::RleRosI8,
-                });
-                put(map_pub.as_ref(), &msg, &mut report.counters, "planner.map")?;
-                let _ = copy.write_patch(&patch);
-                publications += 1;
-            }
-        }
         // Goals after the map, so whoever sees `complete` has the final map.
         put(
-            goals_pub.as_ref(),
+            pubs.goals.as_ref(),
             &encode::goal_assignment(&set),
-            &mut report.counters,
+            &mut self.report.counters,
             "planner.goals",
         )?;
+        if boundary > 0 {
+            self.answered = Some(set);
+        }
+        Ok(())
     }
-    Ok(report)
 }
 
 fn handle(
@@ -273,12 +423,14 @@ fn handle(
         robots.contains_key(id) || robots.len() < max_robots
     };
     match event {
+        // Taken by the service before (lockstep state).
+        Event::Barrier { .. } => {}
         Event::Rejected { topic, kind, bytes } => {
             counters.received(
-                if topic == "pose" {
-                    "agent.pose"
-                } else {
-                    "agent.map"
+                match topic {
+                    "pose" => "agent.pose",
+                    "barrier" => "sim.barrier",
+                    _ => "agent.map",
                 },
                 bytes,
             );
@@ -338,6 +490,13 @@ fn handle(
             }
             if map.fuse_patch(&delta.patch).is_err() {
                 counters.reject("map", "region_outside");
+                return;
+            }
+            if let Some(robot) = delta.robot {
+                if room(robots, &robot) {
+                    let r = robots.entry(robot).or_insert_with(Robot::new);
+                    r.map_seq = r.map_seq.max(delta.seq);
+                }
             }
         }
     }

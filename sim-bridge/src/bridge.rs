@@ -1,18 +1,20 @@
 //! `aim sim`: N simulated robots, each driven by a real [`aim_agent::Agent`]
-//! over the configured transport, in real time (a fixed tick rate).
+//! over the configured transport, in real time (a fixed tick rate) or in
+//! lockstep (the world waits for the planner at every planning boundary,
+//! and a run is step-for-step the in-process environment's episode).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use aim_agent::{Agent, AgentConfig, AgentError, Reading, RobotBackend};
+use aim_agent::{Agent, AgentConfig, AgentError, BoundaryAnswer, Reading, RobotBackend};
 use aim_mapping::navigate::Action;
 use aim_proto::keys::FleetKeys;
 use aim_proto::RobotId;
 use aim_transport::Transport;
 use serde::{Deserialize, Serialize};
 
-use crate::{SensorConfig, Simulator, World};
+use crate::{HorizonTracker, SensorConfig, Simulator, World};
 
 /// One robot of a shared simulator seen as hardware.
 pub struct SimBackend {
@@ -44,6 +46,60 @@ impl RobotBackend for SimBackend {
     }
 }
 
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimMode {
+    /// Every agent ticks at `rate_hz`; the planner plans on its own timer.
+    #[default]
+    RealTime,
+    /// Deterministic: at each planning boundary the world publishes a
+    /// `LockstepBarrier` and waits for the planner's answer; horizons end as
+    /// in the in-process environment (arrival, stuck, `horizon_steps`). Needs
+    /// `lockstep = true` on the planner.
+    Lockstep,
+}
+
+/// `[sim.lockstep]` settings (the in-process environment's defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LockstepConfig {
+    pub max_steps: u64,
+    pub horizon_steps: u32,
+    pub stuck_steps: u32,
+    /// A barrier is resent this often until the planner answers, ms.
+    pub resend_ms: u64,
+    /// Give up (with an error) when the planner has not answered a barrier
+    /// for this long, seconds.
+    pub answer_timeout_s: f64,
+}
+
+impl Default for LockstepConfig {
+    fn default() -> Self {
+        let env = crate::EnvConfig::default();
+        Self {
+            max_steps: env.max_steps,
+            horizon_steps: env.horizon_steps,
+            stuck_steps: env.stuck_steps,
+            resend_ms: 500,
+            answer_timeout_s: 60.0,
+        }
+    }
+}
+
+/// What a lockstep run did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LockstepReport {
+    pub steps: u64,
+    /// Explored explorable free area / explorable area, from the union of
+    /// the robots' own maps (what the in-process environment measures).
+    pub coverage: f64,
+    /// The planner reported exploration complete (otherwise the step limit
+    /// or a stop ended the run).
+    pub complete: bool,
+    pub boundaries: u64,
+}
+
 /// `[sim]` settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -57,6 +113,8 @@ pub struct BridgeConfig {
     pub robot_prefix: String,
     pub sensor: SensorConfig,
     pub agent: AgentConfig,
+    pub mode: SimMode,
+    pub lockstep: LockstepConfig,
 }
 
 impl Default for BridgeConfig {
@@ -68,6 +126,8 @@ impl Default for BridgeConfig {
             robot_prefix: "robot".into(),
             sensor: SensorConfig::default(),
             agent: AgentConfig::default(),
+            mode: SimMode::RealTime,
+            lockstep: LockstepConfig::default(),
         }
     }
 }
@@ -86,7 +146,46 @@ pub fn run(
     run_robots(transport, keys, world, &ids, cfg, stop)
 }
 
-/// [`run`] with explicit robot ids (one simulated robot per id).
+/// One simulated robot per id, each a real agent.
+fn start_agents(
+    transport: &dyn Transport,
+    keys: &FleetKeys,
+    world: &Arc<World>,
+    ids: &[RobotId],
+    cfg: &BridgeConfig,
+) -> Result<Vec<Agent>, AgentError> {
+    let starts = world
+        .sample_starts(ids.len(), cfg.seed)
+        .map_err(|e| AgentError::Backend(e.to_string()))?;
+    let sim = Simulator::new(Arc::clone(world), &starts, cfg.sensor, cfg.seed)
+        .map_err(|e| AgentError::Backend(e.to_string()))?;
+    let sim = Arc::new(Mutex::new(sim));
+    let mut agents = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let backend = Box::new(SimBackend {
+            sim: Arc::clone(&sim),
+            robot: i,
+        });
+        agents.push(Agent::new(
+            transport,
+            keys,
+            id.clone(),
+            *world.truth.geometry(),
+            backend,
+            cfg.agent,
+        )?);
+    }
+    tracing::info!(
+        robots = ids.len(),
+        world = world.name,
+        mode = ?cfg.mode,
+        rate_hz = cfg.rate_hz,
+        "sim-bridge up"
+    );
+    Ok(agents)
+}
+
+/// [`run`] with explicit robot ids (one simulated robot per id), real time.
 pub fn run_robots(
     transport: Arc<dyn Transport>,
     keys: &FleetKeys,
@@ -95,34 +194,7 @@ pub fn run_robots(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
 ) -> Result<Vec<Agent>, AgentError> {
-    let starts = world
-        .sample_starts(ids.len(), cfg.seed)
-        .map_err(|e| AgentError::Backend(e.to_string()))?;
-    let sim = Simulator::new(Arc::clone(&world), &starts, cfg.sensor, cfg.seed)
-        .map_err(|e| AgentError::Backend(e.to_string()))?;
-    let sim = Arc::new(Mutex::new(sim));
-    let mut agents = Vec::with_capacity(ids.len());
-    for (i, id) in ids.iter().enumerate() {
-        let id = id.clone();
-        let backend = Box::new(SimBackend {
-            sim: Arc::clone(&sim),
-            robot: i,
-        });
-        agents.push(Agent::new(
-            transport.as_ref(),
-            keys,
-            id,
-            *world.truth.geometry(),
-            backend,
-            cfg.agent,
-        )?);
-    }
-    tracing::info!(
-        robots = cfg.robots,
-        world = world.name,
-        rate_hz = cfg.rate_hz,
-        "sim-bridge up"
-    );
+    let mut agents = start_agents(transport.as_ref(), keys, &world, ids, cfg)?;
     let period = Duration::from_secs_f64(1.0 / cfg.rate_hz.max(0.1));
     let mut next = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -139,6 +211,124 @@ pub fn run_robots(
         }
     }
     Ok(agents)
+}
+
+/// Lockstep mode: runs until the planner reports exploration complete, the
+/// step limit, or `stop`. Robots are `<prefix>0..<prefix>N-1`, in this order
+/// everywhere (barriers, the planner's robot order, stepping).
+pub fn run_lockstep(
+    transport: Arc<dyn Transport>,
+    keys: &FleetKeys,
+    world: Arc<World>,
+    cfg: &BridgeConfig,
+    stop: &AtomicBool,
+) -> Result<(Vec<Agent>, LockstepReport), AgentError> {
+    let ids = (0..cfg.robots)
+        .map(|i| RobotId::new(format!("{}{i}", cfg.robot_prefix)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut agents = start_agents(transport.as_ref(), keys, &world, &ids, cfg)?;
+    let barrier_pub = transport.publisher(&keys.sim_barrier())?;
+    let starts = world
+        .sample_starts(ids.len(), cfg.seed)
+        .map_err(|e| AgentError::Backend(e.to_string()))?;
+    let (explorable, explorable_cells) = world.explorable(&starts);
+    let lc = cfg.lockstep;
+    let g = *world.truth.geometry();
+    let tolerance_cells = (cfg.agent.goal_tolerance_m / g.resolution_m) as f32;
+    let mut report = LockstepReport {
+        steps: 0,
+        coverage: 0.0,
+        complete: false,
+        boundaries: 0,
+    };
+    'run: while !stop.load(Ordering::Relaxed) {
+        report.boundaries += 1;
+        let boundary = report.boundaries;
+        let asked = Instant::now();
+        let mut sent: Option<Instant> = None;
+        let answer = loop {
+            if stop.load(Ordering::Relaxed) {
+                break 'run;
+            }
+            if sent.is_none_or(|t| t.elapsed() >= Duration::from_millis(lc.resend_ms.max(10))) {
+                if sent.is_some() {
+                    // Unanswered: the planner may have missed the robots'
+                    // data (it subscribed late or restarted). Send it again.
+                    for a in &mut agents {
+                        a.republish()?;
+                    }
+                }
+                let barrier = aim_proto::Barrier {
+                    boundary,
+                    step: report.steps,
+                    robots: agents
+                        .iter()
+                        .map(|a| {
+                            let (pose_seq, map_seq) = a.last_seqs();
+                            (a.id().clone(), pose_seq, map_seq)
+                        })
+                        .collect(),
+                };
+                let msg = aim_proto::encode::lockstep_barrier(&barrier, aim_proto::now_ns());
+                barrier_pub.put(&prost::Message::encode_to_vec(&msg))?;
+                sent = Some(Instant::now());
+            }
+            let answers: Vec<Option<BoundaryAnswer>> = agents
+                .iter_mut()
+                .map(|a| a.poll_boundary(boundary))
+                .collect();
+            if answers.iter().all(Option::is_some) {
+                break answers.contains(&Some(BoundaryAnswer::Complete));
+            }
+            if asked.elapsed().as_secs_f64() > lc.answer_timeout_s {
+                return Err(AgentError::Backend(format!(
+                    "lockstep: no answer from the planner to barrier {} within {} s \
+                     (is `aim planner` running with lockstep = true on the same fleet?)",
+                    boundary, lc.answer_timeout_s
+                )));
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        };
+        if answer {
+            report.complete = true;
+            break;
+        }
+        let start: Vec<f32> = agents.iter_mut().map(|a| a.begin_horizon()).collect();
+        let mut horizon = HorizonTracker::new(start, tolerance_cells, lc.stuck_steps);
+        for _ in 0..lc.horizon_steps {
+            let mut end = false;
+            for (r, agent) in agents.iter_mut().enumerate() {
+                let d = agent.step_in_horizon()?;
+                end |= horizon.update(r, d);
+            }
+            report.steps += 1;
+            if report.steps >= lc.max_steps {
+                break 'run;
+            }
+            if end {
+                break;
+            }
+        }
+    }
+    // Coverage as the environment counts it: explorable cells that are free
+    // in the fusion of the robots' maps.
+    let explored = (0..g.len())
+        .filter(|&i| {
+            explorable[i]
+                && agents.iter().map(|a| a.local_map().cells()[i]).fold(
+                    aim_mapping::CellState::Unknown,
+                    aim_mapping::CellState::fuse,
+                ) == aim_mapping::CellState::Free
+        })
+        .count();
+    report.coverage = explored as f64 / explorable_cells.max(1) as f64;
+    tracing::info!(
+        steps = report.steps,
+        coverage = report.coverage,
+        complete = report.complete,
+        "lockstep run finished"
+    );
+    Ok((agents, report))
 }
 
 /// Which world `aim sim` simulates: a map file, or the procedural generator.

@@ -11,14 +11,14 @@ use std::sync::Arc;
 
 use aim_mapping::analysis::{analyze, AnalysisConfig};
 use aim_mapping::cluster::FrontierCluster;
-use aim_mapping::navigate::{face_then_forward, follow, snap, Action};
+use aim_mapping::navigate::{follow, snap, Action};
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::sensor::SensorConfig;
-use crate::{EpisodeMetrics, SimError, Simulator, World, NAV_INFLATION_M};
+use crate::{EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -244,8 +244,11 @@ impl ExplorationEnv {
                 f.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here))
             })
             .collect();
-        let mut best = vec![f32::INFINITY; self.robots()];
-        let mut since_progress = vec![0u32; self.robots()];
+        let mut horizon =
+            HorizonTracker::new(start_distance, tolerance_cells, self.cfg.stuck_steps);
+        // What a robot knows of the map during the horizon: the joint map of
+        // the decision and its own observations since (as a distributed agent).
+        let decision_map = self.joint.clone();
         let mut taken = 0;
         'horizon: while taken < self.cfg.horizon_steps {
             let mut end_horizon = false;
@@ -257,7 +260,13 @@ impl ExplorationEnv {
                     .is_some_and(|f| f.cells_at(here) <= tolerance_cells);
                 let action = if at_goal {
                     // At the goal: look at the unknown space it borders.
-                    self.look_towards_unknown(pose, goals[r])
+                    aim_mapping::navigate::look_towards_unknown(
+                        &decision_map,
+                        &self.local[r],
+                        pose,
+                        goals[r],
+                        self.sim.motion(),
+                    )
                 } else {
                     field
                         .as_ref()
@@ -269,20 +278,7 @@ impl ExplorationEnv {
                 self.sense(r);
                 let here = g.cell_of(self.sim.robots()[r].pose.position());
                 let d = field.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here));
-                // Arriving ends the horizon; a robot that started at its goal
-                // (holding, or sent back to the same frontier) does not.
-                if d <= tolerance_cells && start_distance[r] > tolerance_cells {
-                    end_horizon = true;
-                }
-                if d < best[r] - 0.5 {
-                    best[r] = d;
-                    since_progress[r] = 0;
-                } else if start_distance[r] > tolerance_cells {
-                    since_progress[r] += 1;
-                    if since_progress[r] >= self.cfg.stuck_steps {
-                        end_horizon = true;
-                    }
-                }
+                end_horizon |= horizon.update(r, d);
             }
             taken += 1;
             self.step += 1;
@@ -304,20 +300,6 @@ impl ExplorationEnv {
         }
         self.refresh();
         Ok(self.outcome(taken, before))
-    }
-
-    /// Face the unknown cell nearest to `goal` (within 1 m), else turn in place.
-    fn look_towards_unknown(&self, pose: Pose2, goal: WorldPoint) -> Action {
-        let g = self.joint.geometry();
-        let centre = g.cell_of(goal);
-        let reach = (1.0 / g.resolution_m) as i32;
-        let target = snap(centre, reach, |c| {
-            self.joint.get(c) == CellState::Unknown && g.contains(c)
-        });
-        match target {
-            Some(c) => face_then_forward(pose, g.center_of(c), self.sim.motion()),
-            None => Action::TurnLeft,
-        }
     }
 
     fn outcome(&self, steps_taken: u32, explored_before: usize) -> StepOutcome {

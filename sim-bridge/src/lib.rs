@@ -10,6 +10,7 @@ pub mod bench;
 pub mod bridge;
 pub mod env;
 pub mod error;
+pub mod horizon;
 pub mod metrics;
 pub mod render;
 pub mod robot;
@@ -19,6 +20,7 @@ pub mod world;
 
 pub use env::{EnvBatch, EnvConfig, ExplorationEnv, Observation, StepOutcome};
 pub use error::SimError;
+pub use horizon::HorizonTracker;
 pub use metrics::EpisodeMetrics;
 pub use robot::{RobotState, NAV_INFLATION_M, ROBOT_RADIUS_M};
 pub use sensor::SensorConfig;

@@ -53,6 +53,21 @@ impl TestNet {
         self.toml(&format!("connect = [\"tcp/127.0.0.1:{}\"]", self.port))
     }
 
+    /// The `[transport]` section of a process config (planner, sim):
+    /// listening (Zenoh) or connecting.
+    pub fn transport_section(&self, listen: bool) -> String {
+        let body = if listen {
+            self.listener_toml()
+        } else {
+            self.connector_toml()
+        };
+        format!(
+            "[transport]\n{}",
+            body.replace("[zenoh]", "[transport.zenoh]")
+                .replace("[iceoryx2]", "[transport.iceoryx2]")
+        )
+    }
+
     fn toml(&self, endpoint: &str) -> String {
         format!(
             "kind = \"{}\"\n\n[zenoh]\nmode = \"peer\"\n{endpoint}\nmulticast_scouting = false\n\n[iceoryx2]\nprefix = \"{}\"\nmax_publishers = 32\n",

@@ -1,0 +1,162 @@
+//! Equivalence: `aim sim` in lockstep mode against `aim planner` (two real
+//! processes, over Zenoh TCP loopback and over iceoryx2) takes exactly the
+//! steps and reaches exactly the coverage of the in-process environment for
+//! the same world, planner and seed.
+
+use std::process::Command;
+use std::sync::Arc;
+use std::time::Duration;
+
+use aim_mapping::generator::SizeClass;
+use aim_planners::PlannerConfig;
+use aim_sim::{EnvConfig, World};
+use aim_tests::{Proc, TestNet};
+use aim_transport::TransportKind;
+
+struct Case {
+    planner: &'static str,
+    size_class: SizeClass,
+    world_seed: u64,
+    robots: usize,
+    seed: u64,
+}
+
+/// (steps, coverage, complete) of the in-process environment.
+fn in_process(case: &Case) -> (u64, f64, bool) {
+    let world = Arc::new(World::procedural(case.size_class, case.world_seed).expect("world"));
+    let registry = aim_policy::Registry::load(&[], &[case.planner.to_owned()]).expect("planners");
+    let mut planner = registry
+        .planner(
+            case.planner,
+            PlannerConfig {
+                seed: case.seed,
+                ..PlannerConfig::default()
+            },
+        )
+        .expect("planner");
+    let (rec, _) = aim_eval::run_episode(
+        world,
+        case.robots,
+        case.seed,
+        planner.as_mut(),
+        EnvConfig::default(),
+        false,
+    )
+    .expect("episode");
+    (rec.steps, rec.coverage, rec.complete)
+}
+
+/// (steps, coverage, complete) of `aim planner` + `aim sim` in lockstep.
+fn distributed(kind: TransportKind, case: &Case) -> (u64, f64, bool) {
+    let net = TestNet::new(kind);
+    let fleet = format!("lockstep{}", net.port);
+    let planner_cfg = net.write_config(
+        &format!("planner-{}", case.planner),
+        &format!(
+            "fleet = \"{fleet}\"\n{}\n[planner]\nplanner = \"{}\"\nlockstep = true\n[planner.classical]\nseed = {}\n",
+            net.transport_section(true),
+            case.planner,
+            case.seed
+        ),
+    );
+    let sim_cfg = net.write_config(
+        &format!("sim-{}", case.planner),
+        &format!(
+            "fleet = \"{fleet}\"\n{}\n[world]\nsize_class = \"{}\"\nworld_seed = {}\n[sim]\nrobots = {}\nseed = {}\nmode = \"lockstep\"\n",
+            net.transport_section(false),
+            case.size_class,
+            case.world_seed,
+            case.robots,
+            case.seed
+        ),
+    );
+    let report = sim_cfg.with_extension("report.json");
+    let mut planner = Proc::spawn(
+        "planner",
+        Command::new(env!("CARGO_BIN_EXE_aim"))
+            .args(["planner", "--config"])
+            .arg(&planner_cfg)
+            .env("AIM_LOG", "warn"),
+    )
+    .expect("planner");
+    let mut sim = Proc::spawn(
+        "sim",
+        Command::new(env!("CARGO_BIN_EXE_aim"))
+            .args(["sim", "--config"])
+            .arg(&sim_cfg)
+            .arg("--report")
+            .arg(&report)
+            .env("AIM_LOG", "warn"),
+    )
+    .expect("sim");
+    let status = sim.wait_exit(Duration::from_secs(300)).expect("sim exits");
+    let _ = planner.terminate(Duration::from_secs(10));
+    assert!(status.success(), "aim sim failed: {status:?}");
+    let text = std::fs::read_to_string(&report).expect("report");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let l = &v["lockstep"];
+    (
+        l["steps"].as_u64().expect("steps"),
+        l["coverage"].as_f64().expect("coverage"),
+        l["complete"].as_bool().expect("complete"),
+    )
+}
+
+fn check(kind: TransportKind, case: &Case) {
+    let want = in_process(case);
+    let got = distributed(kind, case);
+    assert_eq!(
+        got.0,
+        want.0,
+        "{} {}: steps (distributed, in-process)",
+        kind.name(),
+        case.planner
+    );
+    assert!(
+        (got.1 - want.1).abs() < 1e-9,
+        "{} {}: coverage {} vs {}",
+        kind.name(),
+        case.planner,
+        got.1,
+        want.1
+    );
+    assert_eq!(got.2, want.2, "{} {}: complete", kind.name(), case.planner);
+}
+
+const CASES: [Case; 3] = [
+    Case {
+        planner: "hungarian",
+        size_class: SizeClass::Small,
+        world_seed: 4,
+        robots: 3,
+        seed: 2,
+    },
+    Case {
+        planner: "coscan",
+        size_class: SizeClass::Medium,
+        world_seed: 7,
+        robots: 4,
+        seed: 5,
+    },
+    Case {
+        planner: "aim",
+        size_class: SizeClass::Medium,
+        world_seed: 4,
+        robots: 5,
+        seed: 2,
+    },
+];
+
+#[test]
+fn lockstep_over_zenoh_equals_the_in_process_environment() {
+    for case in &CASES {
+        check(TransportKind::Zenoh, case);
+    }
+}
+
+#[test]
+fn lockstep_over_iceoryx2_equals_the_in_process_environment() {
+    for case in &CASES {
+        check(TransportKind::Iceoryx2, case);
+    }
+}
