@@ -114,6 +114,29 @@ pub fn snap(cell: Cell, radius: i32, ok: impl Fn(Cell) -> bool) -> Option<Cell> 
     best.map(|(_, c)| c)
 }
 
+/// At its goal, a robot faces the cell nearest to `goal` (within 1 m) that
+/// is unknown both in the joint map of the decision and in its own map, else
+/// turns in place. The in-process environment and the agents both use it.
+pub fn look_towards_unknown(
+    decision_map: &OccupancyGrid,
+    own: &OccupancyGrid,
+    pose: Pose2,
+    goal: WorldPoint,
+    motion: &MotionConfig,
+) -> Action {
+    let g = decision_map.geometry();
+    let reach = (1.0 / g.resolution_m) as i32;
+    let target = snap(g.cell_of(goal), reach, |c| {
+        g.contains(c)
+            && decision_map.get(c) == CellState::Unknown
+            && own.get(c) == CellState::Unknown
+    });
+    match target {
+        Some(c) => face_then_forward(pose, g.center_of(c), motion),
+        None => Action::TurnLeft,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,28 +177,5 @@ mod tests {
             snap(Cell::new(0, 0), 3, |c| c.x >= 2),
             Some(Cell::new(2, 0))
         );
-    }
-}
-
-/// At its goal, a robot faces the cell nearest to `goal` (within 1 m) that
-/// is unknown both in the joint map of the decision and in its own map, else
-/// turns in place. The in-process environment and the agents both use it.
-pub fn look_towards_unknown(
-    decision_map: &OccupancyGrid,
-    own: &OccupancyGrid,
-    pose: Pose2,
-    goal: WorldPoint,
-    motion: &MotionConfig,
-) -> Action {
-    let g = decision_map.geometry();
-    let reach = (1.0 / g.resolution_m) as i32;
-    let target = snap(g.cell_of(goal), reach, |c| {
-        g.contains(c)
-            && decision_map.get(c) == CellState::Unknown
-            && own.get(c) == CellState::Unknown
-    });
-    match target {
-        Some(c) => face_then_forward(pose, g.center_of(c), motion),
-        None => Action::TurnLeft,
     }
 }

@@ -229,19 +229,15 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
             Ok((v, rows)) => (Some(v), None, rows.into_iter().map(Some).collect()),
             Err(e) => (None, Some(e), vec![None; sides.len()]),
         };
-    let forwards = sides
-        .iter()
-        .zip(candle)
-        .zip(torch_rows)
-        .map(
-            |((&side, c), t): ((&usize, (f64, f64)), Option<(f64, f64)>)| ForwardRow {
-                side,
-                candle_p50_ms: c.0,
-                candle_p99_ms: c.1,
-                torch_p50_ms: t.map(|t| t.0),
-                torch_p99_ms: t.map(|t| t.1),
-            },
-        )
+    let torch_rows: Vec<Option<(f64, f64)>> = torch_rows;
+    let forwards = (0..sides.len())
+        .map(|i| ForwardRow {
+            side: sides[i],
+            candle_p50_ms: candle[i].0,
+            candle_p99_ms: candle[i].1,
+            torch_p50_ms: torch_rows[i].map(|t| t.0),
+            torch_p99_ms: torch_rows[i].map(|t| t.1),
+        })
         .collect();
     Ok(BenchReport {
         map_cells,

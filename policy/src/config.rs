@@ -73,13 +73,13 @@ impl NetConfig {
 
     pub fn validate(&self) -> Result<(), PolicyError> {
         let bad = |reason: String| Err(PolicyError::Config(reason));
-        if self.raster_cells == 0 || self.raster_cells % SCNET_STRIDE != 0 {
+        if self.raster_cells == 0 || !self.raster_cells.is_multiple_of(SCNET_STRIDE) {
             return bad(format!(
                 "raster_cells = {} must be a positive multiple of {SCNET_STRIDE}",
                 self.raster_cells
             ));
         }
-        if self.funet_pool == 0 || self.feature_cells() % self.funet_pool != 0 {
+        if self.funet_pool == 0 || !self.feature_cells().is_multiple_of(self.funet_pool) {
             return bad(format!(
                 "funet_pool = {} must divide raster_cells / {SCNET_STRIDE} = {}",
                 self.funet_pool,

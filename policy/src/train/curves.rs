@@ -8,6 +8,38 @@ use aim_mapping::render::{line_plot, Series};
 use super::RoundReport;
 use crate::PolicyError;
 
+pub fn csv_row(r: &RoundReport) -> String {
+    format!(
+        "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2}",
+        r.phase,
+        r.round,
+        r.episodes,
+        r.transitions,
+        r.coverage,
+        r.steps,
+        r.t95,
+        r.episode_return,
+        r.policy_loss,
+        r.value_loss,
+        r.entropy,
+        r.mi_loss,
+        r.mi_estimate,
+        r.secs
+    )
+}
+
+/// Rewrites `curves.csv` with `rows` (a resume drops rows after the last
+/// checkpoint).
+pub fn write_csv(path: &Path, rows: &[RoundReport]) -> Result<(), PolicyError> {
+    let mut text = format!("{}\n", super::CSV_HEADER);
+    for r in rows {
+        text.push_str(&csv_row(r));
+        text.push('\n');
+    }
+    std::fs::write(path, text)?;
+    Ok(())
+}
+
 /// Reads the rows of a previous run (for the picture after a resume).
 pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
     let text = std::fs::read_to_string(path).ok()?;

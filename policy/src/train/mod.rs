@@ -362,7 +362,7 @@ impl Trainer<'_> {
     }
 }
 
-const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs";
+pub(crate) const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs";
 
 /// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
 /// the final policy.
@@ -384,7 +384,11 @@ pub fn train(
                 weights.display()
             )));
         }
-        (p, curves::read_csv(&csv_path).unwrap_or_default())
+        // Rounds after the last checkpoint are redone: drop their rows.
+        let mut rows = curves::read_csv(&csv_path).unwrap_or_default();
+        rows.truncate(p.meta.bc_rounds_done + p.meta.ppo_rounds_done);
+        curves::write_csv(&csv_path, &rows)?;
+        (p, rows)
     } else {
         let mut meta = ModelMeta::new(cfg.net.clone());
         meta.train = serde_json::to_value(cfg)?;
@@ -392,7 +396,12 @@ pub fn train(
         (Policy::init(meta, cfg.seed)?, Vec::new())
     };
     let mut meta = policy.meta.clone();
-    meta.training_command = opts.command.clone();
+    // A resumed run records every command that trained it.
+    meta.training_command = if opts.resume && !meta.training_command.is_empty() {
+        format!("{} && {}", meta.training_command, opts.command)
+    } else {
+        opts.command.clone()
+    };
     meta.commit = opts.commit.clone();
     meta.data = cfg.maps.clone();
     meta.train = serde_json::to_value(cfg)?;
