@@ -5,7 +5,14 @@
 use std::process::Command;
 
 fn demo(transport: &str, seed: u64) -> serde_json::Value {
-    let out = std::env::temp_dir().join(format!("aim-e2e-{transport}-{}", std::process::id()));
+    demo_with(transport, seed, "hungarian")
+}
+
+fn demo_with(transport: &str, seed: u64, planner: &str) -> serde_json::Value {
+    let out = std::env::temp_dir().join(format!(
+        "aim-e2e-{transport}-{planner}-{}",
+        std::process::id()
+    ));
     let status = Command::new(env!("CARGO_BIN_EXE_aim"))
         .args([
             "demo",
@@ -23,6 +30,8 @@ fn demo(transport: &str, seed: u64) -> serde_json::Value {
             "240",
             "--rate-hz",
             "40",
+            "--planner",
+            planner,
         ])
         .arg("--out")
         .arg(&out)
@@ -66,4 +75,11 @@ fn iceoryx2_explores_a_small_world() {
 #[test]
 fn zenoh_shm_explores_a_small_world() {
     check(&demo("zenoh-shm", 3), "zenoh-shm");
+}
+
+#[test]
+fn the_shipped_aim_model_explores_a_small_world() {
+    let summary = demo_with("zenoh", 4, "aim");
+    check(&summary, "zenoh");
+    assert_eq!(summary["planner"], "aim");
 }
