@@ -111,7 +111,7 @@ impl TrainConfig {
             net: NetConfig::cpu(),
             maps: vec!["procedural:small:40".into(), "procedural:medium:40".into()],
             max_steps: 900,
-            bc_rounds: 60,
+            bc_rounds: 45,
             bc_lr: 3e-3,
             rounds: 60,
             episodes_per_round: 4,
