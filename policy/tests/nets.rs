@@ -313,3 +313,67 @@ fn checkpoint_round_trip_and_bad_files() {
     assert!(Policy::load(&path).is_err());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The MI network learns: on pairs (global map, partial view of it) the
+/// Donsker-Varadhan bound rises well above zero when trained on its own
+/// loss (shuffled in-batch negatives), at the learning rate 1e-3.
+#[test]
+fn the_mi_estimator_learns_a_positive_bound() {
+    use candle_nn::Optimizer;
+    let cfg = small_net();
+    let p = policy(cfg.clone());
+    let s = cfg.raster_cells;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let b = 8;
+    let mut global = Vec::new();
+    let mut partial = Vec::new();
+    for _ in 0..b {
+        let m: Vec<f32> = (0..2 * s * s)
+            .map(|_| f32::from(rng.random_bool(0.4)))
+            .collect();
+        let seen: Vec<f32> = m
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| if (i % s) < s / 2 { v } else { 0.0 })
+            .collect();
+        global.extend(m);
+        partial.extend(seen);
+    }
+    let g = Tensor::from_vec(global, (b, 2, s, s), &Device::Cpu).expect("g");
+    let m = Tensor::from_vec(partial, (b, 2, s, s), &Device::Cpu).expect("m");
+    let vars: Vec<candle_core::Var> = p
+        .varmap
+        .data()
+        .lock()
+        .expect("lock")
+        .iter()
+        .filter(|(k, _)| k.starts_with("mi."))
+        .map(|(_, v)| v.clone())
+        .collect();
+    let mut opt = candle_nn::AdamW::new(
+        vars,
+        candle_nn::ParamsAdamW {
+            lr: 1e-3,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )
+    .expect("opt");
+    let bound = |p: &Policy| {
+        let eg = p.net.mi().embed(&g).expect("embed");
+        let em = p.net.mi().embed(&m).expect("embed");
+        update::dv_bound(&p.net, &eg, &em).expect("bound")
+    };
+    let before = bound(&p).to_scalar::<f32>().expect("scalar");
+    for _ in 0..150 {
+        let loss = bound(&p).neg().expect("neg");
+        opt.backward_step(&loss).expect("step");
+    }
+    let after = bound(&p).to_scalar::<f32>().expect("scalar");
+    assert!(before.abs() < 0.1, "untrained bound {before}");
+    // The bound is at most ln(B) = 2.08 for B = 8 in-batch negatives.
+    assert!(
+        after > 1.0,
+        "DV bound after training: {after} (before {before})"
+    );
+}
