@@ -1,37 +1,37 @@
-//! Process topologies and faults with real processes over Zenoh on loopback:
-//! agents as separate `aim agent` processes, an agent process killed with
-//! SIGKILL mid-run, and the planner killed and restarted mid-run.
+//! Process topologies and faults with real processes, over Zenoh on loopback
+//! and over iceoryx2: agents as separate `aim agent` processes, an agent
+//! process killed with SIGKILL mid-run, and the planner killed and restarted
+//! mid-run.
 
 use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use aim_proto::validate::{self, WireLimits};
-use aim_tests::{free_port, Proc};
+use aim_tests::{Proc, TestNet};
+use aim_transport::TransportKind;
 
 struct Fleet {
     dir: std::path::PathBuf,
-    port: u16,
+    net: TestNet,
 }
 
 impl Fleet {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("aim-faults-{name}-{}", std::process::id()));
+    fn new(name: &str, kind: TransportKind) -> Self {
+        let dir = std::env::temp_dir().join(format!(
+            "aim-faults-{name}-{}-{}",
+            kind.name(),
+            std::process::id()
+        ));
         std::fs::create_dir_all(&dir).expect("temp dir");
         Self {
             dir,
-            port: free_port(),
+            net: TestNet::new(kind),
         }
     }
 
     fn transport(&self, listen: bool) -> String {
-        let ep = format!("\"tcp/127.0.0.1:{}\"", self.port);
-        let (l, c) = if listen {
-            (ep, String::new())
-        } else {
-            (String::new(), ep)
-        };
-        format!("[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [{l}]\nconnect = [{c}]\n")
+        format!("{}\n", self.net.transport_section(listen))
     }
 
     fn planner(&self) -> Proc {
@@ -100,9 +100,9 @@ struct Watcher {
 }
 
 impl Watcher {
-    fn new(port: u16) -> Self {
-        let mut cfg = aim_transport::TransportConfig::default();
-        cfg.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
+    fn new(net: &TestNet) -> Self {
+        let cfg: aim_transport::TransportConfig =
+            toml::from_str(&net.connector_toml()).expect("transport config");
         let transport = aim_transport::open(&cfg).expect("session");
         let state = Arc::new(Mutex::new((false, Vec::new(), 0)));
         let s = Arc::clone(&state);
@@ -144,11 +144,10 @@ impl Watcher {
     }
 }
 
-#[test]
-fn a_killed_agent_is_dropped_and_the_rest_complete_the_map() {
-    let fleet = Fleet::new("agent");
+fn a_killed_agent_is_dropped_and_the_rest_complete_the_map(kind: TransportKind) {
+    let fleet = Fleet::new("agent", kind);
     let _planner = fleet.planner();
-    let watcher = Watcher::new(fleet.port);
+    let watcher = Watcher::new(&fleet.net);
     let _a = fleet.sim("a", 2, 1);
     let mut b = fleet.sim("b", 1, 2);
     watcher.wait(Duration::from_secs(60), "three robots assigned", |s| {
@@ -161,11 +160,10 @@ fn a_killed_agent_is_dropped_and_the_rest_complete_the_map() {
     watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
 }
 
-#[test]
-fn agents_keep_going_while_the_planner_restarts() {
-    let fleet = Fleet::new("planner");
+fn agents_keep_going_while_the_planner_restarts(kind: TransportKind) {
+    let fleet = Fleet::new("planner", kind);
     let mut planner = fleet.planner();
-    let watcher = Watcher::new(fleet.port);
+    let watcher = Watcher::new(&fleet.net);
     let _sim = fleet.sim("r", 3, 3);
     watcher.wait(Duration::from_secs(60), "first decisions", |s| s.2 >= 3);
     planner.kill9();
@@ -180,13 +178,33 @@ fn agents_keep_going_while_the_planner_restarts() {
 
 #[test]
 fn separate_agent_processes_explore_together() {
-    let fleet = Fleet::new("agents");
+    let fleet = Fleet::new("agents", TransportKind::Zenoh);
     let _planner = fleet.planner();
-    let watcher = Watcher::new(fleet.port);
+    let watcher = Watcher::new(&fleet.net);
     let _a = fleet.agent("left", 1);
     let _b = fleet.agent("right", 2);
     watcher.wait(Duration::from_secs(60), "both agents assigned", |s| {
         s.1.len() == 2
     });
     watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
+}
+
+#[test]
+fn zenoh_a_killed_agent_is_dropped_and_the_rest_complete_the_map() {
+    a_killed_agent_is_dropped_and_the_rest_complete_the_map(TransportKind::Zenoh);
+}
+
+#[test]
+fn iceoryx2_a_killed_agent_is_dropped_and_the_rest_complete_the_map() {
+    a_killed_agent_is_dropped_and_the_rest_complete_the_map(TransportKind::Iceoryx2);
+}
+
+#[test]
+fn zenoh_agents_keep_going_while_the_planner_restarts() {
+    agents_keep_going_while_the_planner_restarts(TransportKind::Zenoh);
+}
+
+#[test]
+fn iceoryx2_agents_keep_going_while_the_planner_restarts() {
+    agents_keep_going_while_the_planner_restarts(TransportKind::Iceoryx2);
 }
