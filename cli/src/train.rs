@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Preset {
-    /// 96 x 96 raster, small and medium worlds, ~2 h on 2 CPU cores.
+    /// 64 x 64 raster, small and medium worlds, 45 cloning + 60 PPO rounds: under an hour on 2 CPU cores.
     Cpu,
     /// The paper's scale and hyper-parameters (Table I).
     Paper,

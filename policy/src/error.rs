@@ -18,6 +18,8 @@ pub enum PolicyError {
     Eval(#[from] aim_eval::EvalError),
     #[error("map: {0}")]
     Map(#[from] aim_mapping::MapError),
+    #[error("{0}")]
+    UnknownPlanner(String),
     #[error("training config: {0}")]
     Train(String),
 }
