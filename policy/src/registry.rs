@@ -78,7 +78,7 @@ impl Registry {
                 match shipped(w) {
                     Some(policy) => r.insert(w, policy?),
                     None => {
-                        return Err(PolicyError::Config(format!(
+                        return Err(PolicyError::UnknownPlanner(format!(
                         "unknown planner {w:?}: not a classical planner ({}) and no model given \
                              (pass --model {w}=PATH.safetensors)",
                         aim_planners::CLASSICAL.join(", ")
