@@ -15,8 +15,7 @@ pub struct ServiceConfig {
     /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,
     /// Lockstep mode: decide once per `LockstepBarrier` from the sim (on
-    /// exactly the data it lists) instead of on a timer; exploration is
-    /// complete exactly when no frontier is reachable.
+    /// exactly the data it lists) instead of on a timer.
     pub lockstep: bool,
     /// Every this many joint-map publications one is a full frame.
     pub full_frame_every: u64,

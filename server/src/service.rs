@@ -21,7 +21,8 @@ use crate::{Counters, ServiceConfig, ServiceError};
 pub type PlannerFactory<'a> =
     dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> + 'a;
 
-/// Cycles in which every robot holds before exploration counts as complete.
+/// Cycles in which every robot holds before exploration counts as complete
+/// (`aim_sim::env::HOLDING_DECISIONS_DONE` is the same rule in-process).
 const HOLDING_CYCLES_DONE: u32 = 3;
 
 /// What a run of the service did.
@@ -335,16 +336,16 @@ impl Service<'_> {
             .decision_ms
             .push(t.elapsed().as_secs_f64() * 1e3);
         self.report.decisions += 1;
-        // Complete when no frontier is reachable, or (real-time mode) when the
-        // planner has had nothing to send any robot to for a few cycles (every
-        // reachable frontier left is blacklisted as one the robots cannot
-        // observe). Lockstep mode keeps the in-process environment's rule.
+        // Complete when no frontier is reachable, or when the planner has had
+        // nothing to send any robot to for a few cycles (every reachable
+        // frontier left is blacklisted as one the robots cannot observe); the
+        // in-process environment applies the same two rules.
         self.holding_cycles = if decision.iter().all(|g| g.cluster.is_none()) {
             self.holding_cycles + 1
         } else {
             0
         };
-        let holding_done = !self.cfg.lockstep && self.holding_cycles >= HOLDING_CYCLES_DONE;
+        let holding_done = self.holding_cycles >= HOLDING_CYCLES_DONE;
         self.report.complete = !analysis.any_reachable() || holding_done;
         self.goal_history
             .push(decision.iter().map(|g| g.target).collect());

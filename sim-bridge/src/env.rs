@@ -81,6 +81,12 @@ pub struct StepOutcome {
     pub done: bool,
 }
 
+/// Decisions in a row in which every robot holds (its goal is its own
+/// position) after which the episode is complete: every frontier left is
+/// one the planner will not send anyone to (blacklisted as unobservable).
+/// The planner service applies the same rule (`HOLDING_CYCLES_DONE`).
+pub const HOLDING_DECISIONS_DONE: u32 = 3;
+
 pub struct ExplorationEnv {
     cfg: EnvConfig,
     sim: Simulator,
@@ -104,6 +110,7 @@ pub struct ExplorationEnv {
     fmm: FastMarching,
     done: bool,
     complete: bool,
+    holding: u32,
 }
 
 impl ExplorationEnv {
@@ -141,6 +148,7 @@ impl ExplorationEnv {
             fmm: FastMarching::new(),
             done: false,
             complete: false,
+            holding: 0,
         };
         for r in 0..n {
             env.sense(r);
@@ -222,6 +230,16 @@ impl ExplorationEnv {
         }
         let before = self.explored_cells;
         if self.done {
+            return Ok(self.outcome(0, before));
+        }
+        let all_hold = goals
+            .iter()
+            .zip(&self.poses)
+            .all(|(g, p)| *g == p.position());
+        self.holding = if all_hold { self.holding + 1 } else { 0 };
+        if self.holding >= HOLDING_DECISIONS_DONE {
+            self.done = true;
+            self.complete = true;
             return Ok(self.outcome(0, before));
         }
         self.goal_history.push(goals.to_vec());
