@@ -44,7 +44,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         aim_planners::CLASSICAL
             .iter()
             .copied()
-            .chain(aim_policy::registry::SHIPPED_MODELS)
+            .chain(aim_policy::registry::shipped_names())
             .map(str::to_owned)
             .collect()
     } else {

@@ -16,17 +16,6 @@ pub enum Choice<'a> {
     Greedy,
     /// Sampled (PPO rollouts).
     Sample(&'a mut dyn rand::RngCore),
-    /// Given per robot (behaviour cloning replays the expert's choice).
-    Given(&'a [Option<usize>]),
-}
-
-/// One decision as the trainer needs it.
-pub struct Step {
-    pub input: PolicyInput,
-    /// Frontier node index per robot; `None` for a robot with no reachable
-    /// candidate (it holds and is not part of the log-probability).
-    pub actions: Vec<Option<usize>>,
-    pub log_prob: f32,
 }
 
 pub struct AimPlanner {
@@ -92,10 +81,6 @@ impl AimPlanner {
         }
     }
 
-    pub fn policy(&self) -> &Arc<Policy> {
-        &self.policy
-    }
-
     /// Log assignment probabilities for `input`.
     pub fn log_probs(&self, input: &PolicyInput) -> Result<Tensor> {
         let net = &self.policy.net;
@@ -156,11 +141,6 @@ impl AimPlanner {
                     }
                     pick
                 }
-                Choice::Given(given) => given
-                    .get(r)
-                    .copied()
-                    .flatten()
-                    .filter(|&j| j < nf && reachable[j]),
             };
             actions.push(a);
         }
@@ -204,25 +184,6 @@ impl AimPlanner {
             })
             .collect()
     }
-
-    /// A whole decision.
-    pub fn decide_with(
-        &mut self,
-        view: &PlannerView<'_>,
-        choice: Choice<'_>,
-    ) -> Result<(Decision, Step)> {
-        let input = self.prepare(view);
-        let (actions, log_prob) = self.choose(&input, choice)?;
-        let decision = self.finish(view, &input, &actions);
-        Ok((
-            decision,
-            Step {
-                input,
-                actions,
-                log_prob,
-            },
-        ))
-    }
 }
 
 impl Planner for AimPlanner {
@@ -231,8 +192,9 @@ impl Planner for AimPlanner {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        match self.decide_with(view, Choice::Greedy) {
-            Ok((d, _)) => d,
+        let input = self.prepare(view);
+        match self.choose(&input, Choice::Greedy) {
+            Ok((actions, _)) => self.finish(view, &input, &actions),
             Err(e) => {
                 // The network failing on a valid view is a bug; hold rather
                 // than panic inside a running service, and say so.

@@ -55,7 +55,9 @@ const SHIPPED: [(&str, &[u8], &str); 2] = [
 ];
 
 /// Names of the learned planners that have a shipped model.
-pub const SHIPPED_MODELS: [&str; 2] = ["aim", "ncm"];
+pub fn shipped_names() -> impl Iterator<Item = &'static str> {
+    SHIPPED.iter().map(|(label, _, _)| *label)
+}
 
 /// The shipped model of `label`, if there is one.
 pub fn shipped(label: &str) -> Option<Result<Policy, PolicyError>> {

@@ -5,8 +5,8 @@ use std::sync::mpsc::SyncSender;
 
 use aim_proto::keys::FleetKeys;
 use aim_proto::validate::{self, Barrier, MapDelta, PoseSample, WireLimits};
-use aim_proto::RobotId;
-use aim_transport::{Subscription, Transport, TransportError};
+use aim_proto::{RobotId, WireError};
+use aim_transport::{Sample, Subscription, Transport, TransportError};
 
 pub enum Event {
     Pose {
@@ -44,6 +44,28 @@ fn robot_of_key(key: &str) -> Option<RobotId> {
         .flatten()
 }
 
+/// Subscribes to `key`; every sample becomes `decode`'s event, or a counted
+/// rejection on `topic`.
+fn validated(
+    transport: &dyn Transport,
+    key: &str,
+    topic: &'static str,
+    tx: SyncSender<Event>,
+    decode: impl Fn(&Sample<'_>) -> Result<Event, WireError> + Send + 'static,
+) -> Result<Box<dyn Subscription>, TransportError> {
+    transport.subscribe(
+        key,
+        Box::new(move |s| {
+            let event = decode(&s).unwrap_or_else(|e| Event::Rejected {
+                topic,
+                kind: e.kind(),
+                bytes: s.payload.len(),
+            });
+            let _ = tx.send(event);
+        }),
+    )
+}
+
 pub fn subscribe(
     transport: &dyn Transport,
     keys: &FleetKeys,
@@ -52,61 +74,43 @@ pub fn subscribe(
 ) -> Result<Vec<Box<dyn Subscription>>, TransportError> {
     let fleet = keys.fleet().to_string();
     let mut subs = Vec::new();
-    let pose_tx = tx.clone();
-    subs.push(transport.subscribe(
+    subs.push(validated(
+        transport,
         &format!("aim/{fleet}/agent/*/pose"),
-        Box::new(move |s| {
-            let event = match validate::pose(s.payload) {
-                Ok(sample) => Event::Pose {
-                    sample,
-                    bytes: s.payload.len(),
-                    key_robot: robot_of_key(s.key),
-                },
-                Err(e) => Event::Rejected {
-                    topic: "pose",
-                    kind: e.kind(),
-                    bytes: s.payload.len(),
-                },
-            };
-            let _ = pose_tx.send(event);
-        }),
+        "pose",
+        tx.clone(),
+        move |s| {
+            validate::pose(s.payload).map(|sample| Event::Pose {
+                sample,
+                bytes: s.payload.len(),
+                key_robot: robot_of_key(s.key),
+            })
+        },
     )?);
-    let map_tx = tx.clone();
-    subs.push(transport.subscribe(
+    subs.push(validated(
+        transport,
         &format!("aim/{fleet}/agent/*/map"),
-        Box::new(move |s| {
-            let event = match validate::map_update(s.payload, &limits) {
-                Ok(delta) => Event::Map {
-                    delta,
-                    bytes: s.payload.len(),
-                    key_robot: robot_of_key(s.key),
-                },
-                Err(e) => Event::Rejected {
-                    topic: "map",
-                    kind: e.kind(),
-                    bytes: s.payload.len(),
-                },
-            };
-            let _ = map_tx.send(event);
-        }),
+        "map",
+        tx.clone(),
+        move |s| {
+            validate::map_update(s.payload, &limits).map(|delta| Event::Map {
+                delta,
+                bytes: s.payload.len(),
+                key_robot: robot_of_key(s.key),
+            })
+        },
     )?);
-    let barrier_tx = tx.clone();
-    subs.push(transport.subscribe(
+    subs.push(validated(
+        transport,
         &keys.sim_barrier(),
-        Box::new(move |s| {
-            let event = match validate::lockstep_barrier(s.payload, &limits) {
-                Ok(barrier) => Event::Barrier {
-                    barrier,
-                    bytes: s.payload.len(),
-                },
-                Err(e) => Event::Rejected {
-                    topic: "barrier",
-                    kind: e.kind(),
-                    bytes: s.payload.len(),
-                },
-            };
-            let _ = barrier_tx.send(event);
-        }),
+        "barrier",
+        tx.clone(),
+        move |s| {
+            validate::lockstep_barrier(s.payload, &limits).map(|barrier| Event::Barrier {
+                barrier,
+                bytes: s.payload.len(),
+            })
+        },
     )?);
     let prefix = keys.clone();
     subs.push(transport.watch_liveliness(

@@ -132,6 +132,15 @@ impl Default for BridgeConfig {
     }
 }
 
+impl BridgeConfig {
+    /// `<robot_prefix>0 .. <robot_prefix>N-1`.
+    pub fn robot_ids(&self) -> Result<Vec<RobotId>, aim_proto::WireError> {
+        (0..self.robots)
+            .map(|i| RobotId::new(format!("{}{i}", self.robot_prefix)))
+            .collect()
+    }
+}
+
 /// Hosts the robots until `stop` is set; returns the agents' final state.
 pub fn run(
     transport: Arc<dyn Transport>,
@@ -140,9 +149,7 @@ pub fn run(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
 ) -> Result<Vec<Agent>, AgentError> {
-    let ids = (0..cfg.robots)
-        .map(|i| RobotId::new(format!("{}{i}", cfg.robot_prefix)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let ids = cfg.robot_ids()?;
     run_robots(transport, keys, world, &ids, cfg, stop)
 }
 
@@ -153,7 +160,7 @@ fn start_agents(
     world: &Arc<World>,
     ids: &[RobotId],
     cfg: &BridgeConfig,
-) -> Result<Vec<Agent>, AgentError> {
+) -> Result<(Vec<Agent>, Vec<aim_mapping::Pose2>), AgentError> {
     let starts = world
         .sample_starts(ids.len(), cfg.seed)
         .map_err(|e| AgentError::Backend(e.to_string()))?;
@@ -182,7 +189,7 @@ fn start_agents(
         rate_hz = cfg.rate_hz,
         "sim-bridge up"
     );
-    Ok(agents)
+    Ok((agents, starts))
 }
 
 /// [`run`] with explicit robot ids (one simulated robot per id), real time.
@@ -194,7 +201,7 @@ pub fn run_robots(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
 ) -> Result<Vec<Agent>, AgentError> {
-    let mut agents = start_agents(transport.as_ref(), keys, &world, ids, cfg)?;
+    let (mut agents, _) = start_agents(transport.as_ref(), keys, &world, ids, cfg)?;
     let period = Duration::from_secs_f64(1.0 / cfg.rate_hz.max(0.1));
     let mut next = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -223,14 +230,9 @@ pub fn run_lockstep(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
 ) -> Result<(Vec<Agent>, LockstepReport), AgentError> {
-    let ids = (0..cfg.robots)
-        .map(|i| RobotId::new(format!("{}{i}", cfg.robot_prefix)))
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut agents = start_agents(transport.as_ref(), keys, &world, &ids, cfg)?;
+    let ids = cfg.robot_ids()?;
+    let (mut agents, starts) = start_agents(transport.as_ref(), keys, &world, &ids, cfg)?;
     let barrier_pub = transport.publisher(&keys.sim_barrier())?;
-    let starts = world
-        .sample_starts(ids.len(), cfg.seed)
-        .map_err(|e| AgentError::Backend(e.to_string()))?;
     let (explorable, explorable_cells) = world.explorable(&starts);
     let lc = cfg.lockstep;
     let g = *world.truth.geometry();

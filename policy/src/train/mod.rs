@@ -101,8 +101,11 @@ fn values(policy: &Policy, ts: &[&Transition], cfg: &TrainConfig) -> Result<Vec<
         let v = if cfg.privileged {
             let truth: Vec<&[f32]> = chunk
                 .iter()
-                .map(|t| t.input.privileged.as_deref().unwrap_or(&t.input.raster))
-                .collect();
+                .map(|t| t.input.privileged.as_deref())
+                .collect::<Option<_>>()
+                .ok_or_else(|| {
+                    PolicyError::Train("the privileged critic needs privileged inputs".into())
+                })?;
             let f_hat = net.features(&net.rasters(&truth, crate::config::MAP_CHANNELS)?)?;
             net.value(&f, Some(&f_hat))?
         } else {
@@ -152,9 +155,9 @@ impl Trainer<'_> {
         }
     }
 
-    fn episodes(&self, phase: u64, round: usize) -> Result<Vec<EpisodeLog>, PolicyError> {
+    fn episodes(&self, phase: Objective, round: usize) -> Result<Vec<EpisodeLog>, PolicyError> {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-            self.cfg.seed ^ (phase << 40) ^ (round as u64).wrapping_mul(0x9E37_79B9),
+            self.cfg.seed ^ (phase.seed_bits() << 40) ^ (round as u64).wrapping_mul(0x9E37_79B9),
         );
         let jobs: Vec<(Arc<World>, usize, u64)> = (0..self.cfg.episodes_per_round)
             .map(|_| {
@@ -166,7 +169,7 @@ impl Trainer<'_> {
         let env_cfg = self.env_cfg();
         jobs.into_par_iter()
             .map(|(world, robots, seed)| {
-                let driver = if phase == 0 {
+                let driver = if phase == Objective::Imitation {
                     Driver::Expert(
                         aim_planners::classical(
                             &self.cfg.expert,
@@ -194,12 +197,12 @@ impl Trainer<'_> {
             .collect()
     }
 
-    fn round(&mut self, phase: u64, round: usize) -> Result<RoundReport, PolicyError> {
+    fn round(&mut self, phase: Objective, round: usize) -> Result<RoundReport, PolicyError> {
         let started = Instant::now();
         let cfg = self.cfg;
         let episodes = self.episodes(phase, round)?;
         let ts: Vec<&Transition> = episodes.iter().flat_map(|e| e.transitions.iter()).collect();
-        let ppo = phase == 1;
+        let ppo = phase == Objective::Ppo;
         let mi_on = cfg.mi && ppo;
         let d = if ppo {
             cfg.coverage_weight_at(round)
@@ -253,11 +256,6 @@ impl Trainer<'_> {
                 t.advantage = ((t.advantage as f64 - m) / (s + 1e-8)) as f32;
             }
         }
-        let objective = if ppo {
-            Objective::Ppo
-        } else {
-            Objective::Imitation
-        };
         let mi_coef = if ppo {
             cfg.mi_coef_at(round)
         } else if cfg.mi {
@@ -267,8 +265,9 @@ impl Trainer<'_> {
         };
         let vars = self.policy.varmap.all_vars();
         let mut order: Vec<usize> = (0..targets.len()).collect();
-        let mut rng =
-            rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ round as u64 ^ (phase << 50));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+            cfg.seed ^ round as u64 ^ (phase.seed_bits() << 50),
+        );
         let mut losses = Losses::default();
         let mut batches = 0usize;
         let epochs = if ppo { cfg.epochs } else { cfg.bc_epochs };
@@ -280,16 +279,9 @@ impl Trainer<'_> {
                 if chunk.len() < 2 {
                     continue;
                 }
-                let batch: Vec<Target> = chunk
-                    .iter()
-                    .map(|&i| Target {
-                        t: targets[i].t,
-                        advantage: targets[i].advantage,
-                        ret: targets[i].ret,
-                    })
-                    .collect();
+                let batch: Vec<Target> = chunk.iter().map(|&i| targets[i]).collect();
                 let (loss, l) =
-                    update::minibatch_loss(&self.policy.net, &batch, cfg, &objective, mi_coef)?;
+                    update::minibatch_loss(&self.policy.net, &batch, cfg, &phase, mi_coef)?;
                 update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 batches += 1;
@@ -328,24 +320,7 @@ impl Trainer<'_> {
 
     fn record(&mut self, r: RoundReport) -> Result<(), PolicyError> {
         use std::io::Write;
-        writeln!(
-            self.csv,
-            "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2}",
-            r.phase,
-            r.round,
-            r.episodes,
-            r.transitions,
-            r.coverage,
-            r.steps,
-            r.t95,
-            r.episode_return,
-            r.policy_loss,
-            r.value_loss,
-            r.entropy,
-            r.mi_loss,
-            r.mi_estimate,
-            r.secs
-        )?;
+        writeln!(self.csv, "{}", curves::csv_row(&r))?;
         self.history.push(r);
         Ok(())
     }
@@ -427,23 +402,25 @@ pub fn train(
         csv,
         history,
     };
-    for round in t.meta.bc_rounds_done..cfg.bc_rounds {
-        let r = t.round(0, round)?;
-        on_round(&r);
-        t.record(r)?;
-        t.meta.bc_rounds_done = round + 1;
-        if (round + 1) % cfg.checkpoint_every == 0 {
-            t.checkpoint()?;
+    for phase in [Objective::Imitation, Objective::Ppo] {
+        let (done, total) = match phase {
+            Objective::Imitation => (t.meta.bc_rounds_done, cfg.bc_rounds),
+            Objective::Ppo => (t.meta.ppo_rounds_done, cfg.rounds),
+        };
+        if phase == Objective::Ppo {
+            t.opt.set_learning_rate(cfg.lr);
         }
-    }
-    t.opt.set_learning_rate(cfg.lr);
-    for round in t.meta.ppo_rounds_done..cfg.rounds {
-        let r = t.round(1, round)?;
-        on_round(&r);
-        t.record(r)?;
-        t.meta.ppo_rounds_done = round + 1;
-        if (round + 1) % cfg.checkpoint_every == 0 {
-            t.checkpoint()?;
+        for round in done..total {
+            let r = t.round(phase, round)?;
+            on_round(&r);
+            t.record(r)?;
+            match phase {
+                Objective::Imitation => t.meta.bc_rounds_done = round + 1,
+                Objective::Ppo => t.meta.ppo_rounds_done = round + 1,
+            }
+            if (round + 1) % cfg.checkpoint_every == 0 {
+                t.checkpoint()?;
+            }
         }
     }
     t.checkpoint()?;

@@ -11,6 +11,7 @@ use crate::model::AimNet;
 use crate::planner::{action_log_prob, choice_entropy};
 
 /// A transition with its training targets.
+#[derive(Clone, Copy)]
 pub struct Target<'a> {
     pub t: &'a Transition,
     pub advantage: f32,
@@ -37,9 +38,24 @@ impl Losses {
     }
 }
 
+/// The two training phases and their policy losses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Objective {
+    /// Behaviour cloning: episodes driven by the expert, cross-entropy on its
+    /// choices.
     Imitation,
+    /// PPO on the sampled policy's own episodes.
     Ppo,
+}
+
+impl Objective {
+    /// Mixed into the phase's random seeds.
+    pub fn seed_bits(self) -> u64 {
+        match self {
+            Objective::Imitation => 0,
+            Objective::Ppo => 1,
+        }
+    }
 }
 
 fn mean(terms: &[Tensor], like: &Tensor) -> Result<Tensor> {
@@ -134,12 +150,13 @@ pub fn minibatch_loss(
     }
     let policy_loss = mean(&policy_terms, &value_loss)?;
     let entropy = mean(&entropy_terms, &value_loss)?;
+    // Cloning matches the expert; the entropy bonus is a PPO term.
+    let entropy_coef = match objective {
+        Objective::Imitation => 0.0,
+        Objective::Ppo => cfg.entropy_coef,
+    };
     let mut total =
-        ((&policy_loss + (&value_loss * cfg.value_coef)?)? - (&entropy * cfg.entropy_coef)?)?;
-    if matches!(objective, Objective::Imitation) {
-        // Cloning matches the expert; the entropy bonus is a PPO term.
-        total = (&policy_loss + (&value_loss * cfg.value_coef)?)?;
-    }
+        ((&policy_loss + (&value_loss * cfg.value_coef)?)? - (&entropy * entropy_coef)?)?;
     let mut losses = Losses {
         policy: policy_loss.to_scalar::<f32>()? as f64,
         value: value_loss.to_scalar::<f32>()? as f64,
