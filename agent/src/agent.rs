@@ -2,8 +2,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
-use aim_mapping::inflate::passable_mask;
-use aim_mapping::navigate::{follow, snap, Action, MotionConfig};
+use aim_mapping::inflate::costmap;
+use aim_mapping::navigate::{disc_overlaps, follow_clear, snap, Action, MotionConfig};
 use aim_mapping::raycast::integrate_scan;
 use aim_mapping::{
     CellRegion, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint,
@@ -330,7 +330,14 @@ impl Agent {
                 &self.motion,
             );
         }
-        follow(field, self.pose, &self.motion).unwrap_or(Action::TurnLeft)
+        // Known obstacles: occupied in the joint map or the robot's own map.
+        let radius = self.cfg.footprint_m;
+        let blocked = |p: WorldPoint| {
+            [&self.joint, &self.local]
+                .iter()
+                .any(|m| disc_overlaps(m, p, radius, |c| c == aim_mapping::CellState::Occupied))
+        };
+        follow_clear(field, self.pose, &self.motion, &blocked).unwrap_or(Action::TurnLeft)
     }
 
     /// FMM from the goal over the joint map fused with the local map.
@@ -340,12 +347,12 @@ impl Agent {
         for (n, &l) in nav.cells_mut().iter_mut().zip(self.local.cells()) {
             *n = n.fuse(l);
         }
-        let passable = passable_mask(&nav, self.cfg.inflation_m);
+        let (passable, slowness) = costmap(&nav, self.cfg.footprint_m, self.cfg.inflation_m);
         let g = *nav.geometry();
         self.field = snap(g.cell_of(goal), 5, |c| {
             g.index(c).is_some_and(|i| passable[i])
         })
-        .map(|cell| self.fmm.solve(&g, &passable, &[cell]));
+        .map(|cell| self.fmm.solve_costed(&g, &passable, &slowness, &[cell]));
     }
 
     fn sense(&mut self) -> Result<(), AgentError> {

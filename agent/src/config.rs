@@ -6,7 +6,11 @@ use serde::{Deserialize, Serialize};
 pub struct AgentConfig {
     /// A full frame at least every this many ticks (and when a planner appears).
     pub full_frame_every: u64,
-    /// Paths keep this far from obstacles and unknown space, metres.
+    /// Lethal radius: the robot's centre keeps this far from obstacles and
+    /// unknown space (its footprint), metres.
+    pub footprint_m: f64,
+    /// Paths prefer this clearance; closer cells cost more to cross (a cost,
+    /// not a wall), metres.
     pub inflation_m: f64,
     /// The goal counts as reached this close, metres.
     pub goal_tolerance_m: f64,
@@ -18,6 +22,7 @@ impl Default for AgentConfig {
     fn default() -> Self {
         Self {
             full_frame_every: 40,
+            footprint_m: 0.18,
             inflation_m: 0.25,
             goal_tolerance_m: 0.3,
             replan_every_ticks: 5,

@@ -84,9 +84,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             eprintln!("eval: {done}/{total} episodes");
         }
     };
-    let (records, pictures) =
-        aim_eval::evaluate(&opts, &|name, cfg| registry.planner(name, cfg), &progress)?;
+    let aim_eval::Evaluation {
+        records,
+        pictures,
+        skipped,
+    } = aim_eval::evaluate(&opts, &|name, cfg| registry.planner(name, cfg), &progress)?;
     bar.finish_and_clear();
+    for s in &skipped {
+        match s.robots {
+            Some(n) => eprintln!("eval: skipped {} with {n} robots: {}", s.map, s.reason),
+            None => eprintln!("eval: skipped {}: {}", s.map, s.reason),
+        }
+    }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let rows = aim_eval::report::write_all(
         &args.out,
@@ -96,10 +105,25 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &command,
         args.max_steps,
     )?;
+    if !skipped.is_empty() {
+        let mut csv = String::from("map,robots,reason\n");
+        for s in &skipped {
+            let robots = s.robots.map_or(String::new(), |n| n.to_string());
+            csv.push_str(&format!(
+                "{},{robots},\"{}\"\n",
+                s.map,
+                s.reason.replace('"', "'")
+            ));
+        }
+        let path = args.out.join("skipped.csv");
+        std::fs::write(&path, csv)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    }
     println!(
-        "{} episodes, {} summary rows; wrote episodes.csv, summary.json, report.md, coverage.png and {} trajectory pictures to {}",
+        "{} episodes, {} summary rows, {} maps skipped; wrote episodes.csv, summary.json, report.md, coverage.png and {} trajectory pictures to {}",
         records.len(),
         rows.len(),
+        skipped.len(),
         pictures.len(),
         args.out.display()
     );

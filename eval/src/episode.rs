@@ -28,6 +28,12 @@ pub struct EpisodeRecord {
     pub decision_ms_p50: f64,
     pub decision_ms_p99: f64,
     pub complete: bool,
+    /// Explored fraction of the area the robots' footprint can reach.
+    pub reachable_coverage: f64,
+    /// Goals replaced by the robot's nearest reachable frontier.
+    pub goal_overrides: u64,
+    /// Frontier cells given up (tried, not observable or not reachable).
+    pub given_up_cells: u64,
     #[serde(skip)]
     pub decision_ms: Vec<f64>,
     #[serde(skip)]
@@ -82,6 +88,9 @@ pub fn run_episode(
             decision_ms_p50: percentile(&sorted, 0.5),
             decision_ms_p99: percentile(&sorted, 0.99),
             complete: m.complete,
+            reachable_coverage: m.reachable_coverage,
+            goal_overrides: m.goal_overrides,
+            given_up_cells: m.given_up_cells,
             decision_ms,
             coverage_curve: m.coverage_curve,
         },

@@ -43,17 +43,46 @@ pub type PlannerFactory<'a> = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_
 /// A planner's name and a picture of its first episode.
 pub type Picture = (String, Canvas);
 
+/// A map (or one robot count on it) the evaluation could not use, and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Skipped {
+    pub map: String,
+    pub robots: Option<usize>,
+    pub reason: String,
+}
+
+/// What [`evaluate`] produced.
+#[derive(Debug, Default)]
+pub struct Evaluation {
+    /// In job order (deterministic).
+    pub records: Vec<EpisodeRecord>,
+    /// One per planner (its first episode).
+    pub pictures: Vec<Picture>,
+    /// Maps that did not load, and maps without room for a robot count
+    /// (reported, the others run).
+    pub skipped: Vec<Skipped>,
+}
+
 /// Runs every job in parallel. `progress(done, total)` is called after each
-/// episode. Returns the records in job order (deterministic) and one picture per
-/// planner (its first episode).
+/// episode. A map that cannot be used is skipped and reported, not fatal.
 pub fn evaluate(
     opts: &EvalOptions,
     factory: &PlannerFactory<'_>,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<(Vec<EpisodeRecord>, Vec<Picture>), EvalError> {
+) -> Result<Evaluation, EvalError> {
     let mut worlds: Vec<Arc<World>> = Vec::new();
+    let mut skipped = Vec::new();
     for set in &opts.map_sets {
-        worlds.extend(set.worlds(opts.seed)?);
+        for w in set.worlds(opts.seed) {
+            match w {
+                Ok(w) => worlds.push(w),
+                Err((map, e)) => skipped.push(Skipped {
+                    map,
+                    robots: None,
+                    reason: e.to_string(),
+                }),
+            }
+        }
     }
     for p in &opts.planners {
         factory(p, opts.planner)?;
@@ -87,14 +116,34 @@ pub fn evaluate(
             r
         })
         .collect();
-    let mut records = Vec::with_capacity(results.len());
-    let mut pictures = Vec::new();
+    let mut out = Evaluation {
+        skipped,
+        ..Evaluation::default()
+    };
     for r in results {
-        let (rec, pic) = r?;
-        if let Some(pic) = pic {
-            pictures.push((rec.planner.clone(), pic));
+        match r {
+            Ok((rec, pic)) => {
+                if let Some(pic) = pic {
+                    out.pictures.push((rec.planner.clone(), pic));
+                }
+                out.records.push(rec);
+            }
+            Err(EvalError::Sim(aim_sim::SimError::NoStart { robots, world })) => {
+                let s = Skipped {
+                    reason: aim_sim::SimError::NoStart {
+                        robots,
+                        world: world.clone(),
+                    }
+                    .to_string(),
+                    map: world,
+                    robots: Some(robots),
+                };
+                if !out.skipped.contains(&s) {
+                    out.skipped.push(s);
+                }
+            }
+            Err(e) => return Err(e),
         }
-        records.push(rec);
     }
-    Ok((records, pictures))
+    Ok(out)
 }

@@ -60,14 +60,24 @@ impl MapSet {
     }
 
     /// Loads the worlds; procedural ones are seeded `seed, seed + 1, ...`.
-    pub fn worlds(&self, seed: u64) -> Result<Vec<Arc<World>>, EvalError> {
+    /// Every world of the set; a map that cannot be used is an `Err` entry
+    /// naming it, so the caller can report it and go on with the others.
+    pub fn worlds(&self, seed: u64) -> Vec<Result<Arc<World>, (String, EvalError)>> {
         match self {
             MapSet::Procedural { class, count } => (0..*count as u64)
-                .map(|k| Ok(Arc::new(World::procedural(*class, seed + k)?)))
+                .map(|k| {
+                    World::procedural(*class, seed + k)
+                        .map(Arc::new)
+                        .map_err(|e| (format!("procedural-{class}-{}", seed + k), e.into()))
+                })
                 .collect(),
             MapSet::Files(files) => files
                 .iter()
-                .map(|f| Ok(Arc::new(World::from_file(f, LoadOptions::default())?)))
+                .map(|f| {
+                    World::from_file(f, LoadOptions::default())
+                        .map(Arc::new)
+                        .map_err(|e| (f.display().to_string(), e.into()))
+                })
                 .collect(),
         }
     }

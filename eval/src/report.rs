@@ -91,7 +91,7 @@ fn write(path: &Path, data: &[u8]) -> Result<(), EvalError> {
     })
 }
 
-pub const CSV_HEADER: &str = "planner,map,size_class,robots,seed,steps,coverage,t90,t95,total_distance_m,overlap_ratio,complete,decision_ms_p50,decision_ms_p99";
+pub const CSV_HEADER: &str = "planner,map,size_class,robots,seed,steps,coverage,t90,t95,total_distance_m,overlap_ratio,complete,reachable_coverage,goal_overrides,given_up_cells,decision_ms_p50,decision_ms_p99";
 
 /// `episodes.csv`: one row per episode. Everything but the two latency columns
 /// (wall clock) is a function of the seeds.
@@ -102,7 +102,7 @@ pub fn episodes_csv(records: &[EpisodeRecord]) -> String {
     for r in records {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{:.6},{},{},{:.3},{:.6},{},{:.3},{:.3}",
+            "{},{},{},{},{},{},{:.6},{},{},{:.3},{:.6},{},{:.6},{},{},{:.3},{:.3}",
             r.planner,
             r.map,
             r.size_class,
@@ -115,6 +115,9 @@ pub fn episodes_csv(records: &[EpisodeRecord]) -> String {
             r.total_distance_m,
             r.overlap_ratio,
             r.complete,
+            r.reachable_coverage,
+            r.goal_overrides,
+            r.given_up_cells,
             r.decision_ms_p50,
             r.decision_ms_p99
         );

@@ -157,30 +157,6 @@ fn every_planner_explores_a_small_world_and_is_deterministic() {
 }
 
 #[test]
-fn unreachable_goals_get_blacklisted() {
-    // A robot whose goal never gets closer has that goal banned after the limit.
-    let e = env(SizeClass::Medium, 2, 1, 4);
-    let view = planner_view(&e, false);
-    let config = PlannerConfig {
-        blacklist_after_steps: 30,
-        ..PlannerConfig::default()
-    };
-    let mut p = classical("nearest", config).expect("known");
-    let first = p.decide(&view);
-    let target = first[0].target;
-    // Same view, 31 steps later, robot has not moved.
-    let later = PlannerView {
-        step: view.step + 31,
-        ..view
-    };
-    let second = p.decide(&later);
-    assert_ne!(
-        second[0].target, target,
-        "the stalled goal is not chosen again"
-    );
-}
-
-#[test]
 fn same_seeds_give_the_same_csv() {
     let opts = aim_eval::EvalOptions {
         planners: vec!["nearest".into(), "coscan".into()],
@@ -192,8 +168,9 @@ fn same_seeds_give_the_same_csv() {
         planner: PlannerConfig::default(),
     };
     let run = || {
-        let (records, _) =
-            aim_eval::evaluate(&opts, &|n, c| classical(n, c), &|_, _| {}).expect("eval");
+        let records = aim_eval::evaluate(&opts, &|n, c| classical(n, c), &|_, _| {})
+            .expect("eval")
+            .records;
         // The two latency columns are wall clock; everything else must repeat.
         aim_eval::report::episodes_csv(&records)
             .lines()

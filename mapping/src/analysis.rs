@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::cluster::{cluster_frontiers, FrontierCluster};
-use crate::inflate::passable_mask;
+use crate::inflate::costmap;
 use crate::{frontier_cells, Cell, FastMarching, GridGeometry, OccupancyGrid, WorldPoint};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -16,15 +16,26 @@ pub struct AnalysisConfig {
     pub r_clus_m: f64,
     /// Clusters with fewer cells are dropped (single-cell specks at wall corners).
     pub min_cluster_cells: usize,
-    /// Paths keep this far from obstacles and unknown space, metres.
+    /// The lethal radius: robot centres keep this far from obstacles and
+    /// unknown space (the robot's footprint), metres.
+    pub footprint_m: f64,
+    /// Paths prefer to keep this far from obstacles and unknown space: cells
+    /// closer than this (but outside the footprint) cost [`INFLATION_SLOWNESS`]
+    /// times as much to cross, metres. A cost, not a wall: a doorway the
+    /// footprint fits through stays open.
     pub inflation_m: f64,
 }
+
+/// Cost factor of a cell in the inflation zone (between the footprint and
+/// `inflation_m` from an obstacle) for path planning.
+pub const INFLATION_SLOWNESS: f32 = 3.0;
 
 impl Default for AnalysisConfig {
     fn default() -> Self {
         Self {
             r_clus_m: 1.0,
             min_cluster_cells: 2,
+            footprint_m: 0.18,
             inflation_m: 0.25,
         }
     }
@@ -32,7 +43,11 @@ impl Default for AnalysisConfig {
 
 #[derive(Debug, Clone, Default)]
 pub struct FrontierAnalysis {
+    /// Where the footprint fits (known free, clear of obstacles and unknown).
     pub passable: Vec<bool>,
+    /// Path cost per cell (1 in the open, [`INFLATION_SLOWNESS`] in the
+    /// inflation zone), row-major.
+    pub slowness: Vec<f32>,
     pub clusters: Vec<FrontierCluster>,
     /// `[robot][cluster]`, metres; infinite when unreachable.
     pub distance_m: Vec<Vec<f64>>,
@@ -52,29 +67,84 @@ pub fn analyze(
     cfg: &AnalysisConfig,
     fmm: &mut FastMarching,
 ) -> FrontierAnalysis {
+    analyze_excluding(joint, robots, cfg, fmm, None)
+}
+
+/// [`analyze`] without the frontier cells marked in `excluded` (row-major;
+/// the given-up cells of [`crate::exploration::Supervisor`]).
+pub fn analyze_excluding(
+    joint: &OccupancyGrid,
+    robots: &[WorldPoint],
+    cfg: &AnalysisConfig,
+    fmm: &mut FastMarching,
+    excluded: Option<&[bool]>,
+) -> FrontierAnalysis {
     let g = *joint.geometry();
-    let passable = passable_mask(joint, cfg.inflation_m);
-    let frontier = frontier_cells(joint);
+    let (passable, slowness) = costmap(joint, cfg.footprint_m, cfg.inflation_m);
+    let mut frontier = frontier_cells(joint);
+    if let Some(excluded) = excluded {
+        frontier.retain(|&c| !g.index(c).is_some_and(|i| excluded.get(i) == Some(&true)));
+    }
     let mut clusters = cluster_frontiers(&g, &frontier, cfg.r_clus_m);
     clusters.retain(|c| c.size() >= cfg.min_cluster_cells);
     for (i, c) in clusters.iter_mut().enumerate() {
         c.id = i as u32;
     }
+    let mut own = passable.clone();
     let distance_m = robots
         .iter()
         .map(|p| {
-            let field = fmm.solve_in_place(&g, &passable, &[g.cell_of(*p)]);
-            clusters
+            // The robot stands where it stands: the cells under its footprint
+            // that are not occupied are open to it (a robot that drove into
+            // the clearance of a wall or of unknown space, e.g. in a doorway
+            // looking out, is not cut off from the map).
+            let opened = open_footprint(joint, &mut own, *p, cfg.footprint_m);
+            let field = fmm.solve_in_place(&g, &own, &[g.cell_of(*p)]);
+            let row = clusters
                 .iter()
                 .map(|c| cluster_distance_cells(field, &g, c) * g.resolution_m)
-                .collect()
+                .collect();
+            for i in opened {
+                own[i] = false;
+            }
+            row
         })
         .collect();
     FrontierAnalysis {
         passable,
+        slowness,
         clusters,
         distance_m,
     }
+}
+
+/// Marks the cells within `radius_m` (plus one cell) of `p` that are not
+/// occupied as passable in `mask`; returns those it changed.
+pub fn open_footprint(
+    map: &OccupancyGrid,
+    mask: &mut [bool],
+    p: WorldPoint,
+    radius_m: f64,
+) -> Vec<usize> {
+    let g = map.geometry();
+    let centre = g.cell_of(p);
+    let reach = (radius_m / g.resolution_m).ceil() as i32 + 1;
+    let mut opened = Vec::new();
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            if dx * dx + dy * dy > reach * reach {
+                continue;
+            }
+            let c = Cell::new(centre.x + dx, centre.y + dy);
+            if let Some(i) = g.index(c) {
+                if !mask[i] && map.get(c) != crate::CellState::Occupied {
+                    mask[i] = true;
+                    opened.push(i);
+                }
+            }
+        }
+    }
+    opened
 }
 
 /// Cells around a frontier cell from which the robot counts as reaching it.

@@ -58,13 +58,16 @@ impl DistanceField {
 pub struct FastMarching {
     frozen: Vec<f32>,
     tentative: Vec<f32>,
+    /// Padded per-cell slowness of the current costed solve (empty: unit speed).
+    slowness: Vec<f32>,
     buckets: Vec<Vec<u32>>,
     out: Vec<f32>,
 }
 
 /// Width of one bucket of the narrow band, cells.
 pub const BUCKET_WIDTH_CELLS: f32 = 1.0 / 64.0;
-/// Buckets in the ring: more than one cell's worth.
+/// Buckets in the ring at unit speed: more than one cell's worth (a costed
+/// solve grows the ring to cover its largest slowness).
 const RING: usize = 128;
 /// Tentative value of a blocked cell.
 const BLOCKED: f32 = -1.0;
@@ -101,6 +104,39 @@ impl FastMarching {
         &self.out
     }
 
+    /// Travel cost from `sources` where crossing cell `i` costs `slowness[i]`
+    /// (>= 1; 1 is unit speed) per cell: the eikonal equation with speed
+    /// 1 / slowness. Paths from it keep clear of costly cells where they can.
+    pub fn solve_costed(
+        &mut self,
+        geometry: &GridGeometry,
+        passable: &[bool],
+        slowness: &[f32],
+        sources: &[Cell],
+    ) -> DistanceField {
+        let w = geometry.width as usize;
+        let pw = w + 2;
+        self.slowness.clear();
+        self.slowness
+            .resize(pw * (geometry.height as usize + 2), 1.0);
+        for (y, row) in slowness
+            .chunks(w.max(1))
+            .take(geometry.height as usize)
+            .enumerate()
+        {
+            let start = (y + 1) * pw + 1;
+            for (d, &s) in self.slowness[start..start + row.len()].iter_mut().zip(row) {
+                *d = if s.is_finite() { s.max(1.0) } else { 1.0 };
+            }
+        }
+        self.run(geometry, passable, sources);
+        self.slowness.clear();
+        DistanceField {
+            geometry: *geometry,
+            dist_cells: self.out.clone(),
+        }
+    }
+
     fn run(&mut self, geometry: &GridGeometry, passable: &[bool], sources: &[Cell]) {
         let w = geometry.width as usize;
         let h = geometry.height as usize;
@@ -123,8 +159,15 @@ impl FastMarching {
                 }
             }
         }
-        if self.buckets.len() != RING {
-            self.buckets = vec![Vec::new(); RING];
+        // A tentative value lies at most one cell's cost above the frozen one.
+        let max_slowness = self.slowness.iter().copied().fold(1.0f32, f32::max);
+        let ring = if max_slowness > 1.0 {
+            (((max_slowness + 1.0) / BUCKET_WIDTH_CELLS) as usize + 1).next_power_of_two()
+        } else {
+            RING
+        };
+        if self.buckets.len() != ring {
+            self.buckets = vec![Vec::new(); ring];
         }
         for b in &mut self.buckets {
             b.clear();
@@ -141,9 +184,11 @@ impl FastMarching {
         }
         let (frozen, tentative, buckets) =
             (&mut self.frozen, &mut self.tentative, &mut self.buckets);
+        let slowness = &self.slowness;
+        let costed = !slowness.is_empty();
         let mut current = 0usize; // absolute bucket number
         while pending > 0 {
-            let Some(item) = buckets[current % RING].pop() else {
+            let Some(item) = buckets[current % ring].pop() else {
                 current += 1;
                 continue;
             };
@@ -165,8 +210,12 @@ impl FastMarching {
                 let lo = a.min(b);
                 let hi = a.max(b);
                 let diff = hi - lo;
-                let two_sided = 0.5 * (lo + hi + (2.0 - diff * diff).max(0.0).sqrt());
-                let u = if diff < 1.0 { two_sided } else { lo + 1.0 };
+                let s = if costed { slowness[j] } else { 1.0 };
+                let u = if diff < s {
+                    0.5 * (lo + hi + (2.0 * s * s - diff * diff).max(0.0).sqrt())
+                } else {
+                    lo + s
+                };
                 let old = tentative[j];
                 if u < old {
                     tentative[j] = u;
@@ -176,7 +225,7 @@ impl FastMarching {
                     if old != f32::INFINITY && bucket_of(old).max(current) == target {
                         continue;
                     }
-                    buckets[target % RING].push(j as u32);
+                    buckets[target % ring].push(j as u32);
                     pending += 1;
                 }
             }
@@ -250,6 +299,27 @@ mod tests {
         let behind = field.cells_at(Cell::new(15, 0));
         assert!(behind > 2.0 * 17.0, "must go round the wall, got {behind}");
         assert!(behind.is_finite());
+    }
+
+    #[test]
+    fn costed_cells_are_avoided_but_not_walls() {
+        // A 1-cell costly strip across the grid at x = 10: crossing it costs 3.
+        let g = geo(21, 5);
+        let passable = vec![true; g.len()];
+        let mut slowness = vec![1.0f32; g.len()];
+        for y in 0..5 {
+            slowness[g.index(Cell::new(10, y)).expect("inside")] = 3.0;
+        }
+        let mut fmm = FastMarching::new();
+        let field = fmm.solve_costed(&g, &passable, &slowness, &[Cell::new(0, 2)]);
+        let across = field.cells_at(Cell::new(20, 2));
+        assert!(
+            (across - 22.0).abs() < 0.1,
+            "20 cells + 2 extra for the strip: {across}"
+        );
+        // Unit speed again afterwards.
+        let plain = fmm.solve(&g, &passable, &[Cell::new(0, 2)]);
+        assert!((plain.cells_at(Cell::new(20, 2)) - 20.0).abs() < 1e-4);
     }
 
     #[test]

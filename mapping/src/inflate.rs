@@ -64,6 +64,28 @@ pub fn passable_mask(grid: &OccupancyGrid, radius_m: f64) -> Vec<bool> {
         .collect()
 }
 
+/// A costmap for paths: where the footprint (`footprint_m`) fits, and the
+/// cost of crossing each cell: 1, or [`crate::analysis::INFLATION_SLOWNESS`]
+/// within `inflation_m` of an obstacle or unknown space.
+pub fn costmap(grid: &OccupancyGrid, footprint_m: f64, inflation_m: f64) -> (Vec<bool>, Vec<f32>) {
+    let passable = passable_mask(grid, footprint_m);
+    let slowness = if inflation_m > footprint_m {
+        inflated_obstacles(grid, inflation_m, true)
+            .into_iter()
+            .map(|near| {
+                if near {
+                    crate::analysis::INFLATION_SLOWNESS
+                } else {
+                    1.0
+                }
+            })
+            .collect()
+    } else {
+        vec![1.0; passable.len()]
+    };
+    (passable, slowness)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@
 pub mod analysis;
 pub mod cluster;
 pub mod error;
+pub mod exploration;
 pub mod fmm;
 pub mod frontier;
 pub mod generator;

@@ -96,6 +96,108 @@ pub fn follow(field: &DistanceField, pose: Pose2, motion: &MotionConfig) -> Opti
     next_waypoint(field, pose, motion).map(|w| face_then_forward(pose, w, motion))
 }
 
+/// Whether a disc of `radius_m` at `p` overlaps a cell of `grid` for which
+/// `obstacle` holds (cells outside the grid count as unknown).
+pub fn disc_overlaps(
+    grid: &OccupancyGrid,
+    p: WorldPoint,
+    radius_m: f64,
+    obstacle: impl Fn(CellState) -> bool,
+) -> bool {
+    let g = grid.geometry();
+    let r = radius_m / g.resolution_m;
+    let (gx, gy) = g.grid_coords_of(p);
+    let (x0, x1) = ((gx - r).floor() as i32, (gx + r).floor() as i32);
+    let (y0, y1) = ((gy - r).floor() as i32, (gy + r).floor() as i32);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            if !obstacle(grid.get(Cell::new(x, y))) {
+                continue;
+            }
+            // Distance from the disc centre to the cell square.
+            let nx = gx.clamp(x as f64, x as f64 + 1.0);
+            let ny = gy.clamp(y as f64, y as f64 + 1.0);
+            if (nx - gx).powi(2) + (ny - gy).powi(2) < r * r {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// Sub-steps at which a forward move is checked for collisions.
+pub const MOVE_CHECKS: usize = 3;
+
+/// Whether driving forward from `pose` would bring a disc of `radius_m` into
+/// a cell for which `blocked` holds, checked along the move.
+fn forward_blocked(
+    pose: Pose2,
+    yaw_rad: f64,
+    motion: &MotionConfig,
+    blocked: &dyn Fn(WorldPoint) -> bool,
+) -> bool {
+    let (s, c) = yaw_rad.sin_cos();
+    (1..=MOVE_CHECKS).any(|k| {
+        let t = motion.step_m * k as f64 / MOVE_CHECKS as f64;
+        blocked(WorldPoint::new(pose.x_m + t * c, pose.y_m + t * s))
+    })
+}
+
+/// [`follow`] that does not drive into a known obstacle (`blocked`, e.g. an
+/// occupied cell of the robot's maps under the footprint: a path between
+/// cell centres can graze a corner). When the move towards the waypoint
+/// would touch one, the robot takes the heading nearest to the waypoint's
+/// whose forward move is clear and gets closer to the goal: it turns until it
+/// faces that heading, then drives (stateless, so it does not swing back and
+/// forth); it turns left when no heading is clear.
+pub fn follow_clear(
+    field: &DistanceField,
+    pose: Pose2,
+    motion: &MotionConfig,
+    blocked: &dyn Fn(WorldPoint) -> bool,
+) -> Option<Action> {
+    let waypoint = next_waypoint(field, pose, motion)?;
+    let action = face_then_forward(pose, waypoint, motion);
+    let bearing = (waypoint.y_m - pose.y_m).atan2(waypoint.x_m - pose.x_m);
+    let towards = if action == Action::Forward {
+        pose.yaw_rad
+    } else {
+        bearing
+    };
+    if !forward_blocked(pose, towards, motion, blocked) {
+        return Some(action);
+    }
+    let g = field.geometry();
+    let here = field.cells_at(g.cell_of(pose.position()));
+    // Headings reachable by whole turns from the current one, scored by how
+    // far they are from the waypoint's bearing.
+    let turns = (std::f64::consts::PI / motion.turn_rad).round() as i32;
+    let mut best: Option<(f64, i32)> = None;
+    for k in -turns..=turns {
+        let yaw = pose.yaw_rad + k as f64 * motion.turn_rad;
+        if forward_blocked(pose, yaw, motion, blocked) {
+            continue;
+        }
+        let (s, c) = yaw.sin_cos();
+        let end = WorldPoint::new(pose.x_m + motion.step_m * c, pose.y_m + motion.step_m * s);
+        let d = field.cells_at(g.cell_of(end));
+        if !(d.is_finite() && (!here.is_finite() || d < here)) {
+            continue;
+        }
+        let off = wrap_angle(yaw - bearing).abs();
+        if best
+            .is_none_or(|(b, bk)| off < b - 1e-9 || ((off - b).abs() <= 1e-9 && k.abs() < bk.abs()))
+        {
+            best = Some((off, k));
+        }
+    }
+    Some(match best {
+        Some((_, 0)) => Action::Forward,
+        Some((_, k)) if k < 0 => Action::TurnRight,
+        _ => Action::TurnLeft,
+    })
+}
+
 /// Nearest cell to `cell` (within `radius` cells) for which `ok` holds.
 pub fn snap(cell: Cell, radius: i32, ok: impl Fn(Cell) -> bool) -> Option<Cell> {
     if ok(cell) {

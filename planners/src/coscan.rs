@@ -8,19 +8,15 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{assign_min_cost, Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use crate::{assign_min_cost, Decision, Planner, PlannerConfig, PlannerView};
 
 pub struct CoScan {
     config: PlannerConfig,
-    blacklist: Blacklist,
 }
 
 impl CoScan {
     pub fn new(config: PlannerConfig) -> Self {
-        Self {
-            blacklist: Blacklist::new(&config),
-            config,
-        }
+        Self { config }
     }
 }
 
@@ -95,8 +91,7 @@ impl Planner for CoScan {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        self.blacklist.update(view);
-        let candidates = self.blacklist.allowed_clusters(view);
+        let candidates = view.reachable_clusters();
         let mut points = Vec::new();
         let mut owner = Vec::new();
         for &c in &candidates {
@@ -116,7 +111,7 @@ impl Planner for CoScan {
         let mut best: Vec<Vec<Option<usize>>> = vec![vec![None; k]; view.robot_count()];
         for (&c, &g) in owner.iter().zip(&group) {
             for (r, row) in best.iter_mut().enumerate() {
-                if !self.blacklist.allowed(view, r, c) {
+                if !view.reachable(r, c) {
                     continue;
                 }
                 let better = row[g].is_none_or(|b| {
@@ -147,11 +142,8 @@ impl Planner for CoScan {
                     .map_or(view.hold(r), |c| view.goal_for(c))
             })
             .collect();
-        self.blacklist.record(view, &decision);
         decision
     }
 
-    fn reset(&mut self) {
-        self.blacklist.reset();
-    }
+    fn reset(&mut self) {}
 }

@@ -3,17 +3,13 @@
 //! Munkres 1957; the `pathfinding` crate's Kuhn-Munkres). With fewer clusters
 //! than robots, clusters are shared.
 
-use crate::{assign_min_cost, Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use crate::{assign_min_cost, Decision, Planner, PlannerConfig, PlannerView};
 
-pub struct Hungarian {
-    blacklist: Blacklist,
-}
+pub struct Hungarian {}
 
 impl Hungarian {
-    pub fn new(config: PlannerConfig) -> Self {
-        Self {
-            blacklist: Blacklist::new(&config),
-        }
+    pub fn new(_config: PlannerConfig) -> Self {
+        Self {}
     }
 }
 
@@ -23,19 +19,15 @@ impl Planner for Hungarian {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        self.blacklist.update(view);
-        let candidates = self.blacklist.allowed_clusters(view);
-        let costs = self.blacklist.distances(view, &candidates);
+        let candidates = view.reachable_clusters();
+        let costs = view.distances_to(&candidates);
         let decision: Decision = assign_min_cost(&costs)
             .into_iter()
             .enumerate()
             .map(|(r, col)| col.map_or(view.hold(r), |k| view.goal_for(candidates[k])))
             .collect();
-        self.blacklist.record(view, &decision);
         decision
     }
 
-    fn reset(&mut self) {
-        self.blacklist.reset();
-    }
+    fn reset(&mut self) {}
 }

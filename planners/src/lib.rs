@@ -4,10 +4,12 @@
 //! robots, frontier clusters, geodesic distances, histories, and in training the
 //! privileged ground truth) and returns one goal per robot. The classical
 //! planners of the paper's Table II live here; the learned AIM planner
-//! implements the same trait in its own crate.
+//! implements the same trait in its own crate. Which frontiers are left
+//! (given-up ones are not in the view) and what happens to a hold is the
+//! episode's business (`aim_mapping::exploration::Supervisor`), not a
+//! planner's.
 
 mod assign;
-mod blacklist;
 pub mod coscan;
 pub mod error;
 pub mod hungarian;
@@ -18,7 +20,6 @@ mod view;
 pub mod voronoi;
 
 pub use assign::assign_min_cost;
-pub use blacklist::{nearest_allowed, Blacklist};
 pub use error::PlannerError;
 pub use view::{Decision, Goal, Planner, PlannerConfig, PlannerView, Privileged};
 

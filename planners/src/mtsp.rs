@@ -10,18 +10,16 @@ use aim_mapping::analysis::{cluster_distance_cells, REACH_CELLS};
 use aim_mapping::navigate::snap;
 use aim_mapping::FastMarching;
 
-use crate::{nearest_allowed, Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use crate::{Decision, Planner, PlannerConfig, PlannerView};
 
 pub struct Mtsp {
     config: PlannerConfig,
-    blacklist: Blacklist,
     fmm: FastMarching,
 }
 
 impl Mtsp {
     pub fn new(config: PlannerConfig) -> Self {
         Self {
-            blacklist: Blacklist::new(&config),
             config,
             fmm: FastMarching::new(),
         }
@@ -41,9 +39,8 @@ impl Planner for Mtsp {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        self.blacklist.update(view);
         let n_r = view.robot_count();
-        let mut nodes = self.blacklist.allowed_clusters(view);
+        let mut nodes = view.reachable_clusters();
         let nearest_to_fleet = |c: usize| {
             (0..n_r)
                 .map(|r| view.distance_m[r][c])
@@ -78,7 +75,7 @@ impl Planner for Mtsp {
                     .collect()
             })
             .collect();
-        let start = self.blacklist.distances(view, &nodes);
+        let start = view.distances_to(&nodes);
         let mut tours: Vec<Vec<usize>> = vec![Vec::new(); n_r];
         for node in 0..nodes.len() {
             let lengths: Vec<f64> = (0..n_r)
@@ -121,15 +118,13 @@ impl Planner for Mtsp {
         let decision: Decision = (0..n_r)
             .map(|r| match tours[r].first() {
                 Some(&node) => view.goal_for(nodes[node]),
-                None => nearest_allowed(view, &self.blacklist, r, |_| true)
+                None => view
+                    .nearest_reachable(r, |_| true)
                     .map_or(view.hold(r), |c| view.goal_for(c)),
             })
             .collect();
-        self.blacklist.record(view, &decision);
         decision
     }
 
-    fn reset(&mut self) {
-        self.blacklist.reset();
-    }
+    fn reset(&mut self) {}
 }

@@ -6,19 +6,15 @@
 
 use aim_mapping::{Cell, CellState};
 
-use crate::{Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use crate::{Decision, Planner, PlannerConfig, PlannerView};
 
 pub struct Utility {
     config: PlannerConfig,
-    blacklist: Blacklist,
 }
 
 impl Utility {
     pub fn new(config: PlannerConfig) -> Self {
-        Self {
-            blacklist: Blacklist::new(&config),
-            config,
-        }
+        Self { config }
     }
 }
 
@@ -46,7 +42,6 @@ impl Planner for Utility {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        self.blacklist.update(view);
         let gains: Vec<usize> = (0..view.clusters.len())
             .map(|c| information_gain(view, c, self.config.sensor_range_m))
             .collect();
@@ -55,7 +50,7 @@ impl Planner for Utility {
         for r in 0..view.robot_count() {
             let best = |skip_taken: bool| {
                 (0..view.clusters.len())
-                    .filter(|&c| self.blacklist.allowed(view, r, c) && !(skip_taken && taken[c]))
+                    .filter(|&c| view.reachable(r, c) && !(skip_taken && taken[c]))
                     .max_by(|&a, &b| gains[a].cmp(&gains[b]).then(b.cmp(&a)))
             };
             let choice = best(true).or_else(|| best(false));
@@ -64,11 +59,8 @@ impl Planner for Utility {
             }
             decision.push(choice.map_or(view.hold(r), |c| view.goal_for(c)));
         }
-        self.blacklist.record(view, &decision);
         decision
     }
 
-    fn reset(&mut self) {
-        self.blacklist.reset();
-    }
+    fn reset(&mut self) {}
 }

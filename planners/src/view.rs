@@ -46,12 +46,6 @@ pub type Decision = Vec<Goal>;
 pub struct PlannerConfig {
     /// Seed for planners with random parts (k-means initialisation).
     pub seed: u64,
-    /// A goal towards which a robot made no progress for this many steps is
-    /// blacklisted for the rest of the episode.
-    pub blacklist_after_steps: u64,
-    /// Frontier clusters whose centre lies this close to a blacklisted goal are
-    /// skipped, metres.
-    pub blacklist_radius_m: f64,
     /// Sensor range used by the information-gain planner, metres.
     pub sensor_range_m: f64,
     /// mTSP: at most this many clusters (the nearest ones) enter the tours.
@@ -63,8 +57,6 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             seed: 0,
-            blacklist_after_steps: 90,
-            blacklist_radius_m: 0.5,
             sensor_range_m: 3.0,
             mtsp_max_nodes: 16,
             kmeans_iterations: 20,
@@ -80,7 +72,7 @@ pub trait Planner: Send {
     /// One goal per robot of `view.robots`.
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision;
 
-    /// Forget per-episode state (blacklists, histories).
+    /// Forget per-episode state (histories, random state).
     fn reset(&mut self);
 }
 
@@ -101,6 +93,39 @@ impl PlannerView<'_> {
             target: self.robots[robot].position(),
             cluster: None,
         }
+    }
+
+    /// Whether `robot` can reach `cluster`.
+    pub fn reachable(&self, robot: usize, cluster: usize) -> bool {
+        self.distance_m[robot][cluster].is_finite()
+    }
+
+    /// Clusters some robot can reach.
+    pub fn reachable_clusters(&self) -> Vec<usize> {
+        (0..self.clusters.len())
+            .filter(|&c| (0..self.robot_count()).any(|r| self.reachable(r, c)))
+            .collect()
+    }
+
+    /// `[robot][k]`: the distance from each robot to `clusters[k]`, metres
+    /// (infinite where unreachable).
+    pub fn distances_to(&self, clusters: &[usize]) -> Vec<Vec<f64>> {
+        self.distance_m
+            .iter()
+            .map(|row| clusters.iter().map(|&c| row[c]).collect())
+            .collect()
+    }
+
+    /// The reachable cluster nearest to `robot` among those `keep` accepts
+    /// (ties to the lower index).
+    pub fn nearest_reachable(&self, robot: usize, keep: impl Fn(usize) -> bool) -> Option<usize> {
+        (0..self.clusters.len())
+            .filter(|&c| keep(c) && self.reachable(robot, c))
+            .min_by(|&a, &b| {
+                self.distance_m[robot][a]
+                    .total_cmp(&self.distance_m[robot][b])
+                    .then(a.cmp(&b))
+            })
     }
 
     pub fn goal_for(&self, cluster: usize) -> Goal {

@@ -4,17 +4,13 @@
 //! cluster at all when its cell has none (Wurm et al., 2008, "Coordinated
 //! multi-robot exploration using a segmentation of the environment").
 
-use crate::{nearest_allowed, Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use crate::{Decision, Planner, PlannerConfig, PlannerView};
 
-pub struct Voronoi {
-    blacklist: Blacklist,
-}
+pub struct Voronoi {}
 
 impl Voronoi {
-    pub fn new(config: PlannerConfig) -> Self {
-        Self {
-            blacklist: Blacklist::new(&config),
-        }
+    pub fn new(_config: PlannerConfig) -> Self {
+        Self {}
     }
 }
 
@@ -39,20 +35,16 @@ impl Planner for Voronoi {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        self.blacklist.update(view);
         let owner = owners(view);
         let decision: Decision = (0..view.robot_count())
             .map(|r| {
-                nearest_allowed(view, &self.blacklist, r, |c| owner[c] == Some(r))
-                    .or_else(|| nearest_allowed(view, &self.blacklist, r, |_| true))
+                view.nearest_reachable(r, |c| owner[c] == Some(r))
+                    .or_else(|| view.nearest_reachable(r, |_| true))
                     .map_or(view.hold(r), |c| view.goal_for(c))
             })
             .collect();
-        self.blacklist.record(view, &decision);
         decision
     }
 
-    fn reset(&mut self) {
-        self.blacklist.reset();
-    }
+    fn reset(&mut self) {}
 }

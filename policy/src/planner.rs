@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use aim_planners::{Blacklist, Decision, Planner, PlannerConfig, PlannerView};
+use aim_planners::{Decision, Planner, PlannerConfig, PlannerView};
 use candle_core::{Result, Tensor};
 use rand::Rng;
 
@@ -21,7 +21,6 @@ pub enum Choice<'a> {
 pub struct AimPlanner {
     name: &'static str,
     policy: Arc<Policy>,
-    blacklist: Blacklist,
     history: History,
 }
 
@@ -57,7 +56,7 @@ pub fn choice_entropy(log_probs: &Tensor, actions: &[Option<usize>]) -> Result<T
 }
 
 impl AimPlanner {
-    pub fn new(policy: Arc<Policy>, config: PlannerConfig) -> Self {
+    pub fn new(policy: Arc<Policy>, _config: PlannerConfig) -> Self {
         let name = if policy.meta.net.map_features {
             "aim"
         } else {
@@ -67,7 +66,6 @@ impl AimPlanner {
         Self {
             name,
             policy,
-            blacklist: Blacklist::new(&config),
             history,
         }
     }
@@ -96,8 +94,7 @@ impl AimPlanner {
     /// Updates the blacklist and history with `view` and builds the network
     /// input (the first half of a decision).
     pub fn prepare(&mut self, view: &PlannerView<'_>) -> PolicyInput {
-        self.blacklist.update(view);
-        let allowed = self.blacklist.allowed_clusters(view);
+        let allowed = view.reachable_clusters();
         let input = build_input(view, &allowed, &self.history, &self.policy.meta.net);
         self.history
             .push(view.robots.iter().map(|p| p.position()).collect());
@@ -160,7 +157,6 @@ impl AimPlanner {
             .enumerate()
             .map(|(r, a)| a.map_or(view.hold(r), |j| view.goal_for(input.candidates[j])))
             .collect();
-        self.blacklist.record(view, &decision);
         decision
     }
 
@@ -172,7 +168,6 @@ impl AimPlanner {
         input: &PolicyInput,
         decision: &Decision,
     ) -> Vec<Option<usize>> {
-        self.blacklist.record(view, decision);
         decision
             .iter()
             .map(|g| {
@@ -205,7 +200,6 @@ impl Planner for AimPlanner {
     }
 
     fn reset(&mut self) {
-        self.blacklist.reset();
         self.history.clear();
     }
 }

@@ -1,4 +1,5 @@
 use aim_mapping::analysis::AnalysisConfig;
+use aim_mapping::exploration::SupervisorConfig;
 use aim_planners::PlannerConfig;
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +24,9 @@ pub struct ServiceConfig {
     /// Largest number of robots served; more are rejected and counted.
     pub max_robots: usize,
     pub analysis: AnalysisConfig,
+    /// Giving up frontiers and overriding goals (the in-process
+    /// environment's rule, `EnvConfig::supervisor`).
+    pub supervisor: SupervisorConfig,
     pub classical: PlannerConfig,
 }
 
@@ -37,6 +41,7 @@ impl Default for ServiceConfig {
             status_period_ms: 1000,
             max_robots: 512,
             analysis: AnalysisConfig::default(),
+            supervisor: SupervisorConfig::default(),
             classical: PlannerConfig::default(),
         }
     }

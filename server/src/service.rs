@@ -3,7 +3,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use aim_mapping::analysis::analyze;
+use aim_mapping::exploration::Supervisor;
 use aim_mapping::{CellState, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use aim_planners::{Planner, PlannerConfig, PlannerError, PlannerView};
 use aim_proto::encode::{self, MapUpdateParts};
@@ -20,10 +20,6 @@ use crate::{Counters, ServiceConfig, ServiceError};
 /// Builds the configured planner by name.
 pub type PlannerFactory<'a> =
     dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> + 'a;
-
-/// Cycles in which every robot holds before exploration counts as complete
-/// (`aim_sim::env::HOLDING_DECISIONS_DONE` is the same rule in-process).
-const HOLDING_CYCLES_DONE: u32 = 3;
 
 /// What a run of the service did.
 #[derive(Debug, Clone, Default)]
@@ -99,7 +95,10 @@ struct Service<'a> {
     goal_history: Vec<Vec<WorldPoint>>,
     active_set: Vec<RobotId>,
     fmm: FastMarching,
-    holding_cycles: u32,
+    /// Given-up frontiers and goal overrides: the in-process environment's
+    /// rule, from the same implementation.
+    supervisor: Supervisor,
+    frontier_clusters: u32,
     status_seq: u64,
     /// Lockstep: the barrier waiting for its data.
     barrier: Option<Barrier>,
@@ -138,7 +137,8 @@ pub fn run(
         goal_history: Vec::new(),
         active_set: Vec::new(),
         fmm: FastMarching::new(),
-        holding_cycles: 0,
+        supervisor: Supervisor::new(cfg.supervisor),
+        frontier_clusters: 0,
         status_seq: 0,
         barrier: None,
         answered: None,
@@ -226,12 +226,14 @@ impl Service<'_> {
                 .collect(),
             known_free_m2,
             coverage: -1.0,
-            frontier_clusters: 0,
+            frontier_clusters: self.frontier_clusters,
             decisions: self.report.decisions,
             decision_ms_p50: pct(0.5),
             decision_ms_p99: pct(0.99),
             counters: self.report.counters.to_wire(),
             complete: self.report.complete,
+            goal_overrides: self.supervisor.overrides(),
+            given_up_cells: self.supervisor.given_up_cells(),
         };
         put(
             pubs.status.as_ref(),
@@ -280,6 +282,7 @@ impl Service<'_> {
         if barrier.boundary == 1 && last > 0 {
             tracing::info!("lockstep: a new simulation run, the planner starts afresh");
             self.planner.reset();
+            self.supervisor.reset();
             self.goal_history.clear();
             self.active_set.clear();
         }
@@ -303,6 +306,8 @@ impl Service<'_> {
             // Robot indices change: start the planner afresh (reassignment).
             tracing::info!(robots = active.len(), "fleet changed, reassigning");
             self.planner.reset();
+            // Robot indices change: attempts start afresh; given-up frontiers stay.
+            self.supervisor.forget_attempts();
             self.goal_history.clear();
             self.active_set = active.clone();
         }
@@ -319,7 +324,10 @@ impl Service<'_> {
             .map(|id| self.robots[id].trajectory.clone())
             .collect();
         let t = Instant::now();
-        let analysis = analyze(map, &positions, &self.cfg.analysis, &mut self.fmm);
+        let analysis =
+            self.supervisor
+                .observe(map, &positions, step, &self.cfg.analysis, &mut self.fmm);
+        self.frontier_clusters = analysis.clusters.len() as u32;
         let view = PlannerView {
             joint: map,
             robots: &poses,
@@ -331,24 +339,30 @@ impl Service<'_> {
             step,
             privileged: None,
         };
-        let decision = self.planner.decide(&view);
+        let mut decision = self.planner.decide(&view);
+        // Holds and unreachable goals are replaced while frontiers are
+        // reachable, exactly as in the in-process environment.
+        let mut targets: Vec<WorldPoint> = decision.iter().map(|g| g.target).collect();
+        let replaced =
+            self.supervisor
+                .review(&analysis, map.geometry(), &positions, &mut targets, step);
+        for ((goal, target), why) in decision.iter_mut().zip(&targets).zip(&replaced) {
+            if why.is_some() {
+                goal.target = *target;
+                goal.cluster = analysis
+                    .clusters
+                    .iter()
+                    .find(|c| map.geometry().center_of(c.center) == *target)
+                    .map(|c| c.id);
+            }
+        }
         self.report
             .decision_ms
             .push(t.elapsed().as_secs_f64() * 1e3);
         self.report.decisions += 1;
-        // Complete when no frontier is reachable, or when the planner has had
-        // nothing to send any robot to for a few cycles (every reachable
-        // frontier left is blacklisted as one the robots cannot observe); the
-        // in-process environment applies the same two rules.
-        self.holding_cycles = if decision.iter().all(|g| g.cluster.is_none()) {
-            self.holding_cycles + 1
-        } else {
-            0
-        };
-        let holding_done = self.holding_cycles >= HOLDING_CYCLES_DONE;
-        self.report.complete = !analysis.any_reachable() || holding_done;
-        self.goal_history
-            .push(decision.iter().map(|g| g.target).collect());
+        // Complete when no frontier (given-up cells excepted) is reachable.
+        self.report.complete = Supervisor::complete(&analysis);
+        self.goal_history.push(targets);
         // Joint map: the region that changed since the last publication.
         let copy = self
             .published

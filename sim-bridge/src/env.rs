@@ -9,16 +9,19 @@
 
 use std::sync::Arc;
 
-use aim_mapping::analysis::{analyze, AnalysisConfig};
+use aim_mapping::analysis::{AnalysisConfig, FrontierAnalysis};
 use aim_mapping::cluster::FrontierCluster;
-use aim_mapping::navigate::{follow, snap, Action};
+use aim_mapping::exploration::{Supervisor, SupervisorConfig};
+use aim_mapping::navigate::{disc_overlaps, follow_clear, snap, Action};
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::sensor::SensorConfig;
-use crate::{EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M};
+use crate::{
+    EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M, ROBOT_RADIUS_M,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -32,6 +35,8 @@ pub struct EnvConfig {
     pub goal_tolerance_m: f64,
     /// A robot whose distance to its goal has not dropped for this many steps is stuck.
     pub stuck_steps: u32,
+    /// Giving up frontiers and overriding goals.
+    pub supervisor: SupervisorConfig,
 }
 
 impl Default for EnvConfig {
@@ -40,12 +45,14 @@ impl Default for EnvConfig {
             max_steps: 3000,
             horizon_steps: 15,
             analysis: AnalysisConfig {
+                footprint_m: ROBOT_RADIUS_M,
                 inflation_m: NAV_INFLATION_M,
                 ..AnalysisConfig::default()
             },
             sensor: SensorConfig::default(),
             goal_tolerance_m: 0.3,
             stuck_steps: 6,
+            supervisor: SupervisorConfig::default(),
         }
     }
 }
@@ -81,18 +88,16 @@ pub struct StepOutcome {
     pub done: bool,
 }
 
-/// Decisions in a row in which every robot holds (its goal is its own
-/// position) after which the episode is complete: every frontier left is
-/// one the planner will not send anyone to (blacklisted as unobservable).
-/// The planner service applies the same rule (`HOLDING_CYCLES_DONE`).
-pub const HOLDING_DECISIONS_DONE: u32 = 3;
-
 pub struct ExplorationEnv {
     cfg: EnvConfig,
     sim: Simulator,
     explorable: Vec<bool>,
     explorable_cells: usize,
     explored_cells: usize,
+    /// Robot-centre cells the footprint can reach on the ground truth.
+    reachable: Vec<bool>,
+    reachable_cells: usize,
+    reached_explored_cells: usize,
     joint: OccupancyGrid,
     local: Vec<OccupancyGrid>,
     local_free: Vec<usize>,
@@ -104,13 +109,11 @@ pub struct ExplorationEnv {
     step: u64,
     t90: Option<u64>,
     t95: Option<u64>,
-    clusters: Vec<FrontierCluster>,
-    cluster_distance_m: Vec<Vec<f64>>,
-    passable: Vec<bool>,
+    analysis: FrontierAnalysis,
+    supervisor: Supervisor,
     fmm: FastMarching,
     done: bool,
     complete: bool,
-    holding: u32,
 }
 
 impl ExplorationEnv {
@@ -123,6 +126,7 @@ impl ExplorationEnv {
     ) -> Result<Self, SimError> {
         let sim = Simulator::new(Arc::clone(&world), starts, cfg.sensor, seed)?;
         let (explorable, explorable_cells) = world.explorable(starts);
+        let (reachable, reachable_cells) = world.reachable(starts, cfg.analysis.footprint_m);
         let g = *world.truth.geometry();
         let n = starts.len();
         let mut env = Self {
@@ -131,6 +135,9 @@ impl ExplorationEnv {
             explorable,
             explorable_cells,
             explored_cells: 0,
+            reachable,
+            reachable_cells,
+            reached_explored_cells: 0,
             joint: OccupancyGrid::unknown(g),
             local: vec![OccupancyGrid::unknown(g); n],
             local_free: vec![0; n],
@@ -142,13 +149,11 @@ impl ExplorationEnv {
             step: 0,
             t90: None,
             t95: None,
-            clusters: Vec::new(),
-            cluster_distance_m: vec![Vec::new(); n],
-            passable: Vec::new(),
+            analysis: FrontierAnalysis::default(),
+            supervisor: Supervisor::new(cfg.supervisor),
             fmm: FastMarching::new(),
             done: false,
             complete: false,
-            holding: 0,
         };
         for r in 0..n {
             env.sense(r);
@@ -183,11 +188,11 @@ impl ExplorationEnv {
     pub fn observation(&self) -> Observation<'_> {
         Observation {
             joint: &self.joint,
-            passable: &self.passable,
+            passable: &self.analysis.passable,
             poses: &self.poses,
             trajectories: &self.trajectories,
-            clusters: &self.clusters,
-            cluster_distance_m: &self.cluster_distance_m,
+            clusters: &self.analysis.clusters,
+            cluster_distance_m: &self.analysis.distance_m,
             goal_history: &self.goal_history,
             step: self.step,
             done: self.done,
@@ -203,7 +208,7 @@ impl ExplorationEnv {
 
     /// The passable mask (inflated joint map) of the current observation.
     pub fn passable(&self) -> &[bool] {
-        &self.passable
+        &self.analysis.passable
     }
 
     pub fn coverage(&self) -> f64 {
@@ -232,25 +237,22 @@ impl ExplorationEnv {
         if self.done {
             return Ok(self.outcome(0, before));
         }
-        let all_hold = goals
-            .iter()
-            .zip(&self.poses)
-            .all(|(g, p)| *g == p.position());
-        self.holding = if all_hold { self.holding + 1 } else { 0 };
-        if self.holding >= HOLDING_DECISIONS_DONE {
-            self.done = true;
-            self.complete = true;
-            return Ok(self.outcome(0, before));
-        }
-        self.goal_history.push(goals.to_vec());
         let g = *self.joint.geometry();
+        // Holds and goals no robot can reach are replaced while frontiers are
+        // reachable (the planner service reviews its goals the same way).
+        let mut goals = goals.to_vec();
+        let positions: Vec<WorldPoint> = self.poses.iter().map(|p| p.position()).collect();
+        self.supervisor
+            .review(&self.analysis, &g, &positions, &mut goals, self.step);
+        self.goal_history.push(goals.clone());
+        let a = &self.analysis;
         let fields: Vec<Option<DistanceField>> = goals
             .iter()
             .map(|goal| {
                 let cell = snap(g.cell_of(*goal), 5, |c| {
-                    g.index(c).is_some_and(|i| self.passable[i])
+                    g.index(c).is_some_and(|i| a.passable[i])
                 })?;
-                Some(self.fmm.solve(&g, &self.passable, &[cell]))
+                Some(self.fmm.solve_costed(&g, &a.passable, &a.slowness, &[cell]))
             })
             .collect();
         let tolerance_cells = (self.cfg.goal_tolerance_m / g.resolution_m) as f32;
@@ -286,9 +288,15 @@ impl ExplorationEnv {
                         self.sim.motion(),
                     )
                 } else {
+                    // Known obstacles: occupied in the decision's joint map or
+                    // in the robot's own map (what an agent knows).
+                    let (local, radius) = (&self.local[r], self.cfg.analysis.footprint_m);
+                    let blocked = |p: WorldPoint| {
+                        known_obstacle(&decision_map, p, radius) || known_obstacle(local, p, radius)
+                    };
                     field
                         .as_ref()
-                        .and_then(|f| follow(f, pose, self.sim.motion()))
+                        .and_then(|f| follow_clear(f, pose, self.sim.motion(), &blocked))
                         // No path: look around in place, which also reveals the map.
                         .unwrap_or(Action::TurnLeft)
                 };
@@ -359,24 +367,31 @@ impl ExplorationEnv {
             &mut self.explored_cells,
             &mut self.joint_free,
         );
+        let (reachable, reached) = (&self.reachable, &mut self.reached_explored_cells);
         integrate_scan_with(
             &mut self.joint,
             reading.pose,
             &reading.scan,
             |cell, old, new| {
-                let counted = g.index(cell).is_some_and(|i| explorable[i]);
+                let i = g.index(cell);
+                let counted = i.is_some_and(|i| explorable[i]);
+                let in_reach = i.is_some_and(|i| reachable[i]);
                 if new == CellState::Free && old != CellState::Free {
                     *joint_free += 1;
                     *explored += usize::from(counted);
+                    *reached += usize::from(in_reach);
                 } else if old == CellState::Free {
                     *joint_free -= 1;
                     *explored -= usize::from(counted);
+                    *reached -= usize::from(in_reach);
                 }
             },
         );
     }
 
-    /// Recomputes passability, frontier clusters and robot-to-cluster distances.
+    /// Recomputes passability, frontier clusters and robot-to-cluster
+    /// distances (without given-up frontiers); complete when no frontier is
+    /// reachable.
     fn refresh(&mut self) {
         let robots: Vec<WorldPoint> = self
             .sim
@@ -384,14 +399,17 @@ impl ExplorationEnv {
             .iter()
             .map(|r| r.pose.position())
             .collect();
-        let a = analyze(&self.joint, &robots, &self.cfg.analysis, &mut self.fmm);
-        if !a.any_reachable() {
+        self.analysis = self.supervisor.observe(
+            &self.joint,
+            &robots,
+            self.step,
+            &self.cfg.analysis,
+            &mut self.fmm,
+        );
+        if Supervisor::complete(&self.analysis) {
             self.done = true;
             self.complete = true;
         }
-        self.passable = a.passable;
-        self.clusters = a.clusters;
-        self.cluster_distance_m = a.distance_m;
     }
 
     pub fn metrics(&self) -> EpisodeMetrics {
@@ -411,9 +429,22 @@ impl ExplorationEnv {
             },
             complete: self.complete,
             explorable_m2: self.explorable_cells as f64 * self.joint.geometry().cell_area_m2(),
+            reachable_m2: self.reachable_cells as f64 * self.joint.geometry().cell_area_m2(),
+            reachable_coverage: if self.reachable_cells == 0 {
+                1.0
+            } else {
+                self.reached_explored_cells as f64 / self.reachable_cells as f64
+            },
+            goal_overrides: self.supervisor.overrides(),
+            given_up_cells: self.supervisor.given_up_cells(),
             coverage_curve: self.coverage_curve.clone(),
         }
     }
+}
+
+/// Whether a footprint of `radius_m` at `p` overlaps an occupied cell of `map`.
+pub fn known_obstacle(map: &OccupancyGrid, p: WorldPoint, radius_m: f64) -> bool {
+    disc_overlaps(map, p, radius_m, |c| c == CellState::Occupied)
 }
 
 /// Many environments stepped in parallel (one rayon task each).

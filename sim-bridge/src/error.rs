@@ -3,7 +3,7 @@
 pub enum SimError {
     #[error(transparent)]
     Map(#[from] aim_mapping::MapError),
-    #[error("no room for {robots} robots near the start in {world}")]
+    #[error("no free component of {world} holds {robots} robots 0.5 m apart")]
     NoStart { robots: usize, world: String },
     #[error("start {index} at ({x_m:.2}, {y_m:.2}) is not free space")]
     BadStart { index: usize, x_m: f64, y_m: f64 },

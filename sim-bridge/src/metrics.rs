@@ -18,6 +18,15 @@ pub struct EpisodeMetrics {
     /// The episode ended because no reachable frontier was left.
     pub complete: bool,
     pub explorable_m2: f64,
+    /// Where the robots' footprint can go on the ground truth (robot-centre
+    /// cells connected to the starts), m².
+    pub reachable_m2: f64,
+    /// Explored fraction of that reachable area, at the end.
+    pub reachable_coverage: f64,
+    /// Goals replaced by the robot's nearest reachable frontier.
+    pub goal_overrides: u64,
+    /// Frontier cells given up (tried and not observable or not reachable).
+    pub given_up_cells: u64,
     /// Coverage after every step (index = step − 1).
     pub coverage_curve: Vec<f64>,
 }

@@ -1,7 +1,7 @@
 //! Disc robots: discrete actions, collision with ground-truth obstacles.
 
 use aim_mapping::navigate::{wrap_angle, Action, MotionConfig};
-use aim_mapping::{Cell, CellState, OccupancyGrid, Pose2, WorldPoint};
+use aim_mapping::{CellState, OccupancyGrid, Pose2, WorldPoint};
 
 /// Robot radius (SPEC section 3).
 pub const ROBOT_RADIUS_M: f64 = 0.18;
@@ -30,25 +30,7 @@ impl RobotState {
 
 /// Whether a disc of `radius_m` at `p` overlaps a non-free ground-truth cell.
 pub fn disc_collides(truth: &OccupancyGrid, p: WorldPoint, radius_m: f64) -> bool {
-    let g = truth.geometry();
-    let r = radius_m / g.resolution_m;
-    let (gx, gy) = g.grid_coords_of(p);
-    let (x0, x1) = ((gx - r).floor() as i32, (gx + r).floor() as i32);
-    let (y0, y1) = ((gy - r).floor() as i32, (gy + r).floor() as i32);
-    for y in y0..=y1 {
-        for x in x0..=x1 {
-            if truth.get(Cell::new(x, y)) == CellState::Free {
-                continue;
-            }
-            // Distance from the disc centre to the cell square.
-            let nx = gx.clamp(x as f64, x as f64 + 1.0);
-            let ny = gy.clamp(y as f64, y as f64 + 1.0);
-            if (nx - gx).powi(2) + (ny - gy).powi(2) < r * r {
-                return true;
-            }
-        }
-    }
-    false
+    aim_mapping::navigate::disc_overlaps(truth, p, radius_m, |c| c != CellState::Free)
 }
 
 /// Applies one action. A forward move that would collide does nothing (the step
@@ -71,7 +53,7 @@ pub fn apply_action(
         Action::Forward => {
             let (s, c) = state.pose.yaw_rad.sin_cos();
             // Check along the move so a thin wall cannot be jumped.
-            let sub = 3;
+            let sub = aim_mapping::navigate::MOVE_CHECKS;
             for k in 1..=sub {
                 let t = motion.step_m * k as f64 / sub as f64;
                 let p = WorldPoint::new(state.pose.x_m + t * c, state.pose.y_m + t * s);

@@ -16,6 +16,8 @@ use crate::SimError;
 pub const WORLD_RESOLUTION_M: f64 = 0.1;
 /// Smallest world grid side (SPEC section 2); larger maps grow the grid.
 pub const WORLD_MIN_CELLS: u32 = 480;
+/// Anchors tried per free component before starts are placed elsewhere.
+const ANCHOR_TRIES: usize = 64;
 
 /// A ground-truth floor plan: free cells are where robots can be; everything
 /// else (including unknown cells of a map file) is an obstacle.
@@ -100,45 +102,121 @@ impl World {
         (mask, count)
     }
 
+    /// Where robots of `footprint_m` can go: ground-truth cells whose
+    /// footprint overlaps no obstacle, 4-connected to a start (the start cells
+    /// themselves count). Returns the mask and its cell count.
+    pub fn reachable(&self, starts: &[Pose2], footprint_m: f64) -> (Vec<bool>, usize) {
+        let g = *self.truth.geometry();
+        let passable = aim_mapping::inflate::passable_mask(&self.truth, footprint_m);
+        let mut mask = vec![false; g.len()];
+        let mut queue = VecDeque::new();
+        for s in starts {
+            if let Some(i) = g.index(g.cell_of(s.position())) {
+                if !mask[i] {
+                    mask[i] = true;
+                    queue.push_back(g.cell_at_index(i));
+                }
+            }
+        }
+        while let Some(c) = queue.pop_front() {
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                let n = Cell::new(c.x + dx, c.y + dy);
+                if let Some(i) = g.index(n) {
+                    if !mask[i] && passable[i] {
+                        mask[i] = true;
+                        queue.push_back(n);
+                    }
+                }
+            }
+        }
+        let count = mask.iter().filter(|&&m| m).count();
+        (mask, count)
+    }
+
     /// `robots` starts close together (at least 0.5 m apart) inside the largest
     /// free component, around a seeded random anchor (or the map's start marker),
-    /// with seeded random headings.
+    /// with seeded random headings. When the area around one anchor has no
+    /// room for them all (a pocket between furniture), other seeded anchors
+    /// are tried, then the other free components, largest first; the error
+    /// says that no free component can hold them.
     pub fn sample_starts(&self, robots: usize, seed: u64) -> Result<Vec<Pose2>, SimError> {
         let g = *self.truth.geometry();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_57a7);
-        let fits = |c: Cell| {
-            g.index(c).is_some_and(|i| self.main_component[i])
-                && !disc_collides(&self.truth, g.center_of(c), ROBOT_RADIUS_M + 0.05)
-        };
-        let candidates: Vec<usize> = (0..g.len()).filter(|&i| self.main_component[i]).collect();
-        let no_start = || SimError::NoStart {
+        let fits = |c: Cell| !disc_collides(&self.truth, g.center_of(c), ROBOT_RADIUS_M + 0.05);
+        let (labels, sizes) = free_components(&self.truth);
+        let mut order: Vec<u32> = (0..sizes.len() as u32).collect();
+        order.sort_by_key(|&l| (std::cmp::Reverse(sizes[l as usize]), l));
+        let main_label = self
+            .main_component
+            .iter()
+            .position(|&m| m)
+            .map(|i| labels[i]);
+        if let Some(m) = main_label {
+            order.retain(|&l| l != m);
+            order.insert(0, m);
+        }
+        let mut tried = vec![false; g.len()];
+        for (rank, &label) in order.iter().enumerate() {
+            let in_component = |c: Cell| g.index(c).is_some_and(|i| labels[i] == label);
+            let candidates: Vec<usize> = (0..g.len()).filter(|&i| labels[i] == label).collect();
+            if candidates.len() < robots {
+                continue;
+            }
+            let hint = (rank == 0)
+                .then_some(self.start_hint)
+                .flatten()
+                .map(|p| g.cell_of(p))
+                .filter(|&c| in_component(c) && fits(c));
+            // The marker first, then seeded random anchors where a robot
+            // fits, drawn one at a time (the first that works decides).
+            let mut placed = hint.and_then(|c| self.place_around(c, robots, &in_component, &fits));
+            let mut anchors = 0;
+            let mut draws = 0;
+            while placed.is_none() && anchors < ANCHOR_TRIES && draws < 20_000 {
+                draws += 1;
+                let i = candidates[rng.random_range(0..candidates.len())];
+                let c = g.cell_at_index(i);
+                if tried[i] || !fits(c) {
+                    continue;
+                }
+                tried[i] = true;
+                anchors += 1;
+                placed = self.place_around(c, robots, &in_component, &fits);
+            }
+            if let Some(starts) = placed {
+                return Ok(starts
+                    .into_iter()
+                    .map(|c| {
+                        let p = g.center_of(c);
+                        Pose2::new(
+                            p.x_m,
+                            p.y_m,
+                            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                        )
+                    })
+                    .collect());
+            }
+        }
+        Err(SimError::NoStart {
             robots,
             world: self.name.clone(),
-        };
-        let anchor = match self.start_hint.map(|p| g.cell_of(p)).filter(|&c| fits(c)) {
-            Some(c) => c,
-            None => {
-                let mut anchor = None;
-                for _ in 0..10_000 {
-                    let i = *candidates
-                        .get(rng.random_range(0..candidates.len().max(1)))
-                        .ok_or_else(no_start)?;
-                    let c = g.cell_at_index(i);
-                    if fits(c) {
-                        anchor = Some(c);
-                        break;
-                    }
-                }
-                anchor.ok_or_else(no_start)?
-            }
-        };
-        // Breadth-first from the anchor over cells where the robot fits.
+        })
+    }
+
+    /// Breadth-first from `anchor` over cells where a robot fits: the first
+    /// `robots` cells at least 0.5 m from each other, if the area has room.
+    fn place_around(
+        &self,
+        anchor: Cell,
+        robots: usize,
+        in_component: &dyn Fn(Cell) -> bool,
+        fits: &dyn Fn(Cell) -> bool,
+    ) -> Option<Vec<Cell>> {
+        let g = *self.truth.geometry();
         let spacing = (0.5 / g.resolution_m).round() as i32;
         let mut seen = vec![false; g.len()];
         let mut queue = VecDeque::from([anchor]);
-        if let Some(i) = g.index(anchor) {
-            seen[i] = true;
-        }
+        seen[g.index(anchor)?] = true;
         let mut chosen: Vec<Cell> = Vec::new();
         while let Some(c) = queue.pop_front() {
             if chosen.len() == robots {
@@ -154,27 +232,14 @@ impl World {
             for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
                 let n = Cell::new(c.x + dx, c.y + dy);
                 if let Some(i) = g.index(n) {
-                    if !seen[i] && fits(n) {
+                    if !seen[i] && in_component(n) && fits(n) {
                         seen[i] = true;
                         queue.push_back(n);
                     }
                 }
             }
         }
-        if chosen.len() < robots {
-            return Err(no_start());
-        }
-        Ok(chosen
-            .into_iter()
-            .map(|c| {
-                let p = g.center_of(c);
-                Pose2::new(
-                    p.x_m,
-                    p.y_m,
-                    rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-                )
-            })
-            .collect())
+        (chosen.len() == robots).then_some(chosen)
     }
 
     /// Whether a robot could stand at `pose`.

@@ -67,7 +67,10 @@ pub fn weights_path(out: &Path) -> PathBuf {
 fn load_worlds(cfg: &TrainConfig) -> Result<Vec<Arc<World>>, PolicyError> {
     let mut worlds = Vec::new();
     for spec in &cfg.maps {
-        worlds.extend(MapSet::parse(spec)?.worlds(cfg.world_seed)?);
+        for w in MapSet::parse(spec)?.worlds(cfg.world_seed) {
+            // Training maps are chosen by hand: one that does not load is an error.
+            worlds.push(w.map_err(|(_, e)| e)?);
+        }
     }
     if worlds.is_empty() {
         return Err(PolicyError::Train("the training maps hold no world".into()));
