@@ -11,6 +11,16 @@ pub enum MapError {
     },
     #[error("bad map file {path}: {reason}")]
     Format { path: PathBuf, reason: String },
+    /// A map_server YAML lacks a key it must have.
+    #[error("map YAML {path}: missing required key `{key}`")]
+    MissingKey { path: PathBuf, key: &'static str },
+    /// A map_server YAML key has a value that cannot be used.
+    #[error("map YAML {path}: bad value for `{key}`: {reason}")]
+    BadValue {
+        path: PathBuf,
+        key: &'static str,
+        reason: String,
+    },
     #[error("cannot decode PNG {path}: {reason}")]
     Png { path: PathBuf, reason: String },
     #[error("region {region:?} lies outside the {width} x {height} grid")]
