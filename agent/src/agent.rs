@@ -3,7 +3,9 @@ use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
 use aim_mapping::inflate::costmap;
-use aim_mapping::navigate::{disc_overlaps, follow_clear, snap, Action, MotionConfig};
+use aim_mapping::navigate::{
+    disc_overlaps, follow_clear, goal_cell, passable_components, Action, MotionConfig,
+};
 use aim_mapping::raycast::integrate_scan;
 use aim_mapping::{
     CellRegion, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint,
@@ -349,10 +351,9 @@ impl Agent {
         }
         let (passable, slowness) = costmap(&nav, self.cfg.footprint_m, self.cfg.inflation_m);
         let g = *nav.geometry();
-        self.field = snap(g.cell_of(goal), 5, |c| {
-            g.index(c).is_some_and(|i| passable[i])
-        })
-        .map(|cell| self.fmm.solve_costed(&g, &passable, &slowness, &[cell]));
+        let labels = passable_components(&g, &passable);
+        self.field = goal_cell(&g, &passable, &labels, self.pose.position(), goal)
+            .map(|cell| self.fmm.solve_costed(&g, &passable, &slowness, &[cell]));
     }
 
     fn sense(&mut self) -> Result<(), AgentError> {

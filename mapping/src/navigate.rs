@@ -159,10 +159,14 @@ pub fn follow_clear(
     let waypoint = next_waypoint(field, pose, motion)?;
     let action = face_then_forward(pose, waypoint, motion);
     let bearing = (waypoint.y_m - pose.y_m).atan2(waypoint.x_m - pose.x_m);
+    // The heading the robot will drive on: the one nearest the bearing that
+    // whole turns reach (checking the exact bearing instead would let the
+    // robot turn onto a blocked heading, turn away, and swing back forever).
+    let turns_to_bearing = (wrap_angle(bearing - pose.yaw_rad) / motion.turn_rad).round();
     let towards = if action == Action::Forward {
         pose.yaw_rad
     } else {
-        bearing
+        pose.yaw_rad + turns_to_bearing * motion.turn_rad
     };
     if !forward_blocked(pose, towards, motion, blocked) {
         return Some(action);
@@ -196,6 +200,60 @@ pub fn follow_clear(
         Some((_, k)) if k < 0 => Action::TurnRight,
         _ => Action::TurnLeft,
     })
+}
+
+/// Labels of the 4-connected components of `passable` (`u32::MAX` where
+/// blocked), row-major.
+pub fn passable_components(g: &crate::GridGeometry, passable: &[bool]) -> Vec<u32> {
+    let mut labels = vec![u32::MAX; g.len()];
+    let mut next = 0u32;
+    let mut stack = Vec::new();
+    for start in 0..g.len().min(passable.len()) {
+        if !passable[start] || labels[start] != u32::MAX {
+            continue;
+        }
+        labels[start] = next;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let c = g.cell_at_index(i);
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                if let Some(j) = g.index(Cell::new(c.x + dx, c.y + dy)) {
+                    if passable.get(j) == Some(&true) && labels[j] == u32::MAX {
+                        labels[j] = next;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        next += 1;
+    }
+    labels
+}
+
+/// How far from a goal point its path may end, cells: a frontier cluster is
+/// up to 1 m across and is reached from within 0.4 m of a member.
+pub const GOAL_SNAP_CELLS: i32 = 15;
+
+/// Where a robot at `from` plans its path to `goal`: the passable cell
+/// nearest to the goal (within [`GOAL_SNAP_CELLS`]) that is connected to the
+/// robot (its own cell, or the nearest passable cell around it), so a goal
+/// whose nearest passable cell lies beyond a wall still gets a path to the
+/// side the robot can reach; `None` when there is no such cell.
+pub fn goal_cell(
+    g: &crate::GridGeometry,
+    passable: &[bool],
+    labels: &[u32],
+    from: WorldPoint,
+    goal: WorldPoint,
+) -> Option<Cell> {
+    let label_at = |c: Cell| g.index(c).map_or(u32::MAX, |i| labels[i]);
+    let own = snap(g.cell_of(from), 4, |c| label_at(c) != u32::MAX).map(label_at);
+    match own {
+        Some(l) => snap(g.cell_of(goal), GOAL_SNAP_CELLS, |c| label_at(c) == l),
+        None => snap(g.cell_of(goal), 5, |c| {
+            g.index(c).is_some_and(|i| passable[i])
+        }),
+    }
 }
 
 /// Nearest cell to `cell` (within `radius` cells) for which `ok` holds.

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use aim_mapping::analysis::{AnalysisConfig, FrontierAnalysis};
 use aim_mapping::cluster::FrontierCluster;
 use aim_mapping::exploration::{Supervisor, SupervisorConfig};
-use aim_mapping::navigate::{disc_overlaps, follow_clear, snap, Action};
+use aim_mapping::navigate::{disc_overlaps, follow_clear, goal_cell, passable_components, Action};
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
@@ -246,12 +246,12 @@ impl ExplorationEnv {
             .review(&self.analysis, &g, &positions, &mut goals, self.step);
         self.goal_history.push(goals.clone());
         let a = &self.analysis;
+        let labels = passable_components(&g, &a.passable);
         let fields: Vec<Option<DistanceField>> = goals
             .iter()
-            .map(|goal| {
-                let cell = snap(g.cell_of(*goal), 5, |c| {
-                    g.index(c).is_some_and(|i| a.passable[i])
-                })?;
+            .zip(&positions)
+            .map(|(goal, from)| {
+                let cell = goal_cell(&g, &a.passable, &labels, *from, *goal)?;
                 Some(self.fmm.solve_costed(&g, &a.passable, &a.slowness, &[cell]))
             })
             .collect();
