@@ -73,6 +73,7 @@ pub fn apply_action(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use aim_mapping::Cell;
     use aim_mapping::GridGeometry;
 
     #[test]
