@@ -168,6 +168,8 @@ fn status_round_trips() {
             value: 1,
         }],
         complete: false,
+        goal_overrides: 4,
+        given_up_cells: 17,
     };
     assert_eq!(
         validate::planner_status(&planner.encode_to_vec()),
