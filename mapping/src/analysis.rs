@@ -83,7 +83,7 @@ pub fn analyze_excluding(
     let (passable, slowness) = costmap(joint, cfg.footprint_m, cfg.inflation_m);
     let mut frontier = frontier_cells(joint);
     if let Some(excluded) = excluded {
-        frontier.retain(|&c| !g.index(c).is_some_and(|i| excluded.get(i) == Some(&true)));
+        frontier.retain(|&c| g.index(c).is_none_or(|i| excluded.get(i) != Some(&true)));
     }
     let mut clusters = cluster_frontiers(&g, &frontier, cfg.r_clus_m);
     clusters.retain(|c| c.size() >= cfg.min_cluster_cells);
