@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use aim_mapping::inflate::costmap;
 use aim_mapping::navigate::{
-    disc_overlaps, follow_clear, goal_cell, passable_components, Action, MotionConfig,
+    follow_clear, goal_cell, passable_components, touches_occupied, Action, MotionConfig,
 };
 use aim_mapping::raycast::integrate_scan;
 use aim_mapping::{
@@ -335,9 +335,7 @@ impl Agent {
         // Known obstacles: occupied in the joint map or the robot's own map.
         let radius = self.cfg.footprint_m;
         let blocked = |p: WorldPoint| {
-            [&self.joint, &self.local]
-                .iter()
-                .any(|m| disc_overlaps(m, p, radius, |c| c == aim_mapping::CellState::Occupied))
+            touches_occupied(&self.joint, p, radius) || touches_occupied(&self.local, p, radius)
         };
         follow_clear(field, self.pose, &self.motion, &blocked).unwrap_or(Action::TurnLeft)
     }

@@ -76,6 +76,16 @@ pub enum Override {
     Unreachable,
 }
 
+/// What [`Supervisor::review`] made of one robot's goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Reviewed {
+    /// The cluster (index into the analysis) the goal is now for, if the
+    /// robot can reach any.
+    pub cluster: Option<usize>,
+    /// Why the planner's goal was replaced, if it was.
+    pub replaced: Option<Override>,
+}
+
 /// Given-up frontiers, goal tracks and counters of one episode.
 #[derive(Debug, Clone, Default)]
 pub struct Supervisor {
@@ -221,8 +231,8 @@ impl Supervisor {
 
     /// After the planner: replaces every goal that is not a frontier cluster
     /// its robot can reach (when that robot can reach one) by the robot's
-    /// nearest reachable cluster, records the attempts, and returns what was
-    /// replaced, per robot.
+    /// nearest reachable cluster, records the attempts, and returns per robot
+    /// the cluster of its goal and what was replaced.
     pub fn review(
         &mut self,
         analysis: &FrontierAnalysis,
@@ -230,9 +240,15 @@ impl Supervisor {
         robots: &[WorldPoint],
         goals: &mut [WorldPoint],
         step: u64,
-    ) -> Vec<Option<Override>> {
+    ) -> Vec<Reviewed> {
         self.tracks.resize(robots.len(), None);
-        let mut replaced = vec![None; goals.len()];
+        let mut out = vec![
+            Reviewed {
+                cluster: None,
+                replaced: None,
+            };
+            goals.len()
+        ];
         for (r, goal) in goals.iter_mut().enumerate() {
             let cluster = match Self::cluster_of(analysis, g, r, *goal) {
                 Ok(c) => Some(c),
@@ -246,12 +262,13 @@ impl Supervisor {
                         });
                     if let Some(c) = nearest {
                         *goal = g.center_of(analysis.clusters[c].center);
-                        replaced[r] = Some(why);
+                        out[r].replaced = Some(why);
                         self.overrides += 1;
                     }
                     nearest
                 }
             };
+            out[r].cluster = cluster;
             let Some(c) = cluster else {
                 self.tracks[r] = None; // nothing reachable for this robot
                 continue;
@@ -269,7 +286,7 @@ impl Supervisor {
                 });
             }
         }
-        replaced
+        out
     }
 }
 
@@ -289,28 +306,50 @@ mod tests {
         m
     }
 
+    /// Paths right up to walls and unknown space (a 1-cell-wide world).
+    fn open_analysis() -> AnalysisConfig {
+        AnalysisConfig {
+            footprint_m: 0.0,
+            inflation_m: 0.0,
+            ..AnalysisConfig::default()
+        }
+    }
+
+    /// A supervisor whose robot at `at` was just sent to the first cluster,
+    /// and that goal.
+    fn attempt(
+        map: &OccupancyGrid,
+        at: &[WorldPoint],
+        fmm: &mut FastMarching,
+    ) -> (Supervisor, [WorldPoint; 1]) {
+        let g = *map.geometry();
+        let mut s = Supervisor::new(SupervisorConfig::default());
+        let a = s.observe(map, at, 0, &open_analysis(), fmm);
+        let mut goals = [g.center_of(a.clusters[0].center)];
+        s.review(&a, &g, at, &mut goals, 0);
+        (s, goals)
+    }
+
     #[test]
     fn a_hold_is_overridden_and_counted_and_completion_needs_no_reachable_frontier() {
         let map = half_known();
         let g = *map.geometry();
         let mut s = Supervisor::new(SupervisorConfig::default());
-        let cfg = AnalysisConfig {
-            footprint_m: 0.0,
-            inflation_m: 0.0,
-            ..AnalysisConfig::default()
-        };
+        let cfg = open_analysis();
         let mut fmm = FastMarching::new();
         let robots = [WorldPoint::new(0.25, 0.55)];
         let a = s.observe(&map, &robots, 0, &cfg, &mut fmm);
         assert!(!Supervisor::complete(&a), "the east frontier is reachable");
         let mut goals = [robots[0]];
         let why = s.review(&a, &g, &robots, &mut goals, 0);
-        assert_eq!(why, vec![Some(Override::NotAFrontier)]);
+        assert_eq!(why[0].replaced, Some(Override::NotAFrontier));
+        assert_eq!(why[0].cluster, Some(0));
         assert_eq!(s.overrides(), 1);
         assert!(goals[0].x_m > 0.8, "sent to the frontier at x = 0.95");
         // A goal for the cluster is kept.
         let why = s.review(&a, &g, &robots, &mut goals, 0);
-        assert_eq!(why, vec![None]);
+        assert_eq!(why[0].replaced, None);
+        assert_eq!(why[0].cluster, Some(0));
         assert_eq!(s.overrides(), 1);
     }
 
@@ -319,17 +358,10 @@ mod tests {
         let map = half_known();
         let g = *map.geometry();
         let cfg = SupervisorConfig::default();
-        let mut s = Supervisor::new(cfg);
-        let acfg = AnalysisConfig {
-            footprint_m: 0.0,
-            inflation_m: 0.0,
-            ..AnalysisConfig::default()
-        };
+        let acfg = open_analysis();
         let mut fmm = FastMarching::new();
         let at = [WorldPoint::new(0.85, 0.55)];
-        let a = s.observe(&map, &at, 0, &acfg, &mut fmm);
-        let mut goals = [g.center_of(a.clusters[0].center)];
-        s.review(&a, &g, &at, &mut goals, 0);
+        let (mut s, mut goals) = attempt(&map, &at, &mut fmm);
         // Standing at it: not given up before the grace period.
         let a = s.observe(&map, &at, 15, &acfg, &mut fmm);
         assert_eq!(s.given_up_cells(), 0);
@@ -343,24 +375,15 @@ mod tests {
     #[test]
     fn an_observed_frontier_ends_the_attempt_without_giving_up() {
         let mut map = half_known();
-        let g = *map.geometry();
-        let mut s = Supervisor::new(SupervisorConfig::default());
-        let acfg = AnalysisConfig {
-            footprint_m: 0.0,
-            inflation_m: 0.0,
-            ..AnalysisConfig::default()
-        };
         let mut fmm = FastMarching::new();
         let at = [WorldPoint::new(0.85, 0.55)];
-        let a = s.observe(&map, &at, 0, &acfg, &mut fmm);
-        let mut goals = [g.center_of(a.clusters[0].center)];
-        s.review(&a, &g, &at, &mut goals, 0);
+        let (mut s, _) = attempt(&map, &at, &mut fmm);
         for y in 0..10 {
             for x in 10..20 {
                 map.set(Cell::new(x, y), CellState::Free);
             }
         }
-        let a = s.observe(&map, &at, 1000, &acfg, &mut fmm);
+        let a = s.observe(&map, &at, 1000, &open_analysis(), &mut fmm);
         assert_eq!(s.given_up_cells(), 0);
         assert!(Supervisor::complete(&a));
     }

@@ -161,14 +161,17 @@ impl FastMarching {
         }
         // A tentative value lies at most one cell's cost above the frozen one.
         let max_slowness = self.slowness.iter().copied().fold(1.0f32, f32::max);
-        let ring = if max_slowness > 1.0 {
+        let needed = if max_slowness > 1.0 {
             (((max_slowness + 1.0) / BUCKET_WIDTH_CELLS) as usize + 1).next_power_of_two()
         } else {
             RING
         };
-        if self.buckets.len() != ring {
-            self.buckets = vec![Vec::new(); ring];
+        // A larger ring is as correct; keep it (and its buckets' capacity)
+        // when costed and unit-speed solves alternate.
+        if self.buckets.len() < needed {
+            self.buckets.resize(needed, Vec::new());
         }
+        let ring = self.buckets.len();
         for b in &mut self.buckets {
             b.clear();
         }

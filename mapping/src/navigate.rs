@@ -125,6 +125,12 @@ pub fn disc_overlaps(
     false
 }
 
+/// Whether a footprint of `radius_m` at `p` overlaps an occupied cell of
+/// `map` (what a robot knows is in its way).
+pub fn touches_occupied(map: &OccupancyGrid, p: WorldPoint, radius_m: f64) -> bool {
+    disc_overlaps(map, p, radius_m, |c| c == CellState::Occupied)
+}
+
 /// Sub-steps at which a forward move is checked for collisions.
 pub const MOVE_CHECKS: usize = 3;
 

@@ -343,17 +343,13 @@ impl Service<'_> {
         // Holds and unreachable goals are replaced while frontiers are
         // reachable, exactly as in the in-process environment.
         let mut targets: Vec<WorldPoint> = decision.iter().map(|g| g.target).collect();
-        let replaced =
+        let reviewed =
             self.supervisor
                 .review(&analysis, map.geometry(), &positions, &mut targets, step);
-        for ((goal, target), why) in decision.iter_mut().zip(&targets).zip(&replaced) {
-            if why.is_some() {
+        for ((goal, target), r) in decision.iter_mut().zip(&targets).zip(&reviewed) {
+            if r.replaced.is_some() {
                 goal.target = *target;
-                goal.cluster = analysis
-                    .clusters
-                    .iter()
-                    .find(|c| map.geometry().center_of(c.center) == *target)
-                    .map(|c| c.id);
+                goal.cluster = r.cluster.map(|c| analysis.clusters[c].id);
             }
         }
         self.report

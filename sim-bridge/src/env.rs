@@ -12,7 +12,9 @@ use std::sync::Arc;
 use aim_mapping::analysis::{AnalysisConfig, FrontierAnalysis};
 use aim_mapping::cluster::FrontierCluster;
 use aim_mapping::exploration::{Supervisor, SupervisorConfig};
-use aim_mapping::navigate::{disc_overlaps, follow_clear, goal_cell, passable_components, Action};
+use aim_mapping::navigate::{
+    follow_clear, goal_cell, passable_components, touches_occupied, Action,
+};
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
@@ -292,7 +294,8 @@ impl ExplorationEnv {
                     // in the robot's own map (what an agent knows).
                     let (local, radius) = (&self.local[r], self.cfg.analysis.footprint_m);
                     let blocked = |p: WorldPoint| {
-                        known_obstacle(&decision_map, p, radius) || known_obstacle(local, p, radius)
+                        touches_occupied(&decision_map, p, radius)
+                            || touches_occupied(local, p, radius)
                     };
                     field
                         .as_ref()
@@ -440,11 +443,6 @@ impl ExplorationEnv {
             coverage_curve: self.coverage_curve.clone(),
         }
     }
-}
-
-/// Whether a footprint of `radius_m` at `p` overlaps an occupied cell of `map`.
-pub fn known_obstacle(map: &OccupancyGrid, p: WorldPoint, radius_m: f64) -> bool {
-    disc_overlaps(map, p, radius_m, |c| c == CellState::Occupied)
 }
 
 /// Many environments stepped in parallel (one rayon task each).

@@ -28,9 +28,12 @@ pub struct World {
     pub size_class: SizeClass,
     /// A suggested start (the dungeon maps' marker), if the map has one.
     pub start_hint: Option<WorldPoint>,
-    /// Free cells of the largest 4-connected free component (where robots start).
-    main_component: Vec<bool>,
-    main_component_cells: usize,
+    /// The 4-connected free component of every cell (`u32::MAX`: not free)
+    /// and each component's size, cells.
+    labels: Vec<u32>,
+    sizes: Vec<usize>,
+    /// The largest component (where robots start).
+    main: Option<u32>,
 }
 
 impl World {
@@ -41,16 +44,15 @@ impl World {
             .enumerate()
             .max_by_key(|(_, &s)| s)
             .map(|(i, _)| i as u32);
-        let main_component: Vec<bool> = labels.iter().map(|&l| Some(l) == main).collect();
-        let main_component_cells = main.map_or(0, |m| sizes[m as usize]);
-        let area = main_component_cells as f64 * truth.geometry().cell_area_m2();
+        let area = main.map_or(0, |m| sizes[m as usize]) as f64 * truth.geometry().cell_area_m2();
         World {
             name,
             truth,
             size_class: SizeClass::of_area(area),
             start_hint,
-            main_component,
-            main_component_cells,
+            labels,
+            sizes,
+            main,
         }
     }
 
@@ -78,14 +80,15 @@ impl World {
 
     /// Free area of the largest free component, m².
     pub fn free_area_m2(&self) -> f64 {
-        self.main_component_cells as f64 * self.truth.geometry().cell_area_m2()
+        self.main.map_or(0, |m| self.sizes[m as usize]) as f64
+            * self.truth.geometry().cell_area_m2()
     }
 
     /// Explorable area: ground-truth free cells reachable from the starts (the
     /// component the starts lie in). Returns the mask and its cell count.
     pub fn explorable(&self, starts: &[Pose2]) -> (Vec<bool>, usize) {
         let g = self.truth.geometry();
-        let (labels, sizes) = free_components(&self.truth);
+        let (labels, sizes) = (&self.labels, &self.sizes);
         let mut keep = vec![false; sizes.len()];
         for s in starts {
             if let Some(i) = g.index(g.cell_of(s.position())) {
@@ -143,15 +146,10 @@ impl World {
         let g = *self.truth.geometry();
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_57a7);
         let fits = |c: Cell| !disc_collides(&self.truth, g.center_of(c), ROBOT_RADIUS_M + 0.05);
-        let (labels, sizes) = free_components(&self.truth);
+        let (labels, sizes) = (&self.labels, &self.sizes);
         let mut order: Vec<u32> = (0..sizes.len() as u32).collect();
         order.sort_by_key(|&l| (std::cmp::Reverse(sizes[l as usize]), l));
-        let main_label = self
-            .main_component
-            .iter()
-            .position(|&m| m)
-            .map(|i| labels[i]);
-        if let Some(m) = main_label {
+        if let Some(m) = self.main {
             order.retain(|&l| l != m);
             order.insert(0, m);
         }
