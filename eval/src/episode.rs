@@ -40,6 +40,23 @@ pub struct EpisodeRecord {
     pub coverage_curve: Vec<f64>,
 }
 
+/// Below this share of the reachable area, an episode that ended
+/// `complete` ended too early.
+pub const PREMATURE_BELOW: f64 = 0.99;
+
+impl EpisodeRecord {
+    /// Declared complete with part of the reachable area unexplored.
+    pub fn premature(&self) -> bool {
+        self.complete && self.reachable_coverage < PREMATURE_BELOW
+    }
+
+    /// Ran to the step limit without reaching 95 % coverage (robots
+    /// oscillating, a goal that can never be reached).
+    pub fn stalled(&self) -> bool {
+        !self.complete && self.coverage < 0.95
+    }
+}
+
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;

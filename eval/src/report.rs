@@ -29,6 +29,10 @@ pub struct SummaryRow {
     pub distance_mean: f64,
     pub overlap_mean: f64,
     pub complete: usize,
+    /// Episodes declared complete too early ([`EpisodeRecord::premature`]).
+    pub premature: usize,
+    /// Episodes at the step limit below 95 % coverage ([`EpisodeRecord::stalled`]).
+    pub stalled: usize,
     pub decision_ms_p99: f64,
 }
 
@@ -78,6 +82,8 @@ pub fn summarize(records: &[EpisodeRecord], max_steps: u64) -> Vec<SummaryRow> {
                 distance_mean: mean(g.iter().map(|r| r.total_distance_m)),
                 overlap_mean: mean(g.iter().map(|r| r.overlap_ratio)),
                 complete: g.iter().filter(|r| r.complete).count(),
+                premature: g.iter().filter(|r| r.premature()).count(),
+                stalled: g.iter().filter(|r| r.stalled()).count(),
                 decision_ms_p99: percentile(&latencies, 0.99),
             }
         })
@@ -183,6 +189,29 @@ pub fn report_markdown(
         let _ = write!(out, "| {p} |");
         for n in &robots {
             let _ = write!(out, " {} |", cell(&|r: &SummaryRow| r.robots == *n, p));
+        }
+        out.push('\n');
+    }
+    out.push_str("\n## Completion\n\nCells: episodes declared complete below 99 % of the reachable area / episodes at the step limit below 95 % coverage, of all episodes.\n\n| planner |");
+    for c in &classes {
+        let _ = write!(out, " {c} |");
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---:|".repeat(classes.len()));
+    out.push('\n');
+    for p in planners {
+        let _ = write!(out, "| {p} |");
+        for c in &classes {
+            let sel = rows
+                .iter()
+                .filter(|r| &r.planner == p && &r.size_class == c);
+            let (mut pre, mut st, mut n) = (0, 0, 0);
+            for r in sel {
+                pre += r.premature;
+                st += r.stalled;
+                n += r.episodes;
+            }
+            let _ = write!(out, " {pre} / {st} of {n} |");
         }
         out.push('\n');
     }

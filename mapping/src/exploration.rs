@@ -33,9 +33,11 @@ pub struct SupervisorConfig {
     /// Steps without progress towards a goal after which its frontier is
     /// given up as unreachable.
     pub stalled_after_steps: u64,
-    /// A robot this close to its goal (straight line) stands at it, metres.
+    /// A robot this close to its goal's frontier (geodesic, to within
+    /// `analysis::REACH_CELLS` of a member) stands at it, metres.
     pub reached_m: f64,
-    /// Getting this much closer to the goal counts as progress, metres.
+    /// Getting this much closer to the goal's frontier (geodesic) counts as
+    /// progress, metres.
     pub progress_m: f64,
 }
 
@@ -95,6 +97,20 @@ pub struct Supervisor {
     given_up_cells: u64,
     overrides: u64,
     tracks: Vec<Option<Track>>,
+}
+
+/// Robot `r`'s geodesic distance (metres, from `analysis`) to the nearest
+/// cluster that still holds one of `members`; infinite when none does or
+/// none is reachable.
+fn geodesic_to(analysis: &FrontierAnalysis, r: usize, members: &[Cell]) -> f64 {
+    let wanted: std::collections::HashSet<Cell> = members.iter().copied().collect();
+    analysis
+        .clusters
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.members.iter().any(|m| wanted.contains(m)))
+        .map(|(k, _)| analysis.distance_m[r][k])
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Whether `c` is a frontier cell of `map`: free with an unknown 4-neighbour.
@@ -157,6 +173,8 @@ impl Supervisor {
         fmm: &mut FastMarching,
     ) -> FrontierAnalysis {
         self.tracks.resize(robots.len(), None);
+        let excluded = (!self.given_up.is_empty()).then_some(self.given_up.as_slice());
+        let analysis = analyze_excluding(joint, robots, cfg, fmm, excluded);
         let mut tried: Vec<Vec<Cell>> = Vec::new();
         for (r, slot) in self.tracks.iter_mut().enumerate() {
             let Some(t) = slot else { continue };
@@ -164,7 +182,8 @@ impl Supervisor {
                 *slot = None; // observed: the attempt succeeded
                 continue;
             }
-            let d = robots[r].distance_m(t.target);
+            // Progress is geodesic: a detour round a wall is progress.
+            let d = geodesic_to(&analysis, r, &t.members);
             if d < self.cfg.reached_m {
                 let since = *t.reached_step.get_or_insert(step);
                 if step.saturating_sub(since) >= self.cfg.reached_grace_steps {
@@ -181,11 +200,13 @@ impl Supervisor {
                 *slot = None;
             }
         }
+        if tried.is_empty() {
+            return analysis;
+        }
         for members in tried {
             self.give_up(joint, &members);
         }
-        let excluded = (!self.given_up.is_empty()).then_some(self.given_up.as_slice());
-        analyze_excluding(joint, robots, cfg, fmm, excluded)
+        analyze_excluding(joint, robots, cfg, fmm, Some(&self.given_up))
     }
 
     fn give_up(&mut self, joint: &OccupancyGrid, members: &[Cell]) {
@@ -280,7 +301,7 @@ impl Supervisor {
                 self.tracks[r] = Some(Track {
                     target: *goal,
                     members: analysis.clusters[c].members.clone(),
-                    best_m: robots[r].distance_m(*goal),
+                    best_m: analysis.distance_m[r][c],
                     since_step: step,
                     reached_step: None,
                 });

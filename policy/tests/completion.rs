@@ -58,14 +58,7 @@ fn run(
     out.records
 }
 
-// Not in CI yet: on its last run (704 episodes, ~4 min on 2 cores) one
-// episode still ended complete below the bound (utility on dungeon
-// img_10000, 3 robots, seed 3000: 0.989 of the reachable area, 32 frontier
-// cells given up) and two hit the step limit below 95 %. Issue 10 stays open
-// until it passes; run it with `cargo test --release -p aim-policy --test
-// completion -- --ignored`.
 #[test]
-#[ignore = "one known premature completion left (issue 10)"]
 fn no_episode_is_declared_complete_before_the_reachable_area_is_explored() {
     let planners: Vec<String> = CLASSICAL
         .iter()
@@ -115,7 +108,7 @@ fn no_episode_is_declared_complete_before_the_reachable_area_is_explored() {
 
     let premature: Vec<String> = records
         .iter()
-        .filter(|r| r.complete && r.reachable_coverage < 0.99)
+        .filter(|r| r.premature())
         .map(|r| {
             format!(
                 "{} on {} with {} robots (seed {}): complete at step {} with {:.3} of the reachable area, {} cells given up",
@@ -123,16 +116,26 @@ fn no_episode_is_declared_complete_before_the_reachable_area_is_explored() {
             )
         })
         .collect();
-    let stuck = records
+    // Reported, not asserted here: the sweep in BENCHMARKS.md counts them.
+    let stuck: Vec<String> = records
         .iter()
-        .filter(|r| !r.complete && r.coverage < 0.95)
-        .count();
+        .filter(|r| r.stalled())
+        .map(|r| {
+            format!(
+                "{} on {} with {} robots (seed {}): coverage {:.3} at the step limit",
+                r.planner, r.map, r.robots, r.seed, r.coverage
+            )
+        })
+        .collect();
     eprintln!(
         "{} episodes; {} premature completions; {} hit the step limit below 95 % coverage",
         records.len(),
         premature.len(),
-        stuck
+        stuck.len()
     );
+    for s in &stuck {
+        eprintln!("  {s}");
+    }
     assert!(
         premature.is_empty(),
         "premature completions:\n{}",
