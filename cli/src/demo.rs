@@ -82,6 +82,8 @@ struct Observed {
     trajectories: BTreeMap<String, Vec<WorldPoint>>,
     topics: BTreeMap<String, (u64, u64)>,
     rejected_by_planner: u64,
+    goal_overrides: u64,
+    given_up_cells: u64,
     steps: u64,
     rejected_here: u64,
 }
@@ -217,6 +219,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             let Ok(mut o) = o.lock() else { return };
             count(&mut o, "planner/status", s.payload.len());
             if let Ok(st) = validate::planner_status(s.payload) {
+                o.goal_overrides = st.goal_overrides;
+                o.given_up_cells = st.given_up_cells;
                 o.rejected_by_planner = st
                     .counters
                     .iter()
@@ -350,6 +354,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         "wall_secs": wall_secs,
         "topics": topics,
         "rejected": o.rejected_by_planner + o.rejected_here,
+        "goal_overrides": o.goal_overrides,
+        "given_up_cells": o.given_up_cells,
     });
     std::fs::write(
         args.out.join("summary.json"),

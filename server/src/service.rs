@@ -357,15 +357,28 @@ impl Service<'_> {
             .push(t.elapsed().as_secs_f64() * 1e3);
         self.report.decisions += 1;
         // Complete when no frontier (given-up cells excepted) is reachable.
-        self.report.complete = Supervisor::complete(&analysis);
+        let complete = Supervisor::complete(&analysis);
+        if complete && !self.report.complete {
+            tracing::info!(
+                clusters = analysis.clusters.len(),
+                given_up_cells = self.supervisor.given_up_cells(),
+                robots = ?positions,
+                "exploration complete: no frontier is reachable"
+            );
+        }
+        self.report.complete = complete;
         self.goal_history.push(targets);
         // Joint map: the region that changed since the last publication.
         let copy = self
             .published
             .get_or_insert_with(|| OccupancyGrid::unknown(*map.geometry()));
-        let full = self
-            .publications
-            .is_multiple_of(self.cfg.full_frame_every.max(1));
+        // Full frames on a period, and once exploration is complete: whoever
+        // sees `complete` then has the whole final map even if it missed
+        // earlier frames (a participant that joined after the first one).
+        let full = self.report.complete
+            || self
+                .publications
+                .is_multiple_of(self.cfg.full_frame_every.max(1));
         let region = if full {
             Some(map.full_region())
         } else {
