@@ -245,3 +245,60 @@ impl World {
         self.truth.get(self.truth.geometry().cell_of(p)) == CellState::Free
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_mapping::GridGeometry;
+
+    /// A 6 x 6 m world: a pocket (0.6 m square, room for one robot) joined
+    /// by a 0.2 m slot (free, too narrow to stand in) to a big room.
+    fn pocket_and_room(with_room: bool) -> OccupancyGrid {
+        let g = GridGeometry::new(60, 60, 0.1, WorldPoint::default());
+        let mut m = OccupancyGrid::filled(g, CellState::Occupied);
+        let mut free = |x0: i32, x1: i32, y0: i32, y1: i32| {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    m.set(Cell::new(x, y), CellState::Free);
+                }
+            }
+        };
+        free(2, 8, 27, 33);
+        free(8, 20, 29, 31);
+        if with_room {
+            free(20, 58, 2, 58);
+        }
+        m
+    }
+
+    #[test]
+    fn starts_move_to_another_anchor_when_the_first_has_no_room() {
+        let hint = WorldPoint::new(0.5, 3.0); // inside the pocket
+        let world = World::new("pocket".into(), pocket_and_room(true), Some(hint));
+        let starts = world
+            .sample_starts(3, 7)
+            .expect("the big room holds 3 robots");
+        assert_eq!(starts.len(), 3);
+        for s in &starts {
+            assert!(s.x_m > 2.0, "placed in the big room, not the pocket: {s:?}");
+            assert!(!disc_collides(&world.truth, s.position(), ROBOT_RADIUS_M));
+        }
+        for (i, a) in starts.iter().enumerate() {
+            for b in &starts[i + 1..] {
+                assert!(a.position().distance_m(b.position()) >= 0.5 - 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn no_room_anywhere_is_a_clear_error() {
+        let world = World::new("pocket".into(), pocket_and_room(false), None);
+        let e = world
+            .sample_starts(3, 7)
+            .expect_err("nowhere holds 3 robots");
+        assert_eq!(
+            e.to_string(),
+            "no free component of pocket holds 3 robots 0.5 m apart"
+        );
+    }
+}
