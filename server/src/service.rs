@@ -99,6 +99,8 @@ struct Service<'a> {
     /// rule, from the same implementation.
     supervisor: Supervisor,
     frontier_clusters: u32,
+    /// Real-time mode: robot steps so far (never decreases).
+    realtime_step: u64,
     status_seq: u64,
     /// Lockstep: the barrier waiting for its data.
     barrier: Option<Barrier>,
@@ -139,6 +141,7 @@ pub fn run(
         fmm: FastMarching::new(),
         supervisor: Supervisor::new(cfg.supervisor),
         frontier_clusters: 0,
+        realtime_step: 0,
         status_seq: 0,
         barrier: None,
         answered: None,
@@ -185,7 +188,16 @@ pub fn run(
             .map(|(id, _)| id.clone())
             .collect();
         if !active.is_empty() {
-            let step = svc.report.decisions * 15;
+            // Robot steps so far: an agent publishes one pose per tick (one
+            // action), so the newest pose seq counts them; the give-up timers
+            // of the supervisor are in these steps.
+            let ticks = active
+                .iter()
+                .filter_map(|id| svc.robots[id].last_seq)
+                .max()
+                .unwrap_or(0);
+            svc.realtime_step = svc.realtime_step.max(ticks);
+            let step = svc.realtime_step;
             svc.decide(active, step, 0, &pubs)?;
         }
     }
