@@ -1,4 +1,5 @@
-//! `aim train`: trains the AIM policy (behaviour cloning, then PPO).
+//! `aim train`: trains the AIM policy (behaviour cloning, DAgger from the
+//! rollout teacher, then PPO; a preset picks which).
 
 use std::path::PathBuf;
 
@@ -11,6 +12,8 @@ enum Preset {
     Cpu,
     /// The paper's scale and hyper-parameters (Table I).
     Paper,
+    /// The residual policy on CoScan, trained by DAgger from the rollout teacher (issue 12).
+    Teacher,
 }
 
 #[derive(Args)]
@@ -31,6 +34,12 @@ pub struct TrainArgs {
     /// Behaviour-cloning rounds.
     #[arg(long)]
     bc_rounds: Option<usize>,
+    /// DAgger rounds (the rollout teacher labels the policy's own states).
+    #[arg(long)]
+    dagger_rounds: Option<usize>,
+    /// Ablation: the network alone, without the residual base planner.
+    #[arg(long)]
+    no_residual: bool,
     /// Episodes per round.
     #[arg(long)]
     episodes: Option<usize>,
@@ -73,7 +82,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         (None, Preset::Cpu) => TrainConfig::cpu(),
         (None, Preset::Paper) => TrainConfig::default(),
+        (None, Preset::Teacher) => TrainConfig::teacher(),
     };
+    if let Some(r) = args.dagger_rounds {
+        cfg.dagger_rounds = r;
+    }
+    if args.no_residual {
+        cfg.net.residual_base = None;
+    }
     if let Some(r) = args.rounds {
         cfg.rounds = r;
     }
@@ -99,7 +115,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join("train.toml"), toml::to_string(&cfg)?)?;
 
-    let total = (cfg.bc_rounds + cfg.rounds) as u64;
+    let total = (cfg.bc_rounds + cfg.dagger_rounds + cfg.rounds) as u64;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -115,11 +131,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         commit: commit(),
     };
     let mut on_round = |r: &RoundReport| {
-        let line = format!(
-            "{} {}/{}: coverage {:.3}, steps {:.0}, return {:.2}, policy {:.3}, value {:.3}, entropy {:.3}, MI {:.3}, {:.1} s",
-            r.phase, r.round, r.rounds, r.coverage, r.steps, r.episode_return, r.policy_loss,
-            r.value_loss, r.entropy, r.mi_estimate, r.secs
-        );
+        let line = if r.phase == "dagger" {
+            format!(
+                "{} {}/{}: coverage {:.3}, steps {:.0}, T95 {:.0}, {} labels, teacher gain {:.1} steps, loss {:.3}, entropy {:.3}, {:.1} s",
+                r.phase, r.round, r.rounds, r.coverage, r.steps, r.t95, r.transitions,
+                r.teacher_gain_steps, r.policy_loss, r.entropy, r.secs
+            )
+        } else {
+            format!(
+                "{} {}/{}: coverage {:.3}, steps {:.0}, return {:.2}, policy {:.3}, value {:.3}, entropy {:.3}, MI {:.3}, {:.1} s",
+                r.phase, r.round, r.rounds, r.coverage, r.steps, r.episode_return, r.policy_loss,
+                r.value_loss, r.entropy, r.mi_estimate, r.secs
+            )
+        };
         bar.inc(1);
         bar.set_message(format!(
             "{} {}: cov {:.3} steps {:.0}",
@@ -132,9 +156,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let policy = aim_policy::train::train(&cfg, &opts, &mut on_round)?;
     bar.finish_and_clear();
     println!(
-        "trained {} parameters ({} behaviour-cloning + {} PPO rounds); wrote {}, curves.csv and curves.png to {}",
+        "trained {} parameters ({} behaviour-cloning + {} DAgger + {} PPO rounds); wrote {}, curves.csv and curves.png to {}",
         policy.parameter_count(),
         policy.meta.bc_rounds_done,
+        policy.meta.dagger_rounds_done,
         policy.meta.ppo_rounds_done,
         aim_policy::train::weights_path(&args.out).display(),
         args.out.display()

@@ -73,14 +73,29 @@ pub fn run_episode(
     cfg: EnvConfig,
     render: bool,
 ) -> Result<(EpisodeRecord, Option<Canvas>), EvalError> {
-    let mut env = ExplorationEnv::reset_sampled(Arc::clone(&world), robots, seed, cfg)?;
     planner.reset();
+    let name = planner.name();
+    let mut decide = |env: &ExplorationEnv| planner.decide(&planner_view(env, false));
+    run_episode_with(world, robots, seed, name, &mut decide, cfg, render)
+}
+
+/// Like [`run_episode`], for a decider that reads the environment itself
+/// (the rollout teacher, a privileged reference).
+pub fn run_episode_with(
+    world: Arc<World>,
+    robots: usize,
+    seed: u64,
+    name: &str,
+    decide: &mut dyn FnMut(&ExplorationEnv) -> aim_planners::Decision,
+    cfg: EnvConfig,
+    render: bool,
+) -> Result<(EpisodeRecord, Option<Canvas>), EvalError> {
+    let mut env = ExplorationEnv::reset_sampled(Arc::clone(&world), robots, seed, cfg)?;
     let mut decision_ms = Vec::new();
     let mut last_goals = Vec::new();
     while !env.is_done() {
-        let view = planner_view(&env, false);
         let t = Instant::now();
-        let decision = planner.decide(&view);
+        let decision = decide(&env);
         decision_ms.push(t.elapsed().as_secs_f64() * 1e3);
         last_goals = decision.iter().map(|g| g.target).collect();
         env.step(&last_goals)?;
@@ -91,7 +106,7 @@ pub fn run_episode(
     let picture = render.then(|| aim_sim::render::episode_png(&env, &last_goals, 2));
     Ok((
         EpisodeRecord {
-            planner: planner.name().to_owned(),
+            planner: name.to_owned(),
             map: world.name.clone(),
             size_class: world.size_class.to_string(),
             robots,

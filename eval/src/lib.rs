@@ -6,12 +6,14 @@ pub mod episode;
 pub mod error;
 pub mod mapset;
 pub mod report;
+pub mod teacher;
 pub mod view;
 
-pub use episode::{run_episode, EpisodeRecord};
+pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
+pub use teacher::{Advice, RolloutTeacher, TeacherConfig};
 pub use view::planner_view;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -33,6 +35,10 @@ pub struct EvalOptions {
     pub env: EnvConfig,
     pub planner: PlannerConfig,
 }
+
+/// `aim eval --planners rollout-<base>`: the rollout teacher on that base
+/// planner, a privileged reference row (it reads the simulator's state).
+pub const TEACHER_PREFIX: &str = "rollout-";
 
 /// Builds a planner by name (the classical ones; the learned ones register here
 /// when they exist).
@@ -85,7 +91,18 @@ pub fn evaluate(
         }
     }
     for p in &opts.planners {
-        factory(p, opts.planner)?;
+        match p.strip_prefix(TEACHER_PREFIX) {
+            Some(base) => {
+                let cfg = TeacherConfig {
+                    base: base.to_owned(),
+                    ..TeacherConfig::default()
+                };
+                RolloutTeacher::new(cfg, opts.planner)?;
+            }
+            None => {
+                factory(p, opts.planner)?;
+            }
+        }
     }
     let mut jobs = Vec::new();
     for pi in 0..opts.planners.len() {
@@ -104,14 +121,26 @@ pub fn evaluate(
     let results: Vec<Result<(EpisodeRecord, Option<Canvas>), EvalError>> = jobs
         .into_par_iter()
         .map(|(pi, world, robots, seed, render)| {
-            let mut planner = factory(
-                &opts.planners[pi],
-                PlannerConfig {
-                    seed,
-                    ..opts.planner
-                },
-            )?;
-            let r = run_episode(world, robots, seed, planner.as_mut(), opts.env, render);
+            let config = PlannerConfig {
+                seed,
+                ..opts.planner
+            };
+            let name = &opts.planners[pi];
+            let r = match name.strip_prefix(TEACHER_PREFIX) {
+                Some(base) => {
+                    let cfg = TeacherConfig {
+                        base: base.to_owned(),
+                        ..TeacherConfig::default()
+                    };
+                    let teacher = RolloutTeacher::new(cfg, config)?;
+                    let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;
+                    run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
+                }
+                None => {
+                    let mut planner = factory(name, config)?;
+                    run_episode(world, robots, seed, planner.as_mut(), opts.env, render)
+                }
+            };
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
             r
         })

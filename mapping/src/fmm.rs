@@ -54,7 +54,7 @@ impl DistanceField {
 /// the result by at most about the bucket width (the "untidy" FMM of Yatziv,
 /// Bartesaghi and Sapiro, 2006); `aim bench mapping` measures the difference
 /// against scikit-fmm.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct FastMarching {
     frozen: Vec<f32>,
     tentative: Vec<f32>,

@@ -27,6 +27,8 @@ pub struct ModelMeta {
     pub commit: String,
     pub bc_rounds_done: usize,
     pub ppo_rounds_done: usize,
+    #[serde(default)]
+    pub dagger_rounds_done: usize,
     /// The full training configuration.
     pub train: serde_json::Value,
 }
@@ -41,6 +43,7 @@ impl ModelMeta {
             commit: "unknown".into(),
             bc_rounds_done: 0,
             ppo_rounds_done: 0,
+            dagger_rounds_done: 0,
             train: serde_json::Value::Null,
         }
     }
@@ -78,16 +81,18 @@ impl Policy {
         for (name, var) in vars {
             let dims = var.dims().to_vec();
             let n: usize = dims.iter().product();
-            let values: Vec<f32> =
-                if name.ends_with("log_distance_weight") || name.ends_with("dustbin") {
-                    continue;
-                } else if dims.len() == 1 {
-                    vec![0.0; n]
-                } else {
-                    let fan_in: usize = dims[1..].iter().product();
-                    let bound = (3.0f32 / fan_in as f32).sqrt();
-                    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
-                };
+            let values: Vec<f32> = if name.ends_with("log_distance_weight")
+                || name.ends_with("dustbin")
+                || name.starts_with("residual.")
+            {
+                continue;
+            } else if dims.len() == 1 {
+                vec![0.0; n]
+            } else {
+                let fan_in: usize = dims[1..].iter().product();
+                let bound = (3.0f32 / fan_in as f32).sqrt();
+                (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+            };
             var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
         }
         Ok(Self { net, varmap, meta })

@@ -38,6 +38,11 @@ pub struct NetConfig {
     /// `false` is the NCM baseline: the same graph network without map
     /// features (geometry and FMM distance only).
     pub map_features: bool,
+    /// The residual policy: the classical planner whose assignment the
+    /// robot-frontier affinity starts from, so the untrained network is that
+    /// planner and training learns corrections (`None`: the paper's network
+    /// alone).
+    pub residual_base: Option<String>,
 }
 
 impl Default for NetConfig {
@@ -53,6 +58,7 @@ impl Default for NetConfig {
             sinkhorn_iterations: 20,
             distance_scale_m: 20.0,
             map_features: true,
+            residual_base: None,
         }
     }
 }
@@ -93,6 +99,10 @@ impl NetConfig {
         }
         if self.feature_channels == 0 || self.attention_width == 0 {
             return bad("feature_channels and attention_width must be positive".into());
+        }
+        if let Some(base) = &self.residual_base {
+            aim_planners::classical(base, aim_planners::PlannerConfig::default())
+                .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
         }
         if self.max_frontiers == 0 {
             return bad("max_frontiers must be positive".into());

@@ -8,7 +8,7 @@
 use std::collections::VecDeque;
 
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
-use aim_planners::PlannerView;
+use aim_planners::{Decision, PlannerView};
 
 use crate::config::{NetConfig, MAP_CHANNELS, NODE_INPUT};
 
@@ -51,6 +51,9 @@ pub struct PolicyInput {
     pub frontier_past: Vec<f32>,
     /// View cluster index of each frontier node.
     pub candidates: Vec<usize>,
+    /// 1 where the residual base planner sends the robot to the frontier,
+    /// `[robot][frontier]` flat (all 0 without a residual base).
+    pub base_choice: Vec<f32>,
 }
 
 impl PolicyInput {
@@ -148,13 +151,15 @@ fn node(class_robot: bool, (x, y): (f32, f32), extra: f32, raster_xy: (f64, f64)
 }
 
 /// Builds the network input for `view`. `candidates` are the view's cluster
-/// indices the policy may choose from (already filtered, e.g. by a
-/// blacklist); the nearest `max_frontiers` of them are kept.
+/// indices the policy may choose from (already filtered, e.g. by
+/// reachability); the nearest `max_frontiers` of them are kept. `base` is the
+/// residual base planner's decision for this view.
 pub fn build_input(
     view: &PlannerView<'_>,
     candidates: &[usize],
     history: &History,
     cfg: &NetConfig,
+    base: Option<&Decision>,
 ) -> PolicyInput {
     let g = *view.joint.geometry();
     let r = Raster::new(g, cfg.raster_cells);
@@ -201,7 +206,28 @@ pub fn build_input(
         .filter(|(d, _)| d.is_finite())
         .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    ranked.truncate(cfg.max_frontiers);
+    // The residual base planner's choices always enter the graph (so the
+    // untrained residual network can be that planner); the nearest others
+    // fill the remaining places.
+    let chosen: Vec<usize> = base
+        .into_iter()
+        .flatten()
+        .filter_map(|g| {
+            let id = g.cluster?;
+            ranked
+                .iter()
+                .map(|&(_, c)| c)
+                .find(|&c| view.clusters[c].id == id)
+        })
+        .collect();
+    let mut room = cfg.max_frontiers.saturating_sub(chosen.len());
+    ranked.retain(|&(_, c)| {
+        let keep = chosen.contains(&c) || room > 0;
+        if keep && !chosen.contains(&c) {
+            room -= 1;
+        }
+        keep
+    });
     let candidates: Vec<usize> = ranked.iter().map(|&(_, c)| c).collect();
 
     let robots: Vec<Node> = view
@@ -266,7 +292,18 @@ pub fn build_input(
             .collect()
     };
     let robot_points: Vec<WorldPoint> = view.robots.iter().map(|p| p.position()).collect();
+    let nf = candidates.len();
+    let mut base_choice = vec![0.0f32; robots.len() * nf];
+    for (r, goal) in base.into_iter().flatten().enumerate().take(robots.len()) {
+        let node = goal
+            .cluster
+            .and_then(|id| candidates.iter().position(|&c| view.clusters[c].id == id));
+        if let Some(j) = node {
+            base_choice[r * nf + j] = 1.0;
+        }
+    }
     PolicyInput {
+        base_choice,
         raster,
         privileged,
         robot_past: pairwise(&robot_points, &past_robot_points),

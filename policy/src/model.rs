@@ -7,6 +7,7 @@ use candle_nn::VarBuilder;
 
 use crate::config::{NetConfig, SCNET_STRIDE};
 use crate::features::{Node, PolicyInput};
+use crate::nets::attention::MASKED_SCORE;
 use crate::nets::{
     log_sinkhorn, Affinity, CrossAttention, FuNet, MiNet, NodeEncoder, ScNet, SelfAttention,
 };
@@ -34,6 +35,48 @@ pub struct AimNet {
     affinity: Affinity,
     /// Sinkhorn's dustbin score (a learned scalar).
     dustbin: Tensor,
+    residual: Option<Residual>,
+}
+
+/// The residual policy on a base planner: log-probabilities
+/// `log_softmax(b * base + g * S(a))` over the reachable frontiers, with
+/// `S(a)` the network's own Sinkhorn log-probabilities and `base_ij` 1 where
+/// the base planner sends robot i to frontier j. The gain `g` starts at 0, so
+/// the untrained network's most probable frontier is the base planner's for
+/// every robot, and training learns corrections (residual policy learning,
+/// Silver et al., 2018). The base term stays outside Sinkhorn because a base
+/// planner may send two robots to one frontier, which Sinkhorn's marginals
+/// would forbid.
+#[derive(Debug, Clone)]
+struct Residual {
+    /// Log of `b`.
+    log_base_weight: Tensor,
+    gain: Tensor,
+}
+
+/// The base planner's choice starts this many nats ahead.
+pub const INITIAL_BASE_WEIGHT: f64 = 3.0;
+
+impl Residual {
+    fn new(vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            log_base_weight: vb.get_with_hints(
+                1,
+                "log_base_weight",
+                candle_nn::Init::Const(INITIAL_BASE_WEIGHT.ln()),
+            )?,
+            gain: vb.get_with_hints(1, "gain", candle_nn::Init::Const(0.0))?,
+        })
+    }
+
+    fn forward(&self, network: &Tensor, mask: &Tensor, base: &Tensor) -> Result<Tensor> {
+        let b = self.log_base_weight.exp()?.reshape((1, 1))?;
+        let g = self.gain.reshape((1, 1))?;
+        let logits = (base.broadcast_mul(&b)? + network.broadcast_mul(&g)?)?;
+        // Unreachable pairs stay out whatever the gain.
+        let logits = ((logits * mask)? + (mask.affine(-1.0, 1.0)? * MASKED_SCORE)?)?;
+        candle_nn::ops::log_softmax(&logits, 1)
+    }
 }
 
 fn nodes_tensor(nodes: &[Node], device: &Device) -> Result<Tensor> {
@@ -90,6 +133,11 @@ impl AimNet {
             past_goal_to_frontier: CrossAttention::new(node, w, vb.pp("cross_past_goals"))?,
             robot_to_frontier: CrossAttention::new(node, w, vb.pp("cross_robots_frontiers"))?,
             affinity: Affinity::new(node, w, vb.pp("affinity"))?,
+            residual: if cfg.residual_base.is_some() {
+                Some(Residual::new(vb.pp("residual"))?)
+            } else {
+                None
+            },
             dustbin: vb.get_with_hints(1, "sinkhorn.dustbin", candle_nn::Init::Const(0.0))?,
         })
     }
@@ -187,6 +235,13 @@ impl AimNet {
             Some(&mask.t()?.contiguous()?),
         )?;
         let affinity = self.affinity.forward(&robots, &frontiers, &d_rf, &mask)?;
-        log_sinkhorn(&affinity, &self.dustbin, self.cfg.sinkhorn_iterations)
+        let network = log_sinkhorn(&affinity, &self.dustbin, self.cfg.sinkhorn_iterations)?;
+        match &self.residual {
+            Some(residual) => {
+                let base = Tensor::from_slice(&input.base_choice, (nr, nf), dev)?;
+                residual.forward(&network, &mask, &base)
+            }
+            None => Ok(network),
+        }
     }
 }

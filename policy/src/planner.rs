@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use aim_planners::{Decision, Planner, PlannerConfig, PlannerView};
+use aim_planners::{Decision, Goal, Planner, PlannerConfig, PlannerView};
 use candle_core::{Result, Tensor};
 use rand::Rng;
 
@@ -22,6 +22,11 @@ pub struct AimPlanner {
     name: &'static str,
     policy: Arc<Policy>,
     history: History,
+    /// The residual base planner (the network config's `residual_base`).
+    base: Option<Box<dyn Planner>>,
+    /// Its decision for the view being decided, as it made it, with the
+    /// frontier node each robot's goal stands for.
+    base_decision: Vec<(Goal, Option<usize>)>,
 }
 
 /// Log-probability of `actions` under `log_probs` (`[n_r, n_f]`), summed over
@@ -56,17 +61,26 @@ pub fn choice_entropy(log_probs: &Tensor, actions: &[Option<usize>]) -> Result<T
 }
 
 impl AimPlanner {
-    pub fn new(policy: Arc<Policy>, _config: PlannerConfig) -> Self {
+    pub fn new(policy: Arc<Policy>, config: PlannerConfig) -> Self {
         let name = if policy.meta.net.map_features {
             "aim"
         } else {
             "ncm"
         };
         let history = History::new(policy.meta.net.history);
+        // `NetConfig::validate` (run when the policy was built) checked the name.
+        let base = policy
+            .meta
+            .net
+            .residual_base
+            .as_deref()
+            .and_then(|b| aim_planners::classical(b, config).ok());
         Self {
             name,
             policy,
             history,
+            base,
+            base_decision: Vec::new(),
         }
     }
 
@@ -91,11 +105,47 @@ impl AimPlanner {
         net.assignment(input, features.as_ref())
     }
 
-    /// Updates the blacklist and history with `view` and builds the network
-    /// input (the first half of a decision).
+    /// Runs the residual base planner, updates the history with `view` and
+    /// builds the network input (the first half of a decision).
     pub fn prepare(&mut self, view: &PlannerView<'_>) -> PolicyInput {
         let allowed = view.reachable_clusters();
-        let input = build_input(view, &allowed, &self.history, &self.policy.meta.net);
+        // A robot the base planner holds stands for its nearest reachable
+        // frontier, where the supervisor's override sends it.
+        let raw = self.base.as_mut().map(|b| b.decide(view));
+        let base = raw.as_ref().map(|raw| {
+            let mut decision = raw.clone();
+            for (r, goal) in decision.iter_mut().enumerate() {
+                if goal.cluster.is_none() {
+                    if let Some(c) = view.nearest_reachable(r, |_| true) {
+                        *goal = view.goal_for(c);
+                    }
+                }
+            }
+            decision
+        });
+        let input = build_input(
+            view,
+            &allowed,
+            &self.history,
+            &self.policy.meta.net,
+            base.as_ref(),
+        );
+        self.base_decision = match (raw, base) {
+            (Some(raw), Some(base)) => raw
+                .into_iter()
+                .zip(base)
+                .map(|(goal, stands_for)| {
+                    let node = stands_for.cluster.and_then(|id| {
+                        input
+                            .candidates
+                            .iter()
+                            .position(|&c| view.clusters[c].id == id)
+                    });
+                    (goal, node)
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
         self.history
             .push(view.robots.iter().map(|p| p.position()).collect());
         input
@@ -145,7 +195,9 @@ impl AimPlanner {
         Ok((actions, log_prob))
     }
 
-    /// Turns choices into goals and records them (the second half).
+    /// Turns choices into goals (the second half). A robot that chose what
+    /// the residual base planner chose for it gets the base planner's goal
+    /// as it stands (a hold stays a hold).
     pub fn finish(
         &mut self,
         view: &PlannerView<'_>,
@@ -155,7 +207,11 @@ impl AimPlanner {
         let decision: Decision = actions
             .iter()
             .enumerate()
-            .map(|(r, a)| a.map_or(view.hold(r), |j| view.goal_for(input.candidates[j])))
+            .map(|(r, a)| match (a, self.base_decision.get(r)) {
+                (Some(j), Some((goal, Some(node)))) if j == node => *goal,
+                (Some(j), _) => view.goal_for(input.candidates[*j]),
+                (None, _) => view.hold(r),
+            })
             .collect();
         decision
     }
@@ -201,5 +257,8 @@ impl Planner for AimPlanner {
 
     fn reset(&mut self) {
         self.history.clear();
+        if let Some(b) = &mut self.base {
+            b.reset();
+        }
     }
 }

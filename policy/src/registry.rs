@@ -76,7 +76,14 @@ impl Registry {
             r.insert(&s.label, Policy::load(&s.weights)?);
         }
         for w in wanted {
-            if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w.as_str()) {
+            // `rollout-<base>` is the evaluation harness's teacher row.
+            let teacher = w
+                .strip_prefix(aim_eval::TEACHER_PREFIX)
+                .is_some_and(|base| aim_planners::CLASSICAL.contains(&base));
+            if !teacher
+                && !r.models.contains_key(w)
+                && !aim_planners::CLASSICAL.contains(&w.as_str())
+            {
                 match shipped(w) {
                     Some(policy) => r.insert(w, policy?),
                     None => {

@@ -61,6 +61,7 @@ fn random_input(seed: u64, nr: usize, nf: usize, cfg: &NetConfig) -> PolicyInput
         robot_past: (0..nr * past_robots.len()).map(|_| rng.random()).collect(),
         frontier_past: (0..nf * past_goals.len()).map(|_| rng.random()).collect(),
         candidates: (0..nf).collect(),
+        base_choice: vec![0.0; nr * nf],
         robots,
         frontiers,
         past_robots,

@@ -82,3 +82,42 @@ fn same_input_same_decisions() {
     };
     assert_eq!(run(), run());
 }
+
+/// The residual network before training is its base planner: the same goal
+/// for every robot at every decision of whole episodes (so training only
+/// learns corrections).
+#[test]
+fn the_untrained_residual_policy_is_its_base_planner() {
+    let mut net = NetConfig::cpu();
+    net.residual_base = Some("coscan".into());
+    let policy = Arc::new(Policy::init(ModelMeta::new(net), 3).expect("init"));
+    let cfg = EnvConfig {
+        max_steps: 400,
+        ..EnvConfig::default()
+    };
+    for (class, index, robots) in [
+        (SizeClass::Small, 1, 3),
+        (SizeClass::Medium, 4, 5),
+        (SizeClass::Medium, 3, 3),
+    ] {
+        let world = Arc::new(World::procedural(class, index).expect("world"));
+        let pc = PlannerConfig {
+            seed: 5,
+            ..PlannerConfig::default()
+        };
+        let mut base = aim_planners::classical("coscan", pc).expect("coscan");
+        let mut residual = AimPlanner::new(Arc::clone(&policy), pc);
+        let mut env = ExplorationEnv::reset_sampled(world, robots, 5, cfg).expect("env");
+        let mut decisions = 0;
+        while !env.is_done() {
+            let view = planner_view(&env, false);
+            let expected = base.decide(&view);
+            let got = residual.decide(&view);
+            assert_eq!(got, expected, "{class:?} {index}, decision {decisions}");
+            let goals: Vec<_> = expected.iter().map(|g| g.target).collect();
+            env.step(&goals).expect("step");
+            decisions += 1;
+        }
+        assert!(decisions > 3);
+    }
+}

@@ -90,6 +90,10 @@ pub struct StepOutcome {
     pub done: bool,
 }
 
+/// Cloning copies the whole episode state (maps, robots, random streams), so a
+/// clone continues exactly as the original would: the rollout teacher
+/// simulates alternatives on clones.
+#[derive(Clone)]
 pub struct ExplorationEnv {
     cfg: EnvConfig,
     sim: Simulator,

@@ -20,6 +20,7 @@ pub struct Reading {
     pub scan: RangeScan,
 }
 
+#[derive(Clone)]
 pub struct Simulator {
     world: Arc<World>,
     robots: Vec<RobotState>,

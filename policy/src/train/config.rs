@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use aim_eval::TeacherConfig;
+
 use crate::{NetConfig, PolicyError};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,6 +24,8 @@ pub struct TrainConfig {
     pub expert: String,
     /// Behaviour-cloning rounds (episodes driven by the expert).
     pub bc_rounds: usize,
+    /// DAgger rounds with the rollout teacher (after cloning, before PPO).
+    pub dagger_rounds: usize,
     /// PPO rounds (the paper's "training rounds").
     pub rounds: usize,
     pub episodes_per_round: usize,
@@ -59,6 +63,24 @@ pub struct TrainConfig {
     /// Checkpoint every this many rounds (and at the end).
     pub checkpoint_every: usize,
     pub grad_clip: f64,
+    /// The DAgger teacher: multi-agent rollout of a classical base planner
+    /// on the simulator's ground truth.
+    pub teacher: TeacherConfig,
+    /// Share of the learner's decisions the teacher labels.
+    pub label_share: f64,
+    /// Soft-target temperature: a candidate whose rollout took this many
+    /// more steps than the best gets 1/e of its weight.
+    pub soft_target_steps: f64,
+    /// Labelled decisions kept for training (the DAgger aggregate; the
+    /// oldest are dropped first; a resumed run starts it empty).
+    pub replay_capacity: usize,
+    /// Gradient steps per DAgger round: this many passes' worth of the
+    /// round's new labels, in minibatches drawn from the aggregate.
+    pub dagger_epochs: usize,
+    pub dagger_lr: f64,
+    /// Also train the network without the residual base planner on the same
+    /// DAgger minibatches (the data-matched ablation, in `no-residual/`).
+    pub ablate_residual: bool,
 }
 
 impl Default for TrainConfig {
@@ -98,6 +120,14 @@ impl Default for TrainConfig {
             seed: 0,
             checkpoint_every: 10,
             grad_clip: 1.0,
+            dagger_rounds: 0,
+            teacher: TeacherConfig::default(),
+            label_share: 0.5,
+            soft_target_steps: 4.0,
+            replay_capacity: 20_000,
+            dagger_epochs: 4,
+            dagger_lr: 1e-3,
+            ablate_residual: false,
         }
     }
 }
@@ -123,6 +153,32 @@ impl TrainConfig {
         }
     }
 
+    /// Two CPU cores: the residual policy on CoScan, trained by DAgger from
+    /// the rollout teacher with CoScan as its base policy (issue 12). No
+    /// cloning and no PPO rounds; small, medium and large training worlds.
+    pub fn teacher() -> Self {
+        let mut net = NetConfig::cpu();
+        net.residual_base = Some("coscan".into());
+        Self {
+            net,
+            maps: vec![
+                "procedural:small:40".into(),
+                "procedural:medium:40".into(),
+                "procedural:large:20".into(),
+            ],
+            bc_rounds: 0,
+            rounds: 0,
+            dagger_rounds: 40,
+            episodes_per_round: 8,
+            label_share: 0.3,
+            dagger_epochs: 8,
+            dagger_lr: 3e-3,
+            ablate_residual: true,
+            checkpoint_every: 2,
+            ..Self::cpu()
+        }
+    }
+
     pub fn validate(&self) -> Result<(), PolicyError> {
         self.net.validate()?;
         let bad = |r: &str| Err(PolicyError::Train(r.to_owned()));
@@ -144,6 +200,22 @@ impl TrainConfig {
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(PolicyError::Train(format!("{name} = {v} must be positive")));
+            }
+        }
+        if self.dagger_rounds > 0 {
+            aim_planners::classical(&self.teacher.base, aim_planners::PlannerConfig::default())
+                .map_err(|e| PolicyError::Train(format!("teacher.base: {e}")))?;
+            if !(self.label_share > 0.0 && self.label_share <= 1.0) {
+                return bad("label_share must lie in (0, 1]");
+            }
+            if !(self.soft_target_steps.is_finite() && self.soft_target_steps > 0.0) {
+                return bad("soft_target_steps must be positive");
+            }
+            if self.replay_capacity < self.minibatch || self.dagger_epochs == 0 {
+                return bad("replay_capacity must hold a minibatch, dagger_epochs be positive");
+            }
+            if !(self.dagger_lr.is_finite() && self.dagger_lr > 0.0) {
+                return bad("dagger_lr must be positive");
             }
         }
         if self.checkpoint_every == 0 {

@@ -10,7 +10,7 @@ use crate::PolicyError;
 
 pub fn csv_row(r: &RoundReport) -> String {
     format!(
-        "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2}",
+        "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2},{:.2},{:.5}",
         r.phase,
         r.round,
         r.episodes,
@@ -24,7 +24,9 @@ pub fn csv_row(r: &RoundReport) -> String {
         r.entropy,
         r.mi_loss,
         r.mi_estimate,
-        r.secs
+        r.secs,
+        r.teacher_gain_steps,
+        r.ablation_loss
     )
 }
 
@@ -51,7 +53,11 @@ pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
         }
         let num = |i: usize| f[i].parse::<f64>().unwrap_or(f64::NAN);
         rows.push(RoundReport {
-            phase: if f[0] == "ppo" { "ppo" } else { "bc" },
+            phase: match f[0] {
+                "ppo" => "ppo",
+                "dagger" => "dagger",
+                _ => "bc",
+            },
             round: num(1) as usize,
             rounds: 0,
             episodes: num(2) as usize,
@@ -66,6 +72,9 @@ pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
             mi_loss: num(11),
             mi_estimate: num(12),
             secs: num(13),
+            // Files written before DAgger existed have no such column.
+            teacher_gain_steps: f.get(14).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+            ablation_loss: f.get(15).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
         });
     }
     Some(rows)

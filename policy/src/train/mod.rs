@@ -1,5 +1,6 @@
-//! `aim train`: behaviour cloning from a classical expert, then PPO with the
-//! asymmetric critic and the MI reward, on the in-process environment.
+//! `aim train`: behaviour cloning from a classical expert, DAgger from the
+//! rollout teacher, then PPO with the asymmetric critic and the MI reward, on
+//! the in-process environment (each phase's round count may be 0).
 //!
 //! Every round: run `episodes_per_round` episodes in parallel (rayon), turn
 //! them into targets (returns; GAE advantages for PPO), then `epochs` passes
@@ -50,6 +51,11 @@ pub struct RoundReport {
     pub mi_loss: f64,
     pub mi_estimate: f64,
     pub secs: f64,
+    /// DAgger: steps the teacher's decision saved over its base proposal's
+    /// per labelled decision (on the simulated continuation).
+    pub teacher_gain_steps: f64,
+    /// DAgger: the no-residual ablation's loss on the same minibatches.
+    pub ablation_loss: f64,
 }
 
 pub struct Options {
@@ -148,7 +154,21 @@ struct Trainer<'a> {
     opts: &'a Options,
     csv: std::fs::File,
     history: Vec<RoundReport>,
+    /// DAgger's aggregate of labelled decisions.
+    replay: std::collections::VecDeque<Transition>,
+    /// The no-residual ablation, trained on the same minibatches.
+    ablation: Option<Ablation>,
 }
+
+/// A second network trained alongside on the same labels (the data-matched
+/// ablation of the residual base planner), saved in [`NO_RESIDUAL_DIR`].
+struct Ablation {
+    policy: Policy,
+    opt: AdamW,
+}
+
+/// Where the no-residual ablation is written, inside the run's directory.
+pub const NO_RESIDUAL_DIR: &str = "no-residual";
 
 impl Trainer<'_> {
     fn env_cfg(&self) -> EnvConfig {
@@ -318,6 +338,129 @@ impl Trainer<'_> {
             mi_loss: mean_losses.mi,
             mi_estimate: mean_losses.mi_estimate,
             secs: started.elapsed().as_secs_f64(),
+            teacher_gain_steps: f64::NAN,
+            ablation_loss: f64::NAN,
+        })
+    }
+
+    /// One DAgger round: the greedy policy drives `episodes_per_round`
+    /// episodes in parallel, the teacher labels a share of its decisions,
+    /// the labels join the aggregate, and the policy takes gradient steps on
+    /// minibatches drawn from the aggregate.
+    fn dagger_round(&mut self, round: usize) -> Result<RoundReport, PolicyError> {
+        let started = Instant::now();
+        let cfg = self.cfg;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+            cfg.seed
+                ^ (Objective::Dagger.seed_bits() << 40)
+                ^ (round as u64).wrapping_mul(0x9E37_79B9),
+        );
+        let jobs: Vec<(Arc<World>, usize, u64)> = (0..cfg.episodes_per_round)
+            .map(|_| {
+                let w = Arc::clone(&self.worlds[rng.random_range(0..self.worlds.len())]);
+                let n = cfg.robots[rng.random_range(0..cfg.robots.len())];
+                (w, n, rng.random_range(0..1_000_000u64))
+            })
+            .collect();
+        let env_cfg = self.env_cfg();
+        let episodes: Vec<EpisodeLog> = jobs
+            .into_par_iter()
+            .map(|(world, robots, seed)| {
+                let teacher = aim_eval::RolloutTeacher::new(
+                    cfg.teacher.clone(),
+                    aim_planners::PlannerConfig {
+                        seed,
+                        ..Default::default()
+                    },
+                )
+                .map_err(|e| PolicyError::Train(e.to_string()))?;
+                rollout::run_dagger(
+                    world,
+                    robots,
+                    seed,
+                    Arc::clone(&self.policy),
+                    &teacher,
+                    cfg.label_share,
+                    cfg.soft_target_steps,
+                    env_cfg,
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        let n = episodes.len() as f64;
+        let labels: usize = episodes.iter().map(|e| e.labels).sum();
+        let gain: f64 = episodes.iter().map(|e| e.teacher_gain_steps).sum();
+        let t95: Vec<f64> = episodes
+            .iter()
+            .filter_map(|e| e.t95.map(|t| t as f64))
+            .collect();
+        let (coverage, steps) = (
+            episodes.iter().map(|e| e.coverage).sum::<f64>() / n,
+            episodes.iter().map(|e| e.steps as f64).sum::<f64>() / n,
+        );
+        let mut fresh = 0usize;
+        for e in episodes {
+            for t in e.transitions {
+                fresh += 1;
+                self.replay.push_back(t);
+                if self.replay.len() > cfg.replay_capacity {
+                    self.replay.pop_front();
+                }
+            }
+        }
+        let vars = self.policy.varmap.all_vars();
+        let batches = (cfg.dagger_epochs * fresh).div_ceil(cfg.minibatch);
+        let mut losses = Losses::default();
+        let mut done = 0usize;
+        let mut ablation_loss = 0.0;
+        if self.replay.len() >= 2 {
+            for _ in 0..batches {
+                let batch: Vec<&Transition> = (0..cfg.minibatch.min(self.replay.len()))
+                    .map(|_| &self.replay[rng.random_range(0..self.replay.len())])
+                    .collect();
+                let (loss, l) = update::dagger_loss(&self.policy.net, &batch)?;
+                update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
+                losses.add(&l, 1.0);
+                done += 1;
+                if let Some(a) = &mut self.ablation {
+                    let (loss, l) = update::dagger_loss(&a.policy.net, &batch)?;
+                    update::step(
+                        &mut a.opt,
+                        &a.policy.varmap.all_vars(),
+                        &loss,
+                        cfg.grad_clip,
+                    )?;
+                    ablation_loss += l.policy;
+                }
+            }
+        }
+        let mut mean_losses = Losses::default();
+        mean_losses.add(&losses, 1.0 / done.max(1) as f64);
+        Ok(RoundReport {
+            phase: "dagger",
+            round: round + 1,
+            rounds: cfg.dagger_rounds,
+            episodes: n as usize,
+            transitions: fresh,
+            coverage,
+            steps,
+            t95: if t95.is_empty() {
+                f64::NAN
+            } else {
+                t95.iter().sum::<f64>() / t95.len() as f64
+            },
+            episode_return: f64::NAN,
+            policy_loss: mean_losses.policy,
+            value_loss: f64::NAN,
+            entropy: mean_losses.entropy,
+            mi_loss: f64::NAN,
+            mi_estimate: f64::NAN,
+            secs: started.elapsed().as_secs_f64(),
+            teacher_gain_steps: gain / labels.max(1) as f64,
+            ablation_loss: if self.ablation.is_some() {
+                ablation_loss / done.max(1) as f64
+            } else {
+                f64::NAN
+            },
         })
     }
 
@@ -331,6 +474,17 @@ impl Trainer<'_> {
     fn checkpoint(&self) -> Result<(), PolicyError> {
         self.policy
             .save_with_meta(&weights_path(&self.opts.out), &self.meta)?;
+        if let Some(a) = &self.ablation {
+            let mut meta = a.policy.meta.clone();
+            meta.dagger_rounds_done = self.meta.dagger_rounds_done;
+            meta.training_command =
+                format!("{} (the no-residual ablation)", self.meta.training_command);
+            meta.commit = self.meta.commit.clone();
+            meta.data = self.meta.data.clone();
+            meta.train = self.meta.train.clone();
+            a.policy
+                .save_with_meta(&weights_path(&self.opts.out.join(NO_RESIDUAL_DIR)), &meta)?;
+        }
         curves::write_png(
             &self.opts.out.join("curves.png"),
             &self.history,
@@ -340,7 +494,7 @@ impl Trainer<'_> {
     }
 }
 
-pub(crate) const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs";
+pub(crate) const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs,teacher_gain_steps,ablation_loss";
 
 /// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
 /// the final policy.
@@ -364,7 +518,7 @@ pub fn train(
         }
         // Rounds after the last checkpoint are redone: drop their rows.
         let mut rows = curves::read_csv(&csv_path).unwrap_or_default();
-        rows.truncate(p.meta.bc_rounds_done + p.meta.ppo_rounds_done);
+        rows.truncate(p.meta.bc_rounds_done + p.meta.dagger_rounds_done + p.meta.ppo_rounds_done);
         curves::write_csv(&csv_path, &rows)?;
         (p, rows)
     } else {
@@ -391,6 +545,28 @@ pub fn train(
             ..Default::default()
         },
     )?;
+    let ablation =
+        if cfg.ablate_residual && cfg.net.residual_base.is_some() && cfg.dagger_rounds > 0 {
+            let path = weights_path(&opts.out.join(NO_RESIDUAL_DIR));
+            let policy = if opts.resume && path.exists() {
+                Policy::load(&path)?
+            } else {
+                let mut net = cfg.net.clone();
+                net.residual_base = None;
+                Policy::init(ModelMeta::new(net), cfg.seed)?
+            };
+            let opt = AdamW::new(
+                policy.varmap.all_vars(),
+                ParamsAdamW {
+                    lr: cfg.dagger_lr,
+                    weight_decay: 0.0,
+                    ..Default::default()
+                },
+            )?;
+            Some(Ablation { policy, opt })
+        } else {
+            None
+        };
     let csv = std::fs::OpenOptions::new()
         .append(true)
         .create(true)
@@ -404,21 +580,30 @@ pub fn train(
         opts,
         csv,
         history,
+        replay: std::collections::VecDeque::new(),
+        ablation,
     };
-    for phase in [Objective::Imitation, Objective::Ppo] {
+    for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {
             Objective::Imitation => (t.meta.bc_rounds_done, cfg.bc_rounds),
+            Objective::Dagger => (t.meta.dagger_rounds_done, cfg.dagger_rounds),
             Objective::Ppo => (t.meta.ppo_rounds_done, cfg.rounds),
         };
-        if phase == Objective::Ppo {
-            t.opt.set_learning_rate(cfg.lr);
+        match phase {
+            Objective::Imitation => {}
+            Objective::Dagger => t.opt.set_learning_rate(cfg.dagger_lr),
+            Objective::Ppo => t.opt.set_learning_rate(cfg.lr),
         }
         for round in done..total {
-            let r = t.round(phase, round)?;
+            let r = match phase {
+                Objective::Dagger => t.dagger_round(round)?,
+                _ => t.round(phase, round)?,
+            };
             on_round(&r);
             t.record(r)?;
             match phase {
                 Objective::Imitation => t.meta.bc_rounds_done = round + 1,
+                Objective::Dagger => t.meta.dagger_rounds_done = round + 1,
                 Objective::Ppo => t.meta.ppo_rounds_done = round + 1,
             }
             if (round + 1) % cfg.checkpoint_every == 0 {

@@ -1,12 +1,13 @@
 //! Episodes on the in-process environment, driven by the expert (behaviour
-//! cloning) or by the sampled policy (PPO), recorded as transitions.
+//! cloning), by the sampled policy (PPO) or by the greedy policy with the
+//! rollout teacher labelling its states (DAgger), recorded as transitions.
 
 use std::sync::Arc;
 
-use aim_eval::planner_view;
+use aim_eval::{planner_view, Advice, RolloutTeacher};
 use aim_planners::{Planner, PlannerConfig};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 
 use crate::features::PolicyInput;
 use crate::planner::{AimPlanner, Choice};
@@ -21,6 +22,9 @@ pub struct Transition {
     pub new_area_m2: f64,
     /// The episode ended after this decision.
     pub done: bool,
+    /// DAgger: the teacher's soft target per robot, `(frontier node,
+    /// probability)` (empty: no label for that robot).
+    pub soft_targets: Vec<Vec<(usize, f32)>>,
 }
 
 impl Transition {
@@ -35,6 +39,10 @@ pub struct EpisodeLog {
     pub coverage: f64,
     pub steps: u64,
     pub t95: Option<u64>,
+    /// DAgger: labelled decisions, and the steps the teacher's decisions
+    /// saved over its base proposal's, summed over them.
+    pub labels: usize,
+    pub teacher_gain_steps: f64,
 }
 
 /// Who picks the goals.
@@ -87,6 +95,7 @@ pub fn run(
             log_prob,
             new_area_m2: outcome.new_area_m2,
             done: outcome.done,
+            soft_targets: Vec::new(),
         });
     }
     let m = env.metrics();
@@ -95,5 +104,108 @@ pub fn run(
         coverage: m.coverage,
         steps: m.steps,
         t95: m.t95,
+        labels: 0,
+        teacher_gain_steps: 0.0,
+    })
+}
+
+/// The teacher's scores as soft targets over the network's frontier nodes:
+/// candidate j gets weight `exp(-(s_j - s_min) / temperature)`; candidates
+/// outside the network's frontier set are dropped.
+pub fn soft_targets(
+    advice: &Advice,
+    input: &PolicyInput,
+    temperature_steps: f64,
+) -> Vec<Vec<(usize, f32)>> {
+    advice
+        .robots
+        .iter()
+        .map(|robot| {
+            let scored: Vec<(usize, f64)> = robot
+                .scores
+                .iter()
+                .filter(|(_, s)| s.is_finite())
+                .filter_map(|&(c, s)| {
+                    input
+                        .candidates
+                        .iter()
+                        .position(|&k| k == c)
+                        .map(|j| (j, s))
+                })
+                .collect();
+            let Some(best) = scored.iter().map(|&(_, s)| s).min_by(f64::total_cmp) else {
+                return Vec::new();
+            };
+            let weights: Vec<f64> = scored
+                .iter()
+                .map(|&(_, s)| (-(s - best) / temperature_steps.max(1e-6)).exp())
+                .collect();
+            let total: f64 = weights.iter().sum();
+            scored
+                .iter()
+                .zip(&weights)
+                .map(|(&(j, _), &w)| (j, (w / total) as f32))
+                .collect()
+        })
+        .collect()
+}
+
+/// A DAgger episode: the learner drives (greedy), and at a share
+/// `label_share` of its decisions the rollout teacher labels the state with
+/// soft targets. Only labelled decisions are returned as transitions.
+#[allow(clippy::too_many_arguments)]
+pub fn run_dagger(
+    world: Arc<World>,
+    robots: usize,
+    seed: u64,
+    policy: Arc<Policy>,
+    teacher: &RolloutTeacher,
+    label_share: f64,
+    temperature_steps: f64,
+    env_cfg: EnvConfig,
+) -> Result<EpisodeLog, PolicyError> {
+    let mut env = ExplorationEnv::reset_sampled(world, robots, seed, env_cfg)?;
+    let mut learner = AimPlanner::new(
+        policy,
+        PlannerConfig {
+            seed,
+            ..PlannerConfig::default()
+        },
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xDA66);
+    let mut transitions = Vec::new();
+    let (mut labels, mut gain) = (0, 0.0);
+    while !env.is_done() {
+        let view = planner_view(&env, false);
+        let input = learner.prepare(&view);
+        let (actions, _) = learner.choose(&input, Choice::Greedy)?;
+        let decision = learner.finish(&view, &input, &actions);
+        if input.frontier_count() > 0 && rng.random::<f64>() < label_share {
+            let advice = teacher.advise(&env);
+            labels += 1;
+            gain += advice.base_score - advice.score;
+            let soft = soft_targets(&advice, &input, temperature_steps);
+            if soft.iter().any(|t| !t.is_empty()) {
+                transitions.push(Transition {
+                    input,
+                    actions,
+                    log_prob: 0.0,
+                    new_area_m2: 0.0,
+                    done: false,
+                    soft_targets: soft,
+                });
+            }
+        }
+        let goals: Vec<_> = decision.iter().map(|g| g.target).collect();
+        env.step(&goals)?;
+    }
+    let m = env.metrics();
+    Ok(EpisodeLog {
+        transitions,
+        coverage: m.coverage,
+        steps: m.steps,
+        t95: m.t95,
+        labels,
+        teacher_gain_steps: gain,
     })
 }

@@ -1,5 +1,6 @@
 //! One gradient step on a minibatch: behaviour cloning or PPO, plus the value
-//! loss (asymmetric critic) and the Donsker-Varadhan MI loss.
+//! loss (asymmetric critic) and the Donsker-Varadhan MI loss; or DAgger's
+//! cross-entropy on the rollout teacher's soft targets.
 
 use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
 use candle_nn::Optimizer;
@@ -46,6 +47,9 @@ pub enum Objective {
     Imitation,
     /// PPO on the sampled policy's own episodes.
     Ppo,
+    /// DAgger: the greedy policy drives, the rollout teacher labels its
+    /// states with soft targets, cross-entropy on them.
+    Dagger,
 }
 
 impl Objective {
@@ -54,6 +58,7 @@ impl Objective {
         match self {
             Objective::Imitation => 0,
             Objective::Ppo => 1,
+            Objective::Dagger => 2,
         }
     }
 }
@@ -134,7 +139,7 @@ pub fn minibatch_loss(
         let lp = net.assignment(&b.t.input, f.as_ref())?;
         let new_lp = action_log_prob(&lp, &b.t.actions)?;
         match objective {
-            Objective::Imitation => {
+            Objective::Imitation | Objective::Dagger => {
                 let acting = b.t.actions.iter().filter(|a| a.is_some()).count() as f64;
                 policy_terms.push((new_lp / acting)?.neg()?);
             }
@@ -152,7 +157,7 @@ pub fn minibatch_loss(
     let entropy = mean(&entropy_terms, &value_loss)?;
     // Cloning matches the expert; the entropy bonus is a PPO term.
     let entropy_coef = match objective {
-        Objective::Imitation => 0.0,
+        Objective::Imitation | Objective::Dagger => 0.0,
         Objective::Ppo => cfg.entropy_coef,
     };
     let mut total =
@@ -174,6 +179,51 @@ pub fn minibatch_loss(
         }
     }
     Ok((total, losses))
+}
+
+/// DAgger's loss on a minibatch of labelled transitions: the cross-entropy
+/// of each labelled robot's assignment distribution against the teacher's
+/// soft target, averaged over labelled robots, then over transitions.
+pub fn dagger_loss(net: &AimNet, batch: &[&Transition]) -> Result<(Tensor, Losses)> {
+    let features = if net.config().map_features {
+        let partial: Vec<&[f32]> = batch.iter().map(|t| t.input.raster.as_slice()).collect();
+        Some(net.features(&net.rasters(&partial, MAP_CHANNELS)?)?)
+    } else {
+        None
+    };
+    let mut terms = Vec::new();
+    let mut entropies = Vec::new();
+    for (i, t) in batch.iter().enumerate() {
+        let (nr, nf) = (t.input.robot_count(), t.input.frontier_count());
+        let labelled = t.soft_targets.iter().filter(|s| !s.is_empty()).count();
+        if labelled == 0 || nf == 0 {
+            continue;
+        }
+        let f = features.as_ref().map(|f| f.get(i)).transpose()?;
+        let lp = net.assignment(&t.input, f.as_ref())?;
+        let mut q = vec![0.0f32; nr * nf];
+        let mut rows = vec![0.0f32; nr];
+        for (r, target) in t.soft_targets.iter().enumerate().take(nr) {
+            for &(j, p) in target {
+                q[r * nf + j] = p;
+            }
+            rows[r] = f32::from(u8::from(!target.is_empty()));
+        }
+        let q = Tensor::from_vec(q, (nr, nf), net.device())?;
+        let rows = Tensor::from_vec(rows, (nr, 1), net.device())?;
+        terms.push(((q * &lp)?.sum_all()? / -(labelled as f64))?);
+        let h = (lp.exp()? * &lp)?.broadcast_mul(&rows)?.sum_all()?.neg()?;
+        entropies.push(h);
+    }
+    let zero = Tensor::zeros((), candle_core::DType::F32, net.device())?;
+    let loss = mean(&terms, &zero)?;
+    let entropy = mean(&entropies, &zero)?;
+    let losses = Losses {
+        policy: loss.to_scalar::<f32>()? as f64,
+        entropy: entropy.to_scalar::<f32>()? as f64,
+        ..Losses::default()
+    };
+    Ok((loss, losses))
 }
 
 /// Backward, clip the global gradient norm to `max_norm`, step.

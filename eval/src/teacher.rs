@@ -1,0 +1,170 @@
+//! The rollout teacher: multi-agent rollout (Bertsekas, 2021) with a classical
+//! planner as the base policy, on the simulator's ground truth.
+//!
+//! At a decision the base planner proposes one goal per robot. Then robot by
+//! robot, each tries its `candidates` nearest reachable frontier clusters
+//! while the robots before it keep what they chose and the robots after it
+//! keep the base proposal; every trial is scored by simulating it on a clone
+//! of the environment and letting the base planner drive from there to 95 %
+//! coverage. A robot keeps the candidate with the fewest steps, the base
+//! proposal on ties, so the teacher is never worse than its base policy on the
+//! simulated continuation. It reads the simulator's state, so it is a training
+//! aid and a reference row in evaluations, never a deployable planner.
+
+use aim_planners::{Decision, Planner, PlannerConfig, PlannerError};
+use aim_sim::ExplorationEnv;
+use serde::{Deserialize, Serialize};
+
+use crate::planner_view;
+
+/// Coverage at which a rollout ends (the T95 metric).
+pub const ROLLOUT_TARGET_COVERAGE: f64 = 0.95;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TeacherConfig {
+    /// The base policy (a classical planner's name).
+    pub base: String,
+    /// Frontier clusters each robot tries besides the base proposal (its
+    /// nearest reachable ones).
+    pub candidates: usize,
+    /// A rollout stops after this many steps past the decision and is scored
+    /// by its coverage shortfall (0: run to the episode's step limit).
+    pub rollout_steps: u64,
+}
+
+impl Default for TeacherConfig {
+    fn default() -> Self {
+        Self {
+            base: "coscan".into(),
+            candidates: 3,
+            rollout_steps: 0,
+        }
+    }
+}
+
+/// One robot's tried goals and their rollout scores.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotAdvice {
+    /// `(cluster index in the view, steps to 95 % coverage)` per candidate,
+    /// the base proposal included; lower is better.
+    pub scores: Vec<(usize, f64)>,
+    /// The kept cluster (`None`: the robot holds).
+    pub chosen: Option<usize>,
+}
+
+/// What the teacher decided at one state.
+#[derive(Debug, Clone)]
+pub struct Advice {
+    pub decision: Decision,
+    pub robots: Vec<RobotAdvice>,
+    /// Score of the base proposal and of the kept decision.
+    pub base_score: f64,
+    pub score: f64,
+    pub rollouts: usize,
+}
+
+pub struct RolloutTeacher {
+    cfg: TeacherConfig,
+    planner: PlannerConfig,
+}
+
+impl RolloutTeacher {
+    pub fn new(cfg: TeacherConfig, planner: PlannerConfig) -> Result<Self, PlannerError> {
+        // Fail on an unknown base now, not inside a rollout.
+        aim_planners::classical(&cfg.base, planner)?;
+        Ok(Self { cfg, planner })
+    }
+
+    pub fn config(&self) -> &TeacherConfig {
+        &self.cfg
+    }
+
+    fn base(&self) -> Box<dyn Planner> {
+        aim_planners::classical(&self.cfg.base, self.planner)
+            .expect("the base planner was checked in RolloutTeacher::new")
+    }
+
+    /// Steps from `env`'s state, after one decision with `decision`, until the
+    /// base planner reaches 95 % coverage; an episode that ends or hits the
+    /// rollout cap below it scores its steps plus the shortfall times the step
+    /// limit.
+    pub fn rollout(&self, env: &ExplorationEnv, decision: &Decision) -> f64 {
+        let mut sim = env.clone();
+        let start = sim.observation().step;
+        let cap = match self.cfg.rollout_steps {
+            0 => u64::MAX,
+            n => start + n,
+        };
+        let mut base = self.base();
+        let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
+        loop {
+            if sim.step(&goals).is_err() {
+                return f64::INFINITY;
+            }
+            let step = sim.observation().step;
+            let coverage = sim.coverage();
+            if coverage >= ROLLOUT_TARGET_COVERAGE {
+                return (step - start) as f64;
+            }
+            if sim.is_done() || step >= cap {
+                let limit = sim.config().max_steps as f64;
+                return (step - start) as f64 + (ROLLOUT_TARGET_COVERAGE - coverage) * limit;
+            }
+            goals = base
+                .decide(&planner_view(&sim, false))
+                .iter()
+                .map(|g| g.target)
+                .collect();
+        }
+    }
+
+    /// The teacher's decision at `env`'s state, with every candidate's score.
+    pub fn advise(&self, env: &ExplorationEnv) -> Advice {
+        let view = planner_view(env, false);
+        let mut decision = self.base().decide(&view);
+        let base_score = self.rollout(env, &decision);
+        let mut best = base_score;
+        let mut rollouts = 1;
+        let mut robots = Vec::with_capacity(decision.len());
+        for r in 0..decision.len() {
+            let proposed = decision[r]
+                .cluster
+                .and_then(|id| view.clusters.iter().position(|c| c.id == id));
+            let mut scores = Vec::new();
+            if let Some(p) = proposed {
+                scores.push((p, best));
+            }
+            let mut near: Vec<usize> = (0..view.clusters.len())
+                .filter(|&c| view.reachable(r, c) && Some(c) != proposed)
+                .collect();
+            near.sort_by(|&a, &b| {
+                view.distance_m[r][a]
+                    .total_cmp(&view.distance_m[r][b])
+                    .then(a.cmp(&b))
+            });
+            near.truncate(self.cfg.candidates);
+            let mut chosen = proposed;
+            for c in near {
+                let mut trial = decision.clone();
+                trial[r] = view.goal_for(c);
+                let s = self.rollout(env, &trial);
+                rollouts += 1;
+                scores.push((c, s));
+                if s < best {
+                    best = s;
+                    chosen = Some(c);
+                    decision = trial;
+                }
+            }
+            robots.push(RobotAdvice { scores, chosen });
+        }
+        Advice {
+            decision,
+            robots,
+            base_score,
+            score: best,
+            rollouts,
+        }
+    }
+}

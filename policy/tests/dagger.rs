@@ -1,0 +1,118 @@
+//! DAgger from the rollout teacher: soft targets are distributions that
+//! favour the best rollout, and a DAgger run trains, checkpoints (with its
+//! no-residual ablation) and resumes.
+
+use std::sync::Arc;
+
+use aim_eval::{planner_view, RolloutTeacher, TeacherConfig};
+use aim_mapping::generator::SizeClass;
+use aim_planners::PlannerConfig;
+use aim_policy::train::{rollout::soft_targets, train, Options, TrainConfig, NO_RESIDUAL_DIR};
+use aim_policy::{AimPlanner, ModelMeta, Policy};
+use aim_sim::{EnvConfig, ExplorationEnv, World};
+
+#[test]
+fn soft_targets_are_distributions_favouring_the_best_rollout() {
+    let cfg = TrainConfig::teacher();
+    let policy = Arc::new(Policy::init(ModelMeta::new(cfg.net.clone()), 2).expect("init"));
+    let world = Arc::new(World::procedural(SizeClass::Medium, 2).expect("world"));
+    let mut env = ExplorationEnv::reset_sampled(
+        world,
+        4,
+        3,
+        EnvConfig {
+            max_steps: 600,
+            ..EnvConfig::default()
+        },
+    )
+    .expect("env");
+    let pc = PlannerConfig {
+        seed: 3,
+        ..PlannerConfig::default()
+    };
+    let teacher = RolloutTeacher::new(TeacherConfig::default(), pc).expect("teacher");
+    let mut learner = AimPlanner::new(policy, pc);
+    let mut labelled = 0;
+    for _ in 0..3 {
+        let view = planner_view(&env, false);
+        let input = learner.prepare(&view);
+        let advice = teacher.advise(&env);
+        let targets = soft_targets(&advice, &input, 4.0);
+        assert_eq!(targets.len(), 4);
+        for (robot, target) in advice.robots.iter().zip(&targets) {
+            if target.is_empty() {
+                continue;
+            }
+            labelled += 1;
+            let total: f32 = target.iter().map(|&(_, p)| p).sum();
+            assert!((total - 1.0).abs() < 1e-4, "sums to {total}");
+            assert!(target
+                .iter()
+                .all(|&(j, p)| j < input.frontier_count() && p > 0.0));
+            // The most probable node is a best-scored candidate.
+            let best = robot
+                .scores
+                .iter()
+                .map(|&(_, s)| s)
+                .fold(f64::INFINITY, f64::min);
+            let &(j, _) = target
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("non-empty");
+            let cluster = input.candidates[j];
+            let score = robot
+                .scores
+                .iter()
+                .find(|&&(c, _)| c == cluster)
+                .map(|&(_, s)| s);
+            assert_eq!(score, Some(best));
+        }
+        let goals: Vec<_> = advice.decision.iter().map(|g| g.target).collect();
+        env.step(&goals).expect("step");
+    }
+    assert!(labelled > 0);
+}
+
+#[test]
+fn a_dagger_run_trains_checkpoints_and_resumes() {
+    let dir = std::env::temp_dir().join(format!("aim-dagger-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut cfg = TrainConfig::teacher();
+    cfg.maps = vec!["procedural:small:1".into()];
+    cfg.robots = vec![3];
+    cfg.max_steps = 120;
+    cfg.episodes_per_round = 2;
+    cfg.label_share = 1.0;
+    cfg.minibatch = 4;
+    cfg.dagger_rounds = 1;
+    cfg.checkpoint_every = 1;
+    cfg.teacher.candidates = 1;
+    let opts = |resume| Options {
+        out: dir.clone(),
+        resume,
+        command: "test".into(),
+        commit: "test".into(),
+    };
+    let mut rows = Vec::new();
+    let first = train(&cfg, &opts(false), &mut |r| rows.push(r.clone())).expect("train");
+    assert_eq!(first.meta.dagger_rounds_done, 1);
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0].phase, "dagger");
+    assert!(rows[0].transitions > 0, "the teacher labelled decisions");
+    assert!(rows[0].policy_loss.is_finite() && rows[0].policy_loss > 0.0);
+    assert!(rows[0].ablation_loss.is_finite());
+    let ablation =
+        Policy::load(&dir.join(NO_RESIDUAL_DIR).join("model.safetensors")).expect("ablation");
+    assert_eq!(ablation.meta.net.residual_base, None);
+    assert_eq!(ablation.meta.dagger_rounds_done, 1);
+
+    cfg.dagger_rounds = 2;
+    let second = train(&cfg, &opts(true), &mut |r| rows.push(r.clone())).expect("resume");
+    assert_eq!(second.meta.dagger_rounds_done, 2);
+    assert_eq!(rows.len(), 2, "only the missing round ran");
+    assert_eq!(rows[1].round, 2);
+    let csv = std::fs::read_to_string(dir.join("curves.csv")).expect("curves");
+    assert_eq!(csv.lines().count(), 3, "header and two rounds:\n{csv}");
+    assert!(dir.join("curves.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
