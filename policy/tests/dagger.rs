@@ -7,7 +7,7 @@ use std::sync::Arc;
 use aim_eval::{planner_view, RolloutTeacher, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
-use aim_policy::train::{rollout::soft_targets, train, Options, TrainConfig, NO_RESIDUAL_DIR};
+use aim_policy::train::{rollout::soft_targets, train, Options, TrainConfig};
 use aim_policy::{AimPlanner, ModelMeta, Policy};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 
@@ -87,6 +87,7 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
     cfg.dagger_rounds = 1;
     cfg.checkpoint_every = 1;
     cfg.teacher.candidates = 1;
+    cfg.teacher.rollout_steps = 40;
     let opts = |resume| Options {
         out: dir.clone(),
         resume,
@@ -100,11 +101,21 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
     assert_eq!(rows[0].phase, "dagger");
     assert!(rows[0].transitions > 0, "the teacher labelled decisions");
     assert!(rows[0].policy_loss.is_finite() && rows[0].policy_loss > 0.0);
-    assert!(rows[0].ablation_loss.is_finite());
-    let ablation =
-        Policy::load(&dir.join(NO_RESIDUAL_DIR).join("model.safetensors")).expect("ablation");
-    assert_eq!(ablation.meta.net.residual_base, None);
-    assert_eq!(ablation.meta.dagger_rounds_done, 1);
+    // The companions (the no-residual ablation and NCM) trained on the same
+    // minibatches and were saved with what they are.
+    assert_eq!(rows[0].companion_losses.len(), 2);
+    assert!(rows[0]
+        .companion_losses
+        .iter()
+        .all(|l| l.is_finite() && *l > 0.0));
+    let no_residual =
+        Policy::load(&dir.join("no-residual").join("model.safetensors")).expect("ablation");
+    assert_eq!(no_residual.meta.net.residual_base, None);
+    assert!(no_residual.meta.net.map_features);
+    assert_eq!(no_residual.meta.dagger_rounds_done, 1);
+    let ncm = Policy::load(&dir.join("ncm").join("model.safetensors")).expect("ncm");
+    assert_eq!(ncm.meta.net.residual_base.as_deref(), Some("coscan"));
+    assert!(!ncm.meta.net.map_features);
 
     cfg.dagger_rounds = 2;
     let second = train(&cfg, &opts(true), &mut |r| rows.push(r.clone())).expect("resume");
@@ -113,6 +124,10 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
     assert_eq!(rows[1].round, 2);
     let csv = std::fs::read_to_string(dir.join("curves.csv")).expect("curves");
     assert_eq!(csv.lines().count(), 3, "header and two rounds:\n{csv}");
+    assert!(csv
+        .lines()
+        .next()
+        .is_some_and(|h| h.ends_with(",loss_no-residual,loss_ncm")));
     assert!(dir.join("curves.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }

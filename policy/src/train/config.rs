@@ -78,9 +78,33 @@ pub struct TrainConfig {
     /// round's new labels, in minibatches drawn from the aggregate.
     pub dagger_epochs: usize,
     pub dagger_lr: f64,
-    /// Also train the network without the residual base planner on the same
-    /// DAgger minibatches (the data-matched ablation, in `no-residual/`).
-    pub ablate_residual: bool,
+    /// Networks trained alongside on the same DAgger minibatches, each into
+    /// `<out>/<name>/` (data-matched ablations and baselines).
+    pub companions: Vec<Companion>,
+}
+
+/// A network trained alongside the main one on its DAgger minibatches: the
+/// main network's config with the residual base and the map features as
+/// given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Companion {
+    /// Its directory inside the run's `--out`.
+    pub name: String,
+    /// Keep the main network's residual base planner.
+    pub residual: bool,
+    /// `false`: the NCM variant (no map features).
+    pub map_features: bool,
+}
+
+impl Companion {
+    pub fn net(&self, main: &NetConfig) -> NetConfig {
+        NetConfig {
+            residual_base: main.residual_base.clone().filter(|_| self.residual),
+            map_features: self.map_features,
+            ..main.clone()
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -127,7 +151,7 @@ impl Default for TrainConfig {
             replay_capacity: 20_000,
             dagger_epochs: 4,
             dagger_lr: 1e-3,
-            ablate_residual: false,
+            companions: Vec::new(),
         }
     }
 }
@@ -156,6 +180,8 @@ impl TrainConfig {
     /// Two CPU cores: the residual policy on CoScan, trained by DAgger from
     /// the rollout teacher with CoScan as its base policy (issue 12). No
     /// cloning and no PPO rounds; small, medium and large training worlds.
+    /// Alongside, on the same labels: the network without the residual
+    /// (`no-residual/`, the ablation) and NCM trained the same way (`ncm/`).
     pub fn teacher() -> Self {
         let mut net = NetConfig::cpu();
         net.residual_base = Some("coscan".into());
@@ -173,7 +199,18 @@ impl TrainConfig {
             label_share: 0.3,
             dagger_epochs: 8,
             dagger_lr: 3e-3,
-            ablate_residual: true,
+            companions: vec![
+                Companion {
+                    name: "no-residual".into(),
+                    residual: false,
+                    map_features: true,
+                },
+                Companion {
+                    name: "ncm".into(),
+                    residual: true,
+                    map_features: false,
+                },
+            ],
             checkpoint_every: 2,
             ..Self::cpu()
         }
@@ -217,6 +254,15 @@ impl TrainConfig {
             if !(self.dagger_lr.is_finite() && self.dagger_lr > 0.0) {
                 return bad("dagger_lr must be positive");
             }
+        }
+        let mut names: Vec<&str> = self.companions.iter().map(|c| c.name.as_str()).collect();
+        names.sort_unstable();
+        if names.windows(2).any(|w| w[0] == w[1])
+            || names
+                .iter()
+                .any(|n| n.is_empty() || n.contains(['/', '\\']) || n.starts_with('.'))
+        {
+            return bad("companion names must be distinct plain directory names");
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every must be positive");

@@ -9,8 +9,8 @@ use super::RoundReport;
 use crate::PolicyError;
 
 pub fn csv_row(r: &RoundReport) -> String {
-    format!(
-        "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2},{:.2},{:.5}",
+    let mut row = format!(
+        "{},{},{},{},{:.4},{:.1},{:.1},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2},{:.2}",
         r.phase,
         r.round,
         r.episodes,
@@ -25,15 +25,18 @@ pub fn csv_row(r: &RoundReport) -> String {
         r.mi_loss,
         r.mi_estimate,
         r.secs,
-        r.teacher_gain_steps,
-        r.ablation_loss
-    )
+        r.teacher_gain_steps
+    );
+    for l in &r.companion_losses {
+        row.push_str(&format!(",{l:.5}"));
+    }
+    row
 }
 
 /// Rewrites `curves.csv` with `rows` (a resume drops rows after the last
 /// checkpoint).
-pub fn write_csv(path: &Path, rows: &[RoundReport]) -> Result<(), PolicyError> {
-    let mut text = format!("{}\n", super::CSV_HEADER);
+pub fn write_csv(path: &Path, header: &str, rows: &[RoundReport]) -> Result<(), PolicyError> {
+    let mut text = format!("{header}\n");
     for r in rows {
         text.push_str(&csv_row(r));
         text.push('\n');
@@ -74,7 +77,11 @@ pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
             secs: num(13),
             // Files written before DAgger existed have no such column.
             teacher_gain_steps: f.get(14).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-            ablation_loss: f.get(15).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+            companion_losses: f
+                .iter()
+                .skip(15)
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect(),
         });
     }
     Some(rows)

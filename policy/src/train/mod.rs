@@ -14,7 +14,7 @@ pub mod curves;
 pub mod rollout;
 pub mod update;
 
-pub use config::TrainConfig;
+pub use config::{Companion, TrainConfig};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -54,8 +54,9 @@ pub struct RoundReport {
     /// DAgger: steps the teacher's decision saved over its base proposal's
     /// per labelled decision (on the simulated continuation).
     pub teacher_gain_steps: f64,
-    /// DAgger: the no-residual ablation's loss on the same minibatches.
-    pub ablation_loss: f64,
+    /// DAgger: the companion networks' losses on the same minibatches, in
+    /// `TrainConfig::companions` order (extra `curves.csv` columns).
+    pub companion_losses: Vec<f64>,
 }
 
 pub struct Options {
@@ -156,19 +157,16 @@ struct Trainer<'a> {
     history: Vec<RoundReport>,
     /// DAgger's aggregate of labelled decisions.
     replay: std::collections::VecDeque<Transition>,
-    /// The no-residual ablation, trained on the same minibatches.
-    ablation: Option<Ablation>,
+    /// Networks trained on the same minibatches (`TrainConfig::companions`).
+    companions: Vec<CompanionRun>,
 }
 
-/// A second network trained alongside on the same labels (the data-matched
-/// ablation of the residual base planner), saved in [`NO_RESIDUAL_DIR`].
-struct Ablation {
+/// A companion network being trained, saved in `<out>/<name>/`.
+struct CompanionRun {
+    name: String,
     policy: Policy,
     opt: AdamW,
 }
-
-/// Where the no-residual ablation is written, inside the run's directory.
-pub const NO_RESIDUAL_DIR: &str = "no-residual";
 
 impl Trainer<'_> {
     fn env_cfg(&self) -> EnvConfig {
@@ -339,7 +337,7 @@ impl Trainer<'_> {
             mi_estimate: mean_losses.mi_estimate,
             secs: started.elapsed().as_secs_f64(),
             teacher_gain_steps: f64::NAN,
-            ablation_loss: f64::NAN,
+            companion_losses: Vec::new(),
         })
     }
 
@@ -411,7 +409,7 @@ impl Trainer<'_> {
         let batches = (cfg.dagger_epochs * fresh).div_ceil(cfg.minibatch);
         let mut losses = Losses::default();
         let mut done = 0usize;
-        let mut ablation_loss = 0.0;
+        let mut companion_loss = vec![0.0; self.companions.len()];
         if self.replay.len() >= 2 {
             for _ in 0..batches {
                 let batch: Vec<&Transition> = (0..cfg.minibatch.min(self.replay.len()))
@@ -421,15 +419,11 @@ impl Trainer<'_> {
                 update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 done += 1;
-                if let Some(a) = &mut self.ablation {
-                    let (loss, l) = update::dagger_loss(&a.policy.net, &batch)?;
-                    update::step(
-                        &mut a.opt,
-                        &a.policy.varmap.all_vars(),
-                        &loss,
-                        cfg.grad_clip,
-                    )?;
-                    ablation_loss += l.policy;
+                for (k, c) in self.companions.iter_mut().enumerate() {
+                    let (loss, l) = update::dagger_loss(&c.policy.net, &batch)?;
+                    let vars = c.policy.varmap.all_vars();
+                    update::step(&mut c.opt, &vars, &loss, cfg.grad_clip)?;
+                    companion_loss[k] += l.policy;
                 }
             }
         }
@@ -456,11 +450,10 @@ impl Trainer<'_> {
             mi_estimate: f64::NAN,
             secs: started.elapsed().as_secs_f64(),
             teacher_gain_steps: gain / labels.max(1) as f64,
-            ablation_loss: if self.ablation.is_some() {
-                ablation_loss / done.max(1) as f64
-            } else {
-                f64::NAN
-            },
+            companion_losses: companion_loss
+                .iter()
+                .map(|l| l / done.max(1) as f64)
+                .collect(),
         })
     }
 
@@ -474,16 +467,18 @@ impl Trainer<'_> {
     fn checkpoint(&self) -> Result<(), PolicyError> {
         self.policy
             .save_with_meta(&weights_path(&self.opts.out), &self.meta)?;
-        if let Some(a) = &self.ablation {
-            let mut meta = a.policy.meta.clone();
+        for c in &self.companions {
+            let mut meta = c.policy.meta.clone();
             meta.dagger_rounds_done = self.meta.dagger_rounds_done;
-            meta.training_command =
-                format!("{} (the no-residual ablation)", self.meta.training_command);
+            meta.training_command = format!(
+                "{} (companion {:?}, trained on the same DAgger minibatches)",
+                self.meta.training_command, c.name
+            );
             meta.commit = self.meta.commit.clone();
             meta.data = self.meta.data.clone();
             meta.train = self.meta.train.clone();
-            a.policy
-                .save_with_meta(&weights_path(&self.opts.out.join(NO_RESIDUAL_DIR)), &meta)?;
+            c.policy
+                .save_with_meta(&weights_path(&self.opts.out.join(&c.name)), &meta)?;
         }
         curves::write_png(
             &self.opts.out.join("curves.png"),
@@ -494,7 +489,16 @@ impl Trainer<'_> {
     }
 }
 
-pub(crate) const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs,teacher_gain_steps,ablation_loss";
+pub(crate) const CSV_HEADER: &str = "phase,round,episodes,transitions,coverage,steps,t95,return,policy_loss,value_loss,entropy,mi_loss,mi_estimate,secs,teacher_gain_steps";
+
+/// `curves.csv`'s header: [`CSV_HEADER`], then one loss column per companion.
+pub(crate) fn csv_header(cfg: &TrainConfig) -> String {
+    let mut h = CSV_HEADER.to_owned();
+    for c in &cfg.companions {
+        h.push_str(&format!(",loss_{}", c.name));
+    }
+    h
+}
 
 /// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
 /// the final policy.
@@ -519,12 +523,12 @@ pub fn train(
         // Rounds after the last checkpoint are redone: drop their rows.
         let mut rows = curves::read_csv(&csv_path).unwrap_or_default();
         rows.truncate(p.meta.bc_rounds_done + p.meta.dagger_rounds_done + p.meta.ppo_rounds_done);
-        curves::write_csv(&csv_path, &rows)?;
+        curves::write_csv(&csv_path, &csv_header(cfg), &rows)?;
         (p, rows)
     } else {
         let mut meta = ModelMeta::new(cfg.net.clone());
         meta.train = serde_json::to_value(cfg)?;
-        std::fs::write(&csv_path, format!("{CSV_HEADER}\n"))?;
+        std::fs::write(&csv_path, format!("{}\n", csv_header(cfg)))?;
         (Policy::init(meta, cfg.seed)?, Vec::new())
     };
     let mut meta = policy.meta.clone();
@@ -545,15 +549,14 @@ pub fn train(
             ..Default::default()
         },
     )?;
-    let ablation =
-        if cfg.ablate_residual && cfg.net.residual_base.is_some() && cfg.dagger_rounds > 0 {
-            let path = weights_path(&opts.out.join(NO_RESIDUAL_DIR));
+    let mut companions = Vec::new();
+    if cfg.dagger_rounds > 0 {
+        for c in &cfg.companions {
+            let path = weights_path(&opts.out.join(&c.name));
             let policy = if opts.resume && path.exists() {
                 Policy::load(&path)?
             } else {
-                let mut net = cfg.net.clone();
-                net.residual_base = None;
-                Policy::init(ModelMeta::new(net), cfg.seed)?
+                Policy::init(ModelMeta::new(c.net(&cfg.net)), cfg.seed)?
             };
             let opt = AdamW::new(
                 policy.varmap.all_vars(),
@@ -563,10 +566,13 @@ pub fn train(
                     ..Default::default()
                 },
             )?;
-            Some(Ablation { policy, opt })
-        } else {
-            None
-        };
+            companions.push(CompanionRun {
+                name: c.name.clone(),
+                policy,
+                opt,
+            });
+        }
+    }
     let csv = std::fs::OpenOptions::new()
         .append(true)
         .create(true)
@@ -581,7 +587,7 @@ pub fn train(
         csv,
         history,
         replay: std::collections::VecDeque::new(),
-        ablation,
+        companions,
     };
     for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {
