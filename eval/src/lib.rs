@@ -2,6 +2,7 @@
 //! map set, for every robot count and episode, on the in-process environment,
 //! in parallel; then `episodes.csv`, `summary.json`, `report.md` and plots.
 
+pub mod compare;
 pub mod episode;
 pub mod error;
 pub mod mapset;

@@ -276,10 +276,16 @@ pub fn write_all(
         reason: e.to_string(),
     })?;
     write(&out.join("summary.json"), json.as_bytes())?;
-    write(
-        &out.join("report.md"),
-        report_markdown(&rows, planners, command, max_steps).as_bytes(),
-    )?;
+    let comparisons =
+        crate::compare::against_best_classical(records, &aim_planners::CLASSICAL, max_steps);
+    let json = serde_json::to_string_pretty(&comparisons).map_err(|e| EvalError::Write {
+        path: "comparisons.json".into(),
+        reason: e.to_string(),
+    })?;
+    write(&out.join("comparisons.json"), json.as_bytes())?;
+    let mut md = report_markdown(&rows, planners, command, max_steps);
+    md.push_str(&crate::compare::markdown(&comparisons));
+    write(&out.join("report.md"), md.as_bytes())?;
     coverage_plot(records, planners, max_steps).save_png(&out.join("coverage.png"))?;
     for (planner, canvas) in pictures {
         canvas.save_png(&out.join(format!("trajectory-{planner}.png")))?;
