@@ -12,8 +12,10 @@ mod backend;
 mod config;
 mod error;
 mod inbox;
+mod process;
 
 pub use agent::{Agent, AgentCounters, BoundaryAnswer};
 pub use backend::{Reading, RobotBackend};
 pub use config::AgentConfig;
 pub use error::AgentError;
+pub use process::{AgentProcessConfig, BackendSpec};

@@ -15,7 +15,7 @@ use aim_mapping::{CellState, OccupancyGrid, WorldPoint};
 use aim_proto::keys::FleetKeys;
 use aim_proto::validate::{self, WireLimits};
 use aim_proto::RobotId;
-use aim_sim::bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
+use aim_sim_bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
 use aim_transport::{TransportConfig, TransportKind};
 use anyhow::Context;
 use clap::Args;

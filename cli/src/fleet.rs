@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use aim_sim::bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
+use aim_sim_bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
 use aim_transport::{TransportConfig, TransportKind};
 use anyhow::Context;
 use clap::Args;

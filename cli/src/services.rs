@@ -122,19 +122,19 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
 }
 
 pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
-    let cfg: aim_sim::bridge::SimProcessConfig = read_config(&arg.config)?;
+    let cfg: aim_sim_bridge::SimProcessConfig = read_config(&arg.config)?;
     let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     let world = Arc::new(cfg.world.load()?);
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
     match cfg.sim.mode {
-        aim_sim::bridge::SimMode::RealTime => {
-            let agents = aim_sim::bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
+        aim_sim_bridge::SimMode::RealTime => {
+            let agents = aim_sim_bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
             report_agents(&agents, &arg.report, serde_json::Value::Null)
         }
-        aim_sim::bridge::SimMode::Lockstep => {
+        aim_sim_bridge::SimMode::Lockstep => {
             let (agents, run) =
-                aim_sim::bridge::run_lockstep(transport, &keys, world, &cfg.sim, &stop)?;
+                aim_sim_bridge::run_lockstep(transport, &keys, world, &cfg.sim, &stop)?;
             println!(
                 "lockstep: {} steps, coverage {:.4}, complete {}, {} planning boundaries",
                 run.steps, run.coverage, run.complete, run.boundaries
@@ -164,18 +164,29 @@ fn report_agents(
 }
 
 pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
-    let cfg: aim_sim::bridge::AgentProcessConfig = read_config(&arg.config)?;
+    let cfg: aim_agent::AgentProcessConfig = read_config(&arg.config)?;
     let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     let robot = RobotId::new(cfg.robot.clone())?;
+    // The backends this build has, by `[backend] kind`.
+    let aim_sim_bridge::SimBackendConfig { world, sim } = match cfg.backend.kind.as_str() {
+        "sim" => cfg
+            .backend
+            .settings()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", arg.config.display()))?,
+        other => anyhow::bail!(
+            "{}: [backend] kind = {other:?} is not a backend of this build (it has: \"sim\")",
+            arg.config.display()
+        ),
+    };
+    let sim = &sim;
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let aim_sim::bridge::BackendConfig::Sim { world, sim } = &cfg.backend;
     let world = Arc::new(world.load()?);
-    if sim.mode != aim_sim::bridge::SimMode::RealTime {
+    if sim.mode != aim_sim_bridge::SimMode::RealTime {
         anyhow::bail!(
             "aim agent runs in real time only; lockstep mode is for aim sim (it steps every robot)"
         );
     }
-    let agents = aim_sim::bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
+    let agents = aim_sim_bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
     report_agents(&agents, &arg.report, serde_json::Value::Null)
 }

@@ -20,7 +20,7 @@ fn planner_toml_parses() {
 
 #[test]
 fn sim_toml_parses() {
-    let cfg: aim_sim::bridge::SimProcessConfig =
+    let cfg: aim_sim_bridge::SimProcessConfig =
         toml::from_str(&read("sim.toml")).expect("sim.toml");
     assert_eq!(cfg.sim.robots, 3);
     assert!(cfg.world.load().is_ok());
@@ -34,9 +34,21 @@ fn unknown_keys_are_rejected() {
 
 #[test]
 fn agent_toml_parses() {
-    let cfg: aim_sim::bridge::AgentProcessConfig =
+    let cfg: aim_agent::AgentProcessConfig =
         toml::from_str(&read("agent.toml")).expect("agent.toml");
     assert_eq!(cfg.robot, "robot0");
-    let aim_sim::bridge::BackendConfig::Sim { world, .. } = &cfg.backend;
-    assert!(world.load().is_ok());
+    assert_eq!(cfg.backend.kind, "sim");
+    let sim: aim_sim_bridge::SimBackendConfig = cfg.backend.settings().expect("[backend]");
+    assert!(sim.world.load().is_ok());
+}
+
+#[test]
+fn unknown_backend_keys_are_the_backends_errors() {
+    let bad = read("agent.toml").replace("[backend.world]", "warp_drive = true\n\n[backend.world]");
+    let cfg: aim_agent::AgentProcessConfig = toml::from_str(&bad).expect("the agent reads it");
+    let err = cfg
+        .backend
+        .settings::<aim_sim_bridge::SimBackendConfig>()
+        .expect_err("the sim backend rejects it");
+    assert!(err.contains("warp_drive"), "{err}");
 }

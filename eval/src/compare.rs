@@ -101,6 +101,10 @@ fn paired(pairs: &[(f64, f64)], seed: u64) -> (f64, (f64, f64), f64, (f64, f64))
     (diff, ci(&diffs), rel, ci(&rels))
 }
 
+/// An episode's identity: map, size class, robot count, seed.
+type Key = (String, String, usize, u64);
+type KeyFilter = dyn Fn(&Key) -> bool;
+
 /// Every non-classical planner against the best classical planner of every
 /// size class and every robot count.
 pub fn against_best_classical(
@@ -108,7 +112,6 @@ pub fn against_best_classical(
     classical: &[&str],
     max_steps: u64,
 ) -> Vec<Comparison> {
-    type Key = (String, String, usize, u64);
     let mut by_planner: BTreeMap<&str, BTreeMap<Key, &EpisodeRecord>> = BTreeMap::new();
     let mut order: Vec<&str> = Vec::new();
     for r in records {
@@ -120,7 +123,7 @@ pub fn against_best_classical(
             .or_default()
             .insert((r.map.clone(), r.size_class.clone(), r.robots, r.seed), r);
     }
-    let mut groups: Vec<(String, Box<dyn Fn(&Key) -> bool>)> = Vec::new();
+    let mut groups: Vec<(String, Box<KeyFilter>)> = Vec::new();
     for class in ["small", "medium", "large"] {
         if records.iter().any(|r| r.size_class == class) {
             groups.push((class.to_owned(), Box::new(move |k: &Key| k.1 == class)));

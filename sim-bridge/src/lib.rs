@@ -1,28 +1,19 @@
-//! Simulated hardware and the in-process exploration environment.
+//! `aim sim`: N simulated robots, each driven by a real [`aim_agent::Agent`]
+//! over the configured transport, in real time (a fixed tick rate) or in
+//! lockstep (the world waits for the planner at every planning boundary,
+//! and a run is step-for-step the in-process environment's episode).
 //!
-//! [`world`] holds a ground-truth floor plan; [`robot`] moves disc robots with the
-//! discrete actions of SPEC section 3 and collides them with walls; [`sensor`]
-//! produces depth scans; [`sim`] ties them together for many robots,
-//! deterministically for a seed; [`env`] is the exploration environment that
-//! training and evaluation step one planning horizon at a time.
+//! [`backend`] is one simulated robot as an agent's `RobotBackend`;
+//! [`realtime`] and [`lockstep`] are the two ways simulated time advances;
+//! [`config`] is the `aim sim` file and the `[backend]` table of a simulated
+//! `aim agent`. The simulator itself (`aim-sim`) knows nothing of the wire.
 
-pub mod bench;
-pub mod bridge;
-pub mod env;
-pub mod error;
-pub mod horizon;
-pub mod metrics;
-pub mod render;
-pub mod robot;
-pub mod sensor;
-pub mod sim;
-pub mod world;
+pub mod backend;
+pub mod config;
+pub mod lockstep;
+pub mod realtime;
 
-pub use env::{EnvBatch, EnvConfig, ExplorationEnv, Observation, StepOutcome};
-pub use error::SimError;
-pub use horizon::HorizonTracker;
-pub use metrics::EpisodeMetrics;
-pub use robot::{RobotState, NAV_INFLATION_M, ROBOT_RADIUS_M};
-pub use sensor::SensorConfig;
-pub use sim::Simulator;
-pub use world::World;
+pub use backend::SimBackend;
+pub use config::{BridgeConfig, SimBackendConfig, SimMode, SimProcessConfig, WorldSpec};
+pub use lockstep::{run_lockstep, LockstepConfig, LockstepReport};
+pub use realtime::{run, run_robots};

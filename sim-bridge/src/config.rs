@@ -1,0 +1,112 @@
+//! The `aim sim` config file and the simulated backend's `[backend]` table
+//! of `aim agent`.
+
+use aim_agent::AgentConfig;
+use aim_proto::RobotId;
+use aim_sim::{SensorConfig, World};
+use serde::{Deserialize, Serialize};
+
+use crate::lockstep::LockstepConfig;
+
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimMode {
+    /// Every agent ticks at `rate_hz`; the planner plans on its own timer.
+    #[default]
+    RealTime,
+    /// Deterministic: at each planning boundary the world publishes a
+    /// `LockstepBarrier` and waits for the planner's answer; horizons end as
+    /// in the in-process environment (arrival, stuck, `horizon_steps`). Needs
+    /// `lockstep = true` on the planner.
+    Lockstep,
+}
+
+/// `[sim]` settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    pub robots: usize,
+    /// Agent ticks per second (every robot acts once per tick).
+    pub rate_hz: f64,
+    /// Seed of the start positions and sensor noise.
+    pub seed: u64,
+    /// Robot ids are `<prefix><index>`.
+    pub robot_prefix: String,
+    pub sensor: SensorConfig,
+    pub agent: AgentConfig,
+    pub mode: SimMode,
+    pub lockstep: LockstepConfig,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            robots: 3,
+            rate_hz: 20.0,
+            seed: 0,
+            robot_prefix: "robot".into(),
+            sensor: SensorConfig::default(),
+            agent: AgentConfig::default(),
+            mode: SimMode::RealTime,
+            lockstep: LockstepConfig::default(),
+        }
+    }
+}
+
+impl BridgeConfig {
+    /// `<robot_prefix>0 .. <robot_prefix>N-1`.
+    pub fn robot_ids(&self) -> Result<Vec<RobotId>, aim_proto::WireError> {
+        (0..self.robots)
+            .map(|i| RobotId::new(format!("{}{i}", self.robot_prefix)))
+            .collect()
+    }
+}
+
+/// Which world `aim sim` simulates: a map file, or the procedural generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldSpec {
+    /// map_server YAML or dungeon PNG; empty for a procedural world.
+    pub map: Option<std::path::PathBuf>,
+    pub size_class: aim_mapping::generator::SizeClass,
+    pub world_seed: u64,
+}
+
+impl Default for WorldSpec {
+    fn default() -> Self {
+        Self {
+            map: None,
+            size_class: aim_mapping::generator::SizeClass::Medium,
+            world_seed: 0,
+        }
+    }
+}
+
+impl WorldSpec {
+    pub fn load(&self) -> Result<World, aim_sim::SimError> {
+        match &self.map {
+            Some(path) => World::from_file(path, aim_mapping::mapfile::LoadOptions::default()),
+            None => World::procedural(self.size_class, self.world_seed),
+        }
+    }
+}
+
+/// The whole `aim sim` config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimProcessConfig {
+    pub fleet: String,
+    pub transport: aim_transport::TransportConfig,
+    pub world: WorldSpec,
+    pub sim: BridgeConfig,
+}
+
+/// `aim agent`'s `[backend]` table for `kind = "sim"`: a simulated robot in
+/// `world` (its start sampled with `sim.seed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimBackendConfig {
+    pub world: WorldSpec,
+    pub sim: BridgeConfig,
+}
