@@ -2,14 +2,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
+use aim_mapping::follow::GoalFollower;
 use aim_mapping::inflate::costmap;
-use aim_mapping::navigate::{
-    follow_clear, goal_cell, passable_components, touches_occupied, Action, MotionConfig,
-};
+use aim_mapping::navigate::{Action, MotionConfig};
 use aim_mapping::raycast::integrate_scan;
-use aim_mapping::{
-    CellRegion, DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint,
-};
+use aim_mapping::{CellRegion, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
 use aim_proto::encode::{self, MapUpdateParts};
 use aim_proto::keys::FleetKeys;
 use aim_proto::pb;
@@ -50,7 +47,8 @@ pub struct Agent {
     joint: OccupancyGrid,
     pending: Option<CellRegion>,
     goal: Option<(WorldPoint, u64)>,
-    field: Option<DistanceField>,
+    /// The path to `goal` (`None` until planned).
+    follower: Option<GoalFollower>,
     ticks_since_plan: u64,
     fmm: FastMarching,
     motion: MotionConfig,
@@ -144,7 +142,7 @@ impl Agent {
             joint: OccupancyGrid::unknown(geometry),
             pending: None,
             goal: None,
-            field: None,
+            follower: None,
             ticks_since_plan: 0,
             fmm: FastMarching::new(),
             motion: MotionConfig::default(),
@@ -237,7 +235,7 @@ impl Agent {
     /// of the decision; returns the distance to the goal, cells (infinite
     /// without a goal or path).
     pub fn begin_horizon(&mut self) -> f32 {
-        self.field = None;
+        self.follower = None;
         if let Some((goal, _)) = self.goal {
             self.replan(goal);
         }
@@ -257,10 +255,14 @@ impl Agent {
     }
 
     fn distance_to_goal_cells(&self) -> f32 {
-        let here = self.local.geometry().cell_of(self.pose.position());
-        self.field
+        self.follower
             .as_ref()
-            .map_or(f32::INFINITY, |f| f.cells_at(here))
+            .map_or(f32::INFINITY, |f| f.distance_cells(self.pose.position()))
+    }
+
+    /// Planned, with a path to the goal.
+    fn has_path(&self) -> bool {
+        self.follower.as_ref().is_some_and(GoalFollower::has_path)
     }
 
     fn drain_inbox(&mut self) {
@@ -273,14 +275,14 @@ impl Agent {
                     }
                     if set.complete {
                         self.goal = None;
-                        self.field = None;
+                        self.follower = None;
                         continue;
                     }
                     let newer = self.goal.is_none_or(|(_, d)| set.decision_id != d);
                     if let Some(g) = set.goals.iter().find(|g| g.robot == self.id) {
                         if newer {
                             self.goal = Some((g.target, set.decision_id));
-                            self.field = None;
+                            self.follower = None;
                         }
                     }
                 }
@@ -305,7 +307,7 @@ impl Agent {
             // No goal yet: look around, which also maps the surroundings.
             return Action::TurnLeft;
         };
-        if self.field.is_none() || self.ticks_since_plan >= self.cfg.replan_every_ticks {
+        if !self.has_path() || self.ticks_since_plan >= self.cfg.replan_every_ticks {
             self.replan(goal);
         }
         self.ticks_since_plan += 1;
@@ -314,30 +316,16 @@ impl Agent {
 
     /// The action towards the goal on the current path (no replanning).
     fn horizon_action(&self) -> Action {
-        let Some((goal, _)) = self.goal else {
-            return Action::TurnLeft;
-        };
-        let Some(field) = &self.field else {
-            return Action::TurnLeft;
-        };
-        let g = self.local.geometry();
-        let here = g.cell_of(self.pose.position());
-        if field.cells_at(here) <= (self.cfg.goal_tolerance_m / g.resolution_m) as f32 {
-            // At the goal: look at the unknown space it borders.
-            return aim_mapping::navigate::look_towards_unknown(
+        match (&self.goal, &self.follower) {
+            (Some(_), Some(follower)) => follower.action(
+                self.pose,
                 &self.joint,
                 &self.local,
-                self.pose,
-                goal,
+                self.cfg.footprint_m,
                 &self.motion,
-            );
+            ),
+            _ => Action::TurnLeft,
         }
-        // Known obstacles: occupied in the joint map or the robot's own map.
-        let radius = self.cfg.footprint_m;
-        let blocked = |p: WorldPoint| {
-            touches_occupied(&self.joint, p, radius) || touches_occupied(&self.local, p, radius)
-        };
-        follow_clear(field, self.pose, &self.motion, &blocked).unwrap_or(Action::TurnLeft)
     }
 
     /// FMM from the goal over the joint map fused with the local map.
@@ -348,10 +336,15 @@ impl Agent {
             *n = n.fuse(l);
         }
         let (passable, slowness) = costmap(&nav, self.cfg.footprint_m, self.cfg.inflation_m);
-        let g = *nav.geometry();
-        let labels = passable_components(&g, &passable);
-        self.field = goal_cell(&g, &passable, &labels, self.pose.position(), goal)
-            .map(|cell| self.fmm.solve_costed(&g, &passable, &slowness, &[cell]));
+        self.follower = Some(GoalFollower::plan(
+            &mut self.fmm,
+            nav.geometry(),
+            &passable,
+            &slowness,
+            self.pose.position(),
+            goal,
+            self.cfg.goal_tolerance_m,
+        ));
     }
 
     fn sense(&mut self) -> Result<(), AgentError> {
@@ -419,10 +412,10 @@ impl Agent {
 
     fn publish_status(&self) -> Result<(), AgentError> {
         let c = self.counters();
-        let state = match (self.goal, &self.field) {
+        let state = match (self.goal, self.has_path()) {
             (None, _) => pb::AgentState::Idle,
-            (Some(_), None) => pb::AgentState::Stuck,
-            (Some(_), Some(_)) => pb::AgentState::Navigating,
+            (Some(_), false) => pb::AgentState::Stuck,
+            (Some(_), true) => pb::AgentState::Navigating,
         };
         let msg = pb::AgentStatus {
             robot_id: self.id.to_string(),

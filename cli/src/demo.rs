@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use aim_mapping::generator::SizeClass;
 use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
-use aim_mapping::{CellState, OccupancyGrid, WorldPoint};
+use aim_mapping::{OccupancyGrid, WorldPoint};
 use aim_proto::keys::FleetKeys;
 use aim_proto::validate::{self, WireLimits};
 use aim_proto::RobotId;
@@ -270,15 +270,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
     let start = Instant::now();
     let mut curve: Vec<(f64, f64)> = Vec::new();
-    let coverage_of = |joint: &OccupancyGrid| {
-        let known = joint
-            .cells()
-            .iter()
-            .zip(&explorable)
-            .filter(|(c, e)| **e && **c == CellState::Free)
-            .count();
-        known as f64 / explorable_cells.max(1) as f64
-    };
+    let coverage_of =
+        |joint: &OccupancyGrid| aim_sim::map_coverage(&explorable, explorable_cells, joint);
     let mut coverage = 0.0;
     let mut complete = false;
     while start.elapsed() < Duration::from_secs(args.max_secs) {

@@ -10,6 +10,7 @@ pub mod cluster;
 pub mod error;
 pub mod exploration;
 pub mod fmm;
+pub mod follow;
 pub mod frontier;
 pub mod generator;
 pub mod geometry;

@@ -147,18 +147,13 @@ pub fn run_lockstep(
             }
         }
     }
-    // Coverage as the environment counts it: explorable cells that are free
-    // in the fusion of the robots' maps.
-    let explored = (0..g.len())
-        .filter(|&i| {
-            explorable[i]
-                && agents.iter().map(|a| a.local_map().cells()[i]).fold(
-                    aim_mapping::CellState::Unknown,
-                    aim_mapping::CellState::fuse,
-                ) == aim_mapping::CellState::Free
-        })
-        .count();
-    report.coverage = explored as f64 / explorable_cells.max(1) as f64;
+    // Coverage as the environment counts it, on the fusion of the robots' maps.
+    report.coverage = aim_sim::coverage(&explorable, explorable_cells, |i| {
+        agents.iter().map(|a| a.local_map().cells()[i]).fold(
+            aim_mapping::CellState::Unknown,
+            aim_mapping::CellState::fuse,
+        ) == aim_mapping::CellState::Free
+    });
     tracing::info!(
         steps = report.steps,
         coverage = report.coverage,

@@ -1,9 +1,10 @@
 //! The in-process exploration environment: `reset` a world with robot starts,
 //! then `step` one planning horizon at a time with one long-term goal per robot.
 //!
-//! During a horizon (15 steps by default) every robot follows the FMM path to its
-//! goal over the joint map (obstacles inflated by the robot radius, unknown cells
-//! blocked) with the face-then-forward controller. The horizon ends early when a
+//! During a horizon (15 steps by default) every robot follows its goal with
+//! the agents' own rule ([`aim_mapping::follow::GoalFollower`]) over the joint
+//! map's costmap (the footprint lethal, inflation a cost, unknown cells
+//! blocked). The horizon ends early when a
 //! robot reaches its goal or is stuck (no progress for `stuck_steps`). After every
 //! step each robot's depth scan is fused into its own map and the joint map.
 
@@ -12,11 +13,10 @@ use std::sync::Arc;
 use aim_mapping::analysis::{AnalysisConfig, FrontierAnalysis};
 use aim_mapping::cluster::FrontierCluster;
 use aim_mapping::exploration::{Supervisor, SupervisorConfig};
-use aim_mapping::navigate::{
-    follow_clear, goal_cell, passable_components, touches_occupied, Action,
-};
+use aim_mapping::follow::GoalFollower;
+use aim_mapping::navigate::passable_components;
 use aim_mapping::raycast::integrate_scan_with;
-use aim_mapping::{CellState, DistanceField, FastMarching, OccupancyGrid, Pose2, WorldPoint};
+use aim_mapping::{CellState, FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -253,22 +253,27 @@ impl ExplorationEnv {
         self.goal_history.push(goals.clone());
         let a = &self.analysis;
         let labels = passable_components(&g, &a.passable);
-        let fields: Vec<Option<DistanceField>> = goals
+        let followers: Vec<GoalFollower> = goals
             .iter()
             .zip(&positions)
             .map(|(goal, from)| {
-                let cell = goal_cell(&g, &a.passable, &labels, *from, *goal)?;
-                Some(self.fmm.solve_costed(&g, &a.passable, &a.slowness, &[cell]))
+                GoalFollower::plan_with_components(
+                    &mut self.fmm,
+                    &g,
+                    &a.passable,
+                    &a.slowness,
+                    &labels,
+                    *from,
+                    *goal,
+                    self.cfg.goal_tolerance_m,
+                )
             })
             .collect();
         let tolerance_cells = (self.cfg.goal_tolerance_m / g.resolution_m) as f32;
-        let start_distance: Vec<f32> = fields
+        let start_distance: Vec<f32> = followers
             .iter()
             .enumerate()
-            .map(|(r, f)| {
-                let here = g.cell_of(self.sim.robots()[r].pose.position());
-                f.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here))
-            })
+            .map(|(r, f)| f.distance_cells(self.sim.robots()[r].pose.position()))
             .collect();
         let mut horizon =
             HorizonTracker::new(start_distance, tolerance_cells, self.cfg.stuck_steps);
@@ -278,39 +283,20 @@ impl ExplorationEnv {
         let mut taken = 0;
         'horizon: while taken < self.cfg.horizon_steps {
             let mut end_horizon = false;
-            for (r, field) in fields.iter().enumerate() {
+            for (r, follower) in followers.iter().enumerate() {
                 let pose = self.sim.robots()[r].pose;
-                let here = g.cell_of(pose.position());
-                let at_goal = field
-                    .as_ref()
-                    .is_some_and(|f| f.cells_at(here) <= tolerance_cells);
-                let action = if at_goal {
-                    // At the goal: look at the unknown space it borders.
-                    aim_mapping::navigate::look_towards_unknown(
-                        &decision_map,
-                        &self.local[r],
-                        pose,
-                        goals[r],
-                        self.sim.motion(),
-                    )
-                } else {
-                    // Known obstacles: occupied in the decision's joint map or
-                    // in the robot's own map (what an agent knows).
-                    let (local, radius) = (&self.local[r], self.cfg.analysis.footprint_m);
-                    let blocked = |p: WorldPoint| {
-                        touches_occupied(&decision_map, p, radius)
-                            || touches_occupied(local, p, radius)
-                    };
-                    field
-                        .as_ref()
-                        .and_then(|f| follow_clear(f, pose, self.sim.motion(), &blocked))
-                        // No path: look around in place, which also reveals the map.
-                        .unwrap_or(Action::TurnLeft)
-                };
+                // Known obstacles and unknown space: the decision's joint map
+                // and the robot's own map (what an agent knows).
+                let action = follower.action(
+                    pose,
+                    &decision_map,
+                    &self.local[r],
+                    self.cfg.analysis.footprint_m,
+                    self.sim.motion(),
+                );
                 self.sim.act(r, action);
                 self.sense(r);
-                let here = g.cell_of(self.sim.robots()[r].pose.position());
-                let d = field.as_ref().map_or(f32::INFINITY, |f| f.cells_at(here));
+                let d = follower.distance_cells(self.sim.robots()[r].pose.position());
                 end_horizon |= horizon.update(r, d);
             }
             taken += 1;

@@ -21,7 +21,7 @@ pub mod world;
 pub use env::{EnvBatch, EnvConfig, ExplorationEnv, Observation, StepOutcome};
 pub use error::SimError;
 pub use horizon::HorizonTracker;
-pub use metrics::EpisodeMetrics;
+pub use metrics::{coverage, map_coverage, EpisodeMetrics};
 pub use robot::{RobotState, NAV_INFLATION_M, ROBOT_RADIUS_M};
 pub use sensor::SensorConfig;
 pub use sim::Simulator;

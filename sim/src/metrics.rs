@@ -30,3 +30,36 @@ pub struct EpisodeMetrics {
     /// Coverage after every step (index = step − 1).
     pub coverage_curve: Vec<f64>,
 }
+
+/// SPEC coverage, the one definition: explorable cells that are free in the
+/// map (`is_free(index)`), over all explorable cells (1 when nothing is
+/// explorable). The environment keeps the same count incrementally; the
+/// lockstep bridge (on the fusion of the agents' maps) and the demo (on the
+/// planner's joint map) call this.
+pub fn coverage(
+    explorable: &[bool],
+    explorable_cells: usize,
+    is_free: impl Fn(usize) -> bool,
+) -> f64 {
+    if explorable_cells == 0 {
+        return 1.0;
+    }
+    let explored = explorable
+        .iter()
+        .enumerate()
+        .filter(|&(i, &e)| e && is_free(i))
+        .count();
+    explored as f64 / explorable_cells as f64
+}
+
+/// [`coverage`] of one map.
+pub fn map_coverage(
+    explorable: &[bool],
+    explorable_cells: usize,
+    map: &aim_mapping::OccupancyGrid,
+) -> f64 {
+    let cells = map.cells();
+    coverage(explorable, explorable_cells, |i| {
+        cells[i] == aim_mapping::CellState::Free
+    })
+}

@@ -139,3 +139,26 @@ fn a_batch_steps_in_parallel_like_one_by_one() {
         assert_eq!(a.metrics(), b.metrics());
     }
 }
+
+/// The environment's incremental coverage is the one definition
+/// (`aim_sim::map_coverage`) on its joint map, at every decision.
+#[test]
+fn incremental_coverage_is_the_one_definition() {
+    let world = Arc::new(World::procedural(SizeClass::Small, 4).expect("world"));
+    let mut env = ExplorationEnv::reset_sampled(world, 3, 2, EnvConfig::default()).expect("reset");
+    let mut checked = 0;
+    while !env.is_done() {
+        let o = env.observation();
+        let cells = o.explorable.iter().filter(|&&e| e).count();
+        let expected = aim_sim::map_coverage(o.explorable, cells, o.joint);
+        assert!(
+            (env.coverage() - expected).abs() < 1e-12,
+            "{} vs {expected}",
+            env.coverage()
+        );
+        let goals = greedy(&o);
+        env.step(&goals).expect("step");
+        checked += 1;
+    }
+    assert!(checked > 3);
+}

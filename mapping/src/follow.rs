@@ -1,0 +1,178 @@
+//! Following one long-term goal, the rule the in-process environment and the
+//! agents share: the goal is snapped to a passable cell connected to the
+//! robot, FMM runs from it over the costmap, and at every step the robot
+//! looks towards unknown space once within the goal tolerance, else drives
+//! down the distance field around known obstacles, else turns in place.
+
+use crate::navigate::{
+    follow_clear, goal_cell, look_towards_unknown, passable_components, touches_occupied, Action,
+    MotionConfig,
+};
+use crate::{DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
+
+/// A planned path to one goal.
+#[derive(Debug, Clone)]
+pub struct GoalFollower {
+    goal: WorldPoint,
+    geometry: GridGeometry,
+    /// `None`: no passable cell near the goal is connected to the robot.
+    field: Option<DistanceField>,
+    tolerance_cells: f32,
+}
+
+impl GoalFollower {
+    /// Plans the path to `goal` for a robot at `from` over `passable` with
+    /// the inflation cost `slowness` (see [`crate::inflate::costmap`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan(
+        fmm: &mut FastMarching,
+        g: &GridGeometry,
+        passable: &[bool],
+        slowness: &[f32],
+        from: WorldPoint,
+        goal: WorldPoint,
+        tolerance_m: f64,
+    ) -> Self {
+        let labels = passable_components(g, passable);
+        Self::plan_with_components(fmm, g, passable, slowness, &labels, from, goal, tolerance_m)
+    }
+
+    /// [`GoalFollower::plan`] with the passable components already labelled
+    /// (one labelling serves every robot of a decision).
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan_with_components(
+        fmm: &mut FastMarching,
+        g: &GridGeometry,
+        passable: &[bool],
+        slowness: &[f32],
+        labels: &[u32],
+        from: WorldPoint,
+        goal: WorldPoint,
+        tolerance_m: f64,
+    ) -> Self {
+        let field = goal_cell(g, passable, labels, from, goal)
+            .map(|cell| fmm.solve_costed(g, passable, slowness, &[cell]));
+        Self {
+            goal,
+            geometry: *g,
+            field,
+            tolerance_cells: (tolerance_m / g.resolution_m) as f32,
+        }
+    }
+
+    pub fn goal(&self) -> WorldPoint {
+        self.goal
+    }
+
+    /// A passable cell near the goal is connected to the robot.
+    pub fn has_path(&self) -> bool {
+        self.field.is_some()
+    }
+
+    /// Path distance from `at` to the goal, cells (infinite without a path).
+    pub fn distance_cells(&self, at: WorldPoint) -> f32 {
+        let here = self.geometry.cell_of(at);
+        self.field
+            .as_ref()
+            .map_or(f32::INFINITY, |f| f.cells_at(here))
+    }
+
+    /// Within the goal tolerance along the path.
+    pub fn at_goal(&self, at: WorldPoint) -> bool {
+        self.field.is_some() && self.distance_cells(at) <= self.tolerance_cells
+    }
+
+    /// The next action of a robot at `pose`. `decision_map` is the joint map
+    /// the goal was chosen on and `own` the robot's own map: both hold the
+    /// obstacles it knows (a disc of `footprint_m` must not touch them) and
+    /// the unknown space it looks at when it has arrived.
+    pub fn action(
+        &self,
+        pose: Pose2,
+        decision_map: &OccupancyGrid,
+        own: &OccupancyGrid,
+        footprint_m: f64,
+        motion: &MotionConfig,
+    ) -> Action {
+        let Some(field) = &self.field else {
+            // No path: look around in place, which also reveals the map.
+            return Action::TurnLeft;
+        };
+        if self.at_goal(pose.position()) {
+            return look_towards_unknown(decision_map, own, pose, self.goal, motion);
+        }
+        let blocked = |p: WorldPoint| {
+            touches_occupied(decision_map, p, footprint_m) || touches_occupied(own, p, footprint_m)
+        };
+        follow_clear(field, pose, motion, &blocked).unwrap_or(Action::TurnLeft)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::CellState;
+
+    fn room() -> OccupancyGrid {
+        let g = GridGeometry::new(40, 20, 0.1, WorldPoint::default());
+        let mut m = OccupancyGrid::unknown(g);
+        for x in 0..40 {
+            for y in 0..20 {
+                let wall = x == 0 || y == 0 || x == 39 || y == 19 || (x == 20 && y < 14);
+                m.set(
+                    crate::Cell::new(x, y),
+                    if wall {
+                        CellState::Occupied
+                    } else {
+                        CellState::Free
+                    },
+                );
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn drives_round_the_wall_then_looks_at_unknown_space() {
+        let map = room();
+        let g = *map.geometry();
+        let (passable, slowness) = crate::inflate::costmap(&map, 0.18, 0.25);
+        let mut fmm = FastMarching::new();
+        let from = WorldPoint::new(1.0, 0.6);
+        let goal = WorldPoint::new(3.0, 0.6);
+        let f = GoalFollower::plan(&mut fmm, &g, &passable, &slowness, from, goal, 0.3);
+        let start = f.distance_cells(from);
+        assert!(
+            start.is_finite() && start > 25.0,
+            "the path goes round the wall: {start}"
+        );
+        assert!(!f.at_goal(from));
+        let motion = MotionConfig::default();
+        let action = f.action(
+            Pose2::new(from.x_m, from.y_m, 0.0),
+            &map,
+            &map,
+            0.18,
+            &motion,
+        );
+        assert_ne!(action, Action::Forward, "facing the wall, it turns first");
+        // At the goal with nothing unknown nearby, it turns in place.
+        assert!(f.at_goal(goal));
+        let at = Pose2::new(goal.x_m, goal.y_m, 0.0);
+        assert_eq!(f.action(at, &map, &map, 0.18, &motion), Action::TurnLeft);
+        // A goal sealed off from the robot, with no cell of the robot's side
+        // within the snap radius, has no path.
+        let goal = WorldPoint::new(3.7, 0.6);
+        let mut sealed = map.clone();
+        for y in 0..20 {
+            sealed.set(crate::Cell::new(20, y), CellState::Occupied);
+        }
+        let (passable, slowness) = crate::inflate::costmap(&sealed, 0.18, 0.25);
+        let f = GoalFollower::plan(&mut fmm, &g, &passable, &slowness, from, goal, 0.3);
+        assert_eq!(f.distance_cells(from), f32::INFINITY);
+        assert_eq!(
+            f.action(Pose2::new(1.0, 0.6, 0.0), &sealed, &sealed, 0.18, &motion),
+            Action::TurnLeft
+        );
+    }
+}
