@@ -18,6 +18,9 @@ use prost::Message;
 use crate::inbox::{self, Inbound, InboxCounters};
 use crate::{AgentConfig, AgentError, RobotBackend};
 
+mod lockstep;
+pub use lockstep::BoundaryAnswer;
+
 /// What an agent has done, for status and tests.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct AgentCounters {
@@ -64,15 +67,6 @@ pub struct Agent {
     /// Lockstep: the last goal set received that answers a barrier
     /// (boundary, joint_map_seq, complete).
     answered: Option<(u64, u64, bool)>,
-}
-
-/// Lockstep: what the planner answered at a barrier.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BoundaryAnswer {
-    /// Goals are in; the horizon can start.
-    Goals,
-    /// The planner reports exploration complete.
-    Complete,
 }
 
 fn put_message(publisher: &dyn Publisher, msg: &impl Message) -> Result<(), AgentError> {
@@ -196,62 +190,6 @@ impl Agent {
             self.publish_status()?;
         }
         Ok(())
-    }
-
-    /// Publishes the current pose and a full frame of the local map again
-    /// (lockstep: for a planner that subscribed after they were first sent,
-    /// or restarted; the planner's fusion makes repeats harmless).
-    pub fn republish(&mut self) -> Result<(), AgentError> {
-        self.seq += 1;
-        let pose_msg = encode::robot_pose(&self.id, self.seq, now_ns(), self.pose);
-        put_message(self.pose_pub.as_ref(), &pose_msg)?;
-        self.counters.poses_sent += 1;
-        self.publish_map(true)
-    }
-
-    /// seqs of the last pose and map update sent (for a lockstep barrier).
-    pub fn last_seqs(&self) -> (u64, u64) {
-        (self.seq, self.map_seq)
-    }
-
-    /// Lockstep: takes in planner messages and says whether the answer to
-    /// barrier `boundary` is complete here (its goals and the joint map they
-    /// were decided on have both arrived).
-    pub fn poll_boundary(&mut self, boundary: u64) -> Option<BoundaryAnswer> {
-        self.drain_inbox();
-        match self.answered {
-            Some((b, map_seq, complete)) if b == boundary && self.joint_seq >= map_seq => {
-                Some(if complete {
-                    BoundaryAnswer::Complete
-                } else {
-                    BoundaryAnswer::Goals
-                })
-            }
-            _ => None,
-        }
-    }
-
-    /// Lockstep: plans the path to the current goal once, on the joint map
-    /// of the decision; returns the distance to the goal, cells (infinite
-    /// without a goal or path).
-    pub fn begin_horizon(&mut self) -> f32 {
-        self.follower = None;
-        if let Some((goal, _)) = self.goal {
-            self.replan(goal);
-        }
-        self.distance_to_goal_cells()
-    }
-
-    /// Lockstep: one step of the horizon without replanning (act, sense,
-    /// publish); returns the distance to the goal afterwards, cells.
-    pub fn step_in_horizon(&mut self) -> Result<f32, AgentError> {
-        let action = self.horizon_action();
-        if self.backend.act(action).map_err(AgentError::Backend)? && action == Action::Forward {
-            self.counters.distance_m += self.motion.step_m;
-        }
-        self.counters.steps += 1;
-        self.sense()?;
-        Ok(self.distance_to_goal_cells())
     }
 
     fn distance_to_goal_cells(&self) -> f32 {

@@ -22,8 +22,8 @@ impl Default for AgentConfig {
     fn default() -> Self {
         Self {
             full_frame_every: 40,
-            footprint_m: 0.18,
-            inflation_m: 0.25,
+            footprint_m: aim_mapping::analysis::FOOTPRINT_M,
+            inflation_m: aim_mapping::analysis::INFLATION_M,
             goal_tolerance_m: 0.3,
             replan_every_ticks: 5,
         }

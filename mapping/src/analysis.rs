@@ -26,6 +26,14 @@ pub struct AnalysisConfig {
     pub inflation_m: f64,
 }
 
+/// The robot's footprint, the lethal radius of path planning (SPEC's robot
+/// radius), metres: the one default of the environment, the simulator's robots,
+/// the agents and the planner service.
+pub const FOOTPRINT_M: f64 = 0.18;
+/// The clearance paths prefer (a cost beyond the footprint), metres: the one
+/// default, as [`FOOTPRINT_M`].
+pub const INFLATION_M: f64 = 0.25;
+
 /// Cost factor of a cell in the inflation zone (between the footprint and
 /// `inflation_m` from an obstacle) for path planning.
 pub const INFLATION_SLOWNESS: f32 = 3.0;
@@ -35,8 +43,8 @@ impl Default for AnalysisConfig {
         Self {
             r_clus_m: 1.0,
             min_cluster_cells: 2,
-            footprint_m: 0.18,
-            inflation_m: 0.25,
+            footprint_m: FOOTPRINT_M,
+            inflation_m: INFLATION_M,
         }
     }
 }

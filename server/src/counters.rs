@@ -1,5 +1,30 @@
 use std::collections::BTreeMap;
 
+/// The topics the service receives and sends, by their counter names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    AgentPose,
+    AgentMap,
+    SimBarrier,
+    PlannerGoals,
+    PlannerMap,
+    PlannerStatus,
+}
+
+impl Topic {
+    /// The name in counters (`rx.<name>.msgs`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::AgentPose => "agent.pose",
+            Topic::AgentMap => "agent.map",
+            Topic::SimBarrier => "sim.barrier",
+            Topic::PlannerGoals => "planner.goals",
+            Topic::PlannerMap => "planner.map",
+            Topic::PlannerStatus => "planner.status",
+        }
+    }
+}
+
 /// Messages and bytes per topic class, and rejections per reason.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Counters {
@@ -9,18 +34,20 @@ pub struct Counters {
 }
 
 impl Counters {
-    pub fn received(&mut self, topic: &'static str, bytes: usize) {
-        let e = self.received.entry(topic).or_default();
+    pub fn received(&mut self, topic: Topic, bytes: usize) {
+        let e = self.received.entry(topic.name()).or_default();
         e.0 += 1;
         e.1 += bytes as u64;
     }
 
-    pub fn sent(&mut self, topic: &'static str, bytes: usize) {
-        let e = self.sent.entry(topic).or_default();
+    pub fn sent(&mut self, topic: Topic, bytes: usize) {
+        let e = self.sent.entry(topic.name()).or_default();
         e.0 += 1;
         e.1 += bytes as u64;
     }
 
+    /// A rejected message: `topic` is the short name validation uses
+    /// (`pose`, `map`, `alive`, `barrier`), `kind` the reason.
     pub fn reject(&mut self, topic: &str, kind: &str) {
         *self.rejected.entry(format!("{topic}.{kind}")).or_default() += 1;
     }

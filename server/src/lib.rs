@@ -10,11 +10,15 @@
 
 mod config;
 mod counters;
+mod decide;
 mod error;
 mod events;
+mod fleet;
+mod lockstep;
+mod publish;
 mod service;
 
 pub use config::{PlannerProcessConfig, ServiceConfig};
-pub use counters::Counters;
+pub use counters::{Counters, Topic};
 pub use error::ServiceError;
 pub use service::{run, PlannerFactory, ServiceReport};

@@ -3,11 +3,11 @@
 use aim_mapping::navigate::{wrap_angle, Action, MotionConfig};
 use aim_mapping::{CellState, OccupancyGrid, Pose2, WorldPoint};
 
-/// Robot radius (SPEC section 3).
-pub const ROBOT_RADIUS_M: f64 = 0.18;
-/// Radius by which paths keep clear of obstacles and unknown space: the robot
-/// radius plus a margin for a pose between cell centres.
-pub const NAV_INFLATION_M: f64 = ROBOT_RADIUS_M + 0.07;
+/// Robot radius (SPEC section 3): the footprint path planning uses.
+pub const ROBOT_RADIUS_M: f64 = aim_mapping::analysis::FOOTPRINT_M;
+/// The clearance paths prefer: the robot radius plus a margin for a pose
+/// between cell centres.
+pub const NAV_INFLATION_M: f64 = aim_mapping::analysis::INFLATION_M;
 
 /// One robot's state in the simulator.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,139 @@
+//! The decision cycle: the exploration supervisor's analysis of the joint
+//! map, the planner's decision, and the supervisor's review of it (holds and
+//! unreachable goals overridden, exactly as in the in-process environment).
+
+use std::time::Instant;
+
+use aim_mapping::analysis::AnalysisConfig;
+use aim_mapping::exploration::{Supervisor, SupervisorConfig};
+use aim_mapping::{FastMarching, WorldPoint};
+use aim_planners::{Planner, PlannerView};
+use aim_proto::{RobotGoal, RobotId};
+
+use crate::fleet::Fleet;
+
+pub(crate) struct DecisionCycle {
+    planner: Box<dyn Planner>,
+    /// Given-up frontiers and goal overrides: the in-process environment's
+    /// rule, from the same implementation.
+    supervisor: Supervisor,
+    fmm: FastMarching,
+    goal_history: Vec<Vec<WorldPoint>>,
+    /// The robots of the last decision, in the planner's order.
+    active_set: Vec<RobotId>,
+    /// Clusters of the last analysis.
+    pub(crate) frontier_clusters: u32,
+    complete: bool,
+}
+
+/// One decision.
+pub(crate) struct Decided {
+    pub(crate) goals: Vec<RobotGoal>,
+    /// No frontier (given-up cells excepted) is reachable.
+    pub(crate) complete: bool,
+    /// Analysis, planner and review, milliseconds.
+    pub(crate) ms: f64,
+}
+
+impl DecisionCycle {
+    pub(crate) fn new(planner: Box<dyn Planner>, supervisor: SupervisorConfig) -> Self {
+        Self {
+            planner,
+            supervisor: Supervisor::new(supervisor),
+            fmm: FastMarching::new(),
+            goal_history: Vec::new(),
+            active_set: Vec::new(),
+            frontier_clusters: 0,
+            complete: false,
+        }
+    }
+
+    /// A new episode (a new lockstep run): everything starts afresh.
+    pub(crate) fn reset(&mut self) {
+        self.planner.reset();
+        self.supervisor.reset();
+        self.goal_history.clear();
+        self.active_set.clear();
+    }
+
+    pub(crate) fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// Decides for `active` (in this order) at robot step `step`; `None`
+    /// without a joint map or a pose of every robot.
+    pub(crate) fn decide(
+        &mut self,
+        fleet: &Fleet,
+        active: &[RobotId],
+        step: u64,
+        analysis: &AnalysisConfig,
+    ) -> Option<Decided> {
+        let map = fleet.joint.as_ref()?;
+        if active != self.active_set {
+            // Robot indices change: start the planner afresh (reassignment).
+            tracing::info!(robots = active.len(), "fleet changed, reassigning");
+            self.planner.reset();
+            // Robot indices change: attempts start afresh; given-up frontiers stay.
+            self.supervisor.forget_attempts();
+            self.goal_history.clear();
+            self.active_set = active.to_vec();
+        }
+        let poses = fleet.poses(active)?;
+        let positions: Vec<WorldPoint> = poses.iter().map(|p| p.position()).collect();
+        let trajectories = fleet.trajectories(active);
+        let t = Instant::now();
+        let analysis = self
+            .supervisor
+            .observe(map, &positions, step, analysis, &mut self.fmm);
+        self.frontier_clusters = analysis.clusters.len() as u32;
+        let view = PlannerView {
+            joint: map,
+            robots: &poses,
+            passable: &analysis.passable,
+            clusters: &analysis.clusters,
+            distance_m: &analysis.distance_m,
+            trajectories: &trajectories,
+            goal_history: &self.goal_history,
+            step,
+            privileged: None,
+        };
+        let mut decision = self.planner.decide(&view);
+        let mut targets: Vec<WorldPoint> = decision.iter().map(|g| g.target).collect();
+        let reviewed =
+            self.supervisor
+                .review(&analysis, map.geometry(), &positions, &mut targets, step);
+        for ((goal, target), r) in decision.iter_mut().zip(&targets).zip(&reviewed) {
+            if r.replaced.is_some() {
+                goal.target = *target;
+                goal.cluster = r.cluster.map(|c| analysis.clusters[c].id);
+            }
+        }
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let complete = Supervisor::complete(&analysis);
+        if complete && !self.complete {
+            tracing::info!(
+                clusters = analysis.clusters.len(),
+                given_up_cells = self.supervisor.given_up_cells(),
+                robots = ?positions,
+                "exploration complete: no frontier is reachable"
+            );
+        }
+        self.complete = complete;
+        self.goal_history.push(targets);
+        let goals = active
+            .iter()
+            .zip(&decision)
+            .map(|(id, g)| RobotGoal {
+                robot: id.clone(),
+                target: g.target,
+                cluster_id: g.cluster,
+            })
+            .collect();
+        Some(Decided {
+            goals,
+            complete,
+            ms,
+        })
+    }
+}
