@@ -500,6 +500,18 @@ pub(crate) fn csv_header(cfg: &TrainConfig) -> String {
     h
 }
 
+/// Adam without weight decay over all of `policy`'s variables.
+fn adam(policy: &Policy, lr: f64) -> Result<AdamW, PolicyError> {
+    Ok(AdamW::new(
+        policy.varmap.all_vars(),
+        ParamsAdamW {
+            lr,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )?)
+}
+
 /// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
 /// the final policy.
 pub fn train(
@@ -541,14 +553,7 @@ pub fn train(
     meta.commit = opts.commit.clone();
     meta.data = cfg.maps.clone();
     meta.train = serde_json::to_value(cfg)?;
-    let opt = AdamW::new(
-        policy.varmap.all_vars(),
-        ParamsAdamW {
-            lr: cfg.bc_lr,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )?;
+    let opt = adam(&policy, cfg.bc_lr)?;
     let mut companions = Vec::new();
     if cfg.dagger_rounds > 0 {
         for c in &cfg.companions {
@@ -558,14 +563,7 @@ pub fn train(
             } else {
                 Policy::init(ModelMeta::new(c.net(&cfg.net)), cfg.seed)?
             };
-            let opt = AdamW::new(
-                policy.varmap.all_vars(),
-                ParamsAdamW {
-                    lr: cfg.dagger_lr,
-                    weight_decay: 0.0,
-                    ..Default::default()
-                },
-            )?;
+            let opt = adam(&policy, cfg.dagger_lr)?;
             companions.push(CompanionRun {
                 name: c.name.clone(),
                 policy,

@@ -51,6 +51,26 @@ pub enum Driver {
     Policy { seed: u64 },
 }
 
+/// A training episode's environment and the policy as a planner, both
+/// seeded with `seed`.
+fn start(
+    world: Arc<World>,
+    robots: usize,
+    seed: u64,
+    policy: Arc<Policy>,
+    env_cfg: EnvConfig,
+) -> Result<(ExplorationEnv, AimPlanner), PolicyError> {
+    let env = ExplorationEnv::reset_sampled(world, robots, seed, env_cfg)?;
+    let planner = AimPlanner::new(
+        policy,
+        PlannerConfig {
+            seed,
+            ..PlannerConfig::default()
+        },
+    );
+    Ok((env, planner))
+}
+
 pub fn run(
     world: Arc<World>,
     robots: usize,
@@ -59,14 +79,7 @@ pub fn run(
     driver: Driver,
     env_cfg: EnvConfig,
 ) -> Result<EpisodeLog, PolicyError> {
-    let mut env = ExplorationEnv::reset_sampled(world, robots, seed, env_cfg)?;
-    let mut student = AimPlanner::new(
-        policy,
-        PlannerConfig {
-            seed,
-            ..PlannerConfig::default()
-        },
-    );
+    let (mut env, mut student) = start(world, robots, seed, policy, env_cfg)?;
     let mut driver = driver;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(match driver {
         Driver::Policy { seed } => seed,
@@ -164,14 +177,7 @@ pub fn run_dagger(
     temperature_steps: f64,
     env_cfg: EnvConfig,
 ) -> Result<EpisodeLog, PolicyError> {
-    let mut env = ExplorationEnv::reset_sampled(world, robots, seed, env_cfg)?;
-    let mut learner = AimPlanner::new(
-        policy,
-        PlannerConfig {
-            seed,
-            ..PlannerConfig::default()
-        },
-    );
+    let (mut env, mut learner) = start(world, robots, seed, policy, env_cfg)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xDA66);
     let mut transitions = Vec::new();
     let (mut labels, mut gain) = (0, 0.0);
