@@ -87,9 +87,11 @@ pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
     Some(rows)
 }
 
-/// x: round (behaviour cloning, then PPO); y in [0, 1]: mean episode steps /
-/// max_steps (blue), mean coverage (green), mean episode return / its
-/// maximum (red), policy entropy / its maximum (grey).
+/// x: round (behaviour cloning, DAgger, then PPO); y in [0, 1]: mean episode
+/// steps / max_steps (blue), mean coverage (green), mean episode return / its
+/// maximum (red, PPO), policy entropy / its maximum (grey), policy loss / its
+/// maximum (orange), the teacher's gain per label / its maximum (purple,
+/// DAgger).
 pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<(), PolicyError> {
     let xs = rows.len().max(1) as f64;
     let series = |f: &dyn Fn(&RoundReport) -> f64, scale: f64, colour| Series {
@@ -117,6 +119,16 @@ pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<()
             [200, 40, 40],
         ),
         series(&|r| r.entropy, max_of(&|r| r.entropy), [140, 140, 140]),
+        series(
+            &|r| r.policy_loss,
+            max_of(&|r| r.policy_loss),
+            [230, 140, 20],
+        ),
+        series(
+            &|r| r.teacher_gain_steps,
+            max_of(&|r| r.teacher_gain_steps),
+            [150, 60, 200],
+        ),
     ];
     line_plot(&plots, 640, 360, xs, 1.0).save_png(path)?;
     Ok(())
