@@ -8,17 +8,17 @@ use clap::{Args, ValueEnum};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Preset {
-    /// 64 x 64 raster, small and medium worlds, 45 cloning + 60 PPO rounds: under an hour on 2 CPU cores.
+    /// The first recipe: 64 x 64 raster, small and medium worlds, 45 cloning + 60 PPO rounds (under an hour on 2 CPU cores).
     Cpu,
     /// The paper's scale and hyper-parameters (Table I).
     Paper,
-    /// The residual policy on CoScan, trained by DAgger from the rollout teacher (issue 12).
+    /// The shipped recipe: the residual policy on CoScan, 40 DAgger rounds from the rollout teacher, with the no-residual ablation and NCM trained alongside (about 45 minutes on 2 CPU cores).
     Teacher,
 }
 
 #[derive(Args)]
 pub struct TrainArgs {
-    #[arg(long, value_enum, default_value = "cpu")]
+    #[arg(long, value_enum, default_value = "teacher")]
     preset: Preset,
     /// A TOML file with a `TrainConfig` (replaces the preset; flags still apply).
     #[arg(long)]
