@@ -3,6 +3,7 @@
 //! in parallel; then `episodes.csv`, `summary.json`, `report.md` and plots.
 
 pub mod compare;
+pub mod conformance;
 pub mod episode;
 pub mod error;
 pub mod mapset;
@@ -41,8 +42,8 @@ pub struct EvalOptions {
 /// planner, a privileged reference row (it reads the simulator's state).
 pub const TEACHER_PREFIX: &str = "rollout-";
 
-/// Builds a planner by name (the classical ones; the learned ones register here
-/// when they exist).
+/// Builds a planner by name (`aim eval` passes the registry of classical and
+/// learned planners).
 pub type PlannerFactory<'a> = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_planners::Planner>, aim_planners::PlannerError>
     + Sync
     + 'a;

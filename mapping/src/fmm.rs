@@ -1,8 +1,9 @@
 //! Fast Marching Method: geodesic distance over passable cells.
 //!
-//! First-order upwind scheme on a 4-connected grid with unit speed, solved in
-//! increasing distance order with a binary heap. Sources are seeded at distance 0 whether or not
-//! they are passable (a robot pushed into an inflated wall by noise still gets a
+//! First-order upwind scheme on a 4-connected grid, at unit speed or with a
+//! per-cell slowness (the inflation cost), solved in increasing distance order
+//! with a bucket queue ([`FastMarching`]). Sources are seeded at distance 0
+//! whether or not they are passable (a robot pushed into an inflated wall by noise still gets a
 //! field); impassable cells are never entered and stay at infinity.
 
 use crate::{Cell, GridGeometry};
