@@ -155,3 +155,27 @@ pub fn run_all(make: &MakePlanner<'_>) {
     a_robot_inside_an_obstacle_breaks_nothing(make);
     explores_a_small_world_deterministically(make);
 }
+
+/// Declares one `#[test]` per check of the suite, each running the check for
+/// every `(name, make)` that `$planners` yields (`make`: a closure returning a
+/// fresh `Box<dyn Planner>`).
+#[macro_export]
+macro_rules! planner_conformance_tests {
+    ($planners:expr) => {
+        $crate::planner_conformance_tests!(@each $planners;
+            valid_goals_for_every_robot_count,
+            same_view_same_decisions,
+            zero_frontiers_means_everyone_holds,
+            a_robot_inside_an_obstacle_breaks_nothing,
+            explores_a_small_world_deterministically);
+    };
+    (@each $planners:expr; $($check:ident),*) => {$(
+        #[test]
+        fn $check() {
+            for (name, make) in $planners {
+                eprintln!("{name}");
+                $crate::conformance::$check(&make);
+            }
+        }
+    )*};
+}

@@ -1,29 +1,14 @@
 //! The conformance suite (`aim_eval::conformance`) for every classical
 //! planner, and the evaluation harness's own determinism.
 
-use aim_eval::conformance;
 use aim_planners::{classical, PlannerConfig, CLASSICAL};
 use aim_sim::EnvConfig;
 
-/// One test per check, each run for every classical planner.
-macro_rules! for_every_classical_planner {
-    ($($check:ident),* $(,)?) => {$(
-        #[test]
-        fn $check() {
-            for name in CLASSICAL {
-                conformance::$check(&|| classical(name, PlannerConfig::default()).expect("known"));
-            }
-        }
-    )*};
-}
-
-for_every_classical_planner!(
-    valid_goals_for_every_robot_count,
-    same_view_same_decisions,
-    zero_frontiers_means_everyone_holds,
-    a_robot_inside_an_obstacle_breaks_nothing,
-    explores_a_small_world_deterministically,
-);
+aim_eval::planner_conformance_tests!(CLASSICAL.iter().map(|&name| {
+    (name, move || {
+        classical(name, PlannerConfig::default()).expect("known")
+    })
+}));
 
 #[test]
 fn same_seeds_give_the_same_csv() {

@@ -3,7 +3,6 @@
 
 use std::sync::Arc;
 
-use aim_eval::conformance;
 use aim_planners::{Planner, PlannerConfig};
 use aim_policy::{AimPlanner, ModelMeta, NetConfig, Policy, Registry};
 
@@ -25,28 +24,15 @@ fn learned() -> Vec<(String, Arc<Policy>)> {
     out
 }
 
-/// One test per check, each run for every learned planner.
-macro_rules! for_every_learned_planner {
-    ($($check:ident),* $(,)?) => {$(
-        #[test]
-        fn $check() {
-            for (name, policy) in learned() {
-                eprintln!("{name}");
-                conformance::$check(&|| -> Box<dyn Planner> {
-                    Box::new(AimPlanner::new(Arc::clone(&policy), PlannerConfig::default()))
-                });
-            }
-        }
-    )*};
-}
-
-for_every_learned_planner!(
-    valid_goals_for_every_robot_count,
-    same_view_same_decisions,
-    zero_frontiers_means_everyone_holds,
-    a_robot_inside_an_obstacle_breaks_nothing,
-    explores_a_small_world_deterministically,
-);
+aim_eval::planner_conformance_tests!(learned().into_iter().map(|(name, policy)| {
+    let make = move || -> Box<dyn Planner> {
+        Box::new(AimPlanner::new(
+            Arc::clone(&policy),
+            PlannerConfig::default(),
+        ))
+    };
+    (name, make)
+}));
 
 #[test]
 fn the_registry_builds_every_shipped_planner() {
