@@ -221,33 +221,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             if let Ok(st) = validate::planner_status(s.payload) {
                 o.goal_overrides = st.goal_overrides;
                 o.given_up_cells = st.given_up_cells;
-                o.rejected_by_planner = st
-                    .counters
-                    .iter()
-                    .filter(|c| c.name.starts_with("rejected."))
-                    .map(|c| c.value)
-                    .sum();
-                for c in &st.counters {
-                    if let Some(topic) = c
-                        .name
-                        .strip_prefix("rx.")
-                        .and_then(|n| n.strip_suffix(".msgs"))
-                    {
-                        let bytes = st
-                            .counters
-                            .iter()
-                            .find(|b| b.name == format!("rx.{topic}.bytes"))
-                            .map_or(0, |b| b.value);
-                        o.topics
-                            .insert(format!("planner received {topic}"), (c.value, bytes));
-                    }
+                let counters = aim_server::WireCounters::from_wire(&st.counters);
+                o.rejected_by_planner = counters.rejected_total();
+                for (topic, &(msgs, bytes)) in &counters.received {
+                    o.topics
+                        .insert(format!("planner received {topic}"), (msgs, bytes));
                 }
             }
         }),
     )?);
     let o = Arc::clone(&observed);
     subs.push(transport.subscribe(
-        &format!("aim/{fleet}/agent/*/pose"),
+        &keys.all_agent_poses(),
         Box::new(move |s| {
             let Ok(mut o) = o.lock() else { return };
             count(&mut o, "agent/*/pose", s.payload.len());

@@ -68,6 +68,35 @@ impl FleetKeys {
         format!("aim/{}/alive/agent/", self.fleet)
     }
 
+    /// Every agent's poses: `aim/<fleet>/agent/*/pose`
+    pub fn all_agent_poses(&self) -> String {
+        format!("aim/{}/agent/*/pose", self.fleet)
+    }
+
+    /// Every agent's map updates: `aim/<fleet>/agent/*/map`
+    pub fn all_agent_maps(&self) -> String {
+        format!("aim/{}/agent/*/map", self.fleet)
+    }
+
+    /// Every agent's liveliness token: `aim/<fleet>/alive/agent/*`
+    pub fn all_alive_agents(&self) -> String {
+        format!("aim/{}/alive/agent/*", self.fleet)
+    }
+
+    /// The robot named by an agent key of this fleet
+    /// (`aim/<fleet>/agent/<robot>/<topic>`), if it is one.
+    pub fn robot_of_agent_key(&self, key: &str) -> Option<RobotId> {
+        let rest = key
+            .strip_prefix("aim/")?
+            .strip_prefix(self.fleet.as_str())?
+            .strip_prefix("/agent/")?;
+        let (robot, topic) = rest.split_once('/')?;
+        if topic.is_empty() || topic.contains('/') {
+            return None;
+        }
+        RobotId::new(robot).ok()
+    }
+
     /// The robot named by an agent liveliness key, if it is one.
     pub fn robot_of_alive_key(&self, key: &str) -> Option<RobotId> {
         let rest = key.strip_prefix(&self.alive_agents_prefix())?;
@@ -85,7 +114,28 @@ mod tests {
         let r = RobotId::new("r7").expect("valid");
         assert_eq!(keys.agent_map(&r), "aim/f1/agent/r7/map");
         assert_eq!(keys.planner_goals(), "aim/f1/planner/goals");
-        assert_eq!(keys.robot_of_alive_key(&keys.alive_agent(&r)), Some(r));
+        assert_eq!(
+            keys.robot_of_alive_key(&keys.alive_agent(&r)),
+            Some(r.clone())
+        );
         assert_eq!(keys.robot_of_alive_key("aim/f1/alive/planner"), None);
+        assert_eq!(keys.all_agent_poses(), "aim/f1/agent/*/pose");
+        assert_eq!(
+            keys.robot_of_agent_key(&keys.agent_pose(&r)).as_ref(),
+            Some(&r)
+        );
+        assert_eq!(
+            keys.robot_of_agent_key(&keys.agent_map(&r)).as_ref(),
+            Some(&r)
+        );
+        for other in [
+            "aim/f2/agent/r7/pose",
+            "aim/f1/agent/r7",
+            "aim/f1/agent/r7/a/b",
+            "aim/f1/planner/map",
+            "aim/f1/agent/bad id/pose",
+        ] {
+            assert_eq!(keys.robot_of_agent_key(other), None, "{other}");
+        }
     }
 }

@@ -81,3 +81,62 @@ impl Counters {
         out
     }
 }
+
+/// Counters as a `PlannerStatus` carries them, read back by name (the names
+/// are [`Counters::to_wire`]'s, so this is the one place that parses them).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WireCounters {
+    /// Messages and bytes received per topic name.
+    pub received: BTreeMap<String, (u64, u64)>,
+    pub sent: BTreeMap<String, (u64, u64)>,
+    pub rejected: BTreeMap<String, u64>,
+}
+
+impl WireCounters {
+    pub fn from_wire(counters: &[aim_proto::pb::Counter]) -> Self {
+        let mut out = Self::default();
+        for c in counters {
+            if let Some(kind) = c.name.strip_prefix("rejected.") {
+                out.rejected.insert(kind.to_owned(), c.value);
+                continue;
+            }
+            let Some((dir, rest)) = c.name.split_once('.') else {
+                continue;
+            };
+            let map = match dir {
+                "rx" => &mut out.received,
+                "tx" => &mut out.sent,
+                _ => continue,
+            };
+            if let Some(topic) = rest.strip_suffix(".msgs") {
+                map.entry(topic.to_owned()).or_default().0 = c.value;
+            } else if let Some(topic) = rest.strip_suffix(".bytes") {
+                map.entry(topic.to_owned()).or_default().1 = c.value;
+            }
+        }
+        out
+    }
+
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_counters_read_back_what_to_wire_wrote() {
+        let mut c = Counters::default();
+        c.received(Topic::AgentPose, 40);
+        c.received(Topic::AgentPose, 44);
+        c.sent(Topic::PlannerGoals, 10);
+        c.reject("map", "geometry_mismatch");
+        let w = WireCounters::from_wire(&c.to_wire());
+        assert_eq!(w.received.get("agent.pose"), Some(&(2, 84)));
+        assert_eq!(w.sent.get("planner.goals"), Some(&(1, 10)));
+        assert_eq!(w.rejected.get("map.geometry_mismatch"), Some(&1));
+        assert_eq!(w.rejected_total(), c.rejected_total());
+    }
+}

@@ -35,15 +35,6 @@ pub enum Event {
     },
 }
 
-/// `aim/<fleet>/agent/<robot>/<topic>` -> robot.
-fn robot_of_key(key: &str) -> Option<RobotId> {
-    let mut parts = key.split('/');
-    let (_, _, agent, robot) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
-    (agent == "agent")
-        .then(|| RobotId::new(robot).ok())
-        .flatten()
-}
-
 /// Subscribes to `key`; every sample becomes `decode`'s event, or a counted
 /// rejection on `topic`.
 fn validated(
@@ -72,31 +63,32 @@ pub fn subscribe(
     tx: SyncSender<Event>,
     limits: WireLimits,
 ) -> Result<Vec<Box<dyn Subscription>>, TransportError> {
-    let fleet = keys.fleet().to_string();
     let mut subs = Vec::new();
+    let pose_keys = keys.clone();
     subs.push(validated(
         transport,
-        &format!("aim/{fleet}/agent/*/pose"),
+        &keys.all_agent_poses(),
         "pose",
         tx.clone(),
         move |s| {
             validate::pose(s.payload).map(|sample| Event::Pose {
                 sample,
                 bytes: s.payload.len(),
-                key_robot: robot_of_key(s.key),
+                key_robot: pose_keys.robot_of_agent_key(s.key),
             })
         },
     )?);
+    let map_keys = keys.clone();
     subs.push(validated(
         transport,
-        &format!("aim/{fleet}/agent/*/map"),
+        &keys.all_agent_maps(),
         "map",
         tx.clone(),
         move |s| {
             validate::map_update(s.payload, &limits).map(|delta| Event::Map {
                 delta,
                 bytes: s.payload.len(),
-                key_robot: robot_of_key(s.key),
+                key_robot: map_keys.robot_of_agent_key(s.key),
             })
         },
     )?);
@@ -114,7 +106,7 @@ pub fn subscribe(
     )?);
     let prefix = keys.clone();
     subs.push(transport.watch_liveliness(
-        &format!("aim/{fleet}/alive/agent/*"),
+        &keys.all_alive_agents(),
         Box::new(move |e| {
             if let Some(robot) = prefix.robot_of_alive_key(&e.key) {
                 let _ = tx.send(Event::Alive {

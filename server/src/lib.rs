@@ -19,6 +19,6 @@ mod publish;
 mod service;
 
 pub use config::{PlannerProcessConfig, ServiceConfig};
-pub use counters::{Counters, Topic};
+pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
 pub use service::{run, PlannerFactory, ServiceReport};
