@@ -74,9 +74,9 @@ pub fn run_episode(
     render: bool,
 ) -> Result<(EpisodeRecord, Option<Canvas>), EvalError> {
     planner.reset();
-    let name = planner.name();
+    let name = planner.name().to_owned();
     let mut decide = |env: &ExplorationEnv| planner.decide(&planner_view(env, false));
-    run_episode_with(world, robots, seed, name, &mut decide, cfg, render)
+    run_episode_with(world, robots, seed, &name, &mut decide, cfg, render)
 }
 
 /// Like [`run_episode`], for a decider that reads the environment itself

@@ -86,7 +86,7 @@ pub fn kmeans(points: &[(f64, f64)], k: usize, iterations: usize, seed: u64) -> 
 }
 
 impl Planner for CoScan {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "coscan"
     }
 

@@ -14,7 +14,7 @@ impl Hungarian {
 }
 
 impl Planner for Hungarian {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "hungarian"
     }
 

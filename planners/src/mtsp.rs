@@ -34,7 +34,7 @@ fn tour_length(start: &[f64], between: &[Vec<f64>], tour: &[usize]) -> f64 {
 }
 
 impl Planner for Mtsp {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "mtsp"
     }
 

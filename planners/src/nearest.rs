@@ -13,7 +13,7 @@ impl Nearest {
 }
 
 impl Planner for Nearest {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "nearest"
     }
 

@@ -37,7 +37,7 @@ pub fn information_gain(view: &PlannerView<'_>, cluster: usize, radius_m: f64) -
 }
 
 impl Planner for Utility {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "utility"
     }
 

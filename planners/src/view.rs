@@ -67,7 +67,7 @@ impl Default for PlannerConfig {
 /// Long-term goal selection.
 pub trait Planner: Send {
     /// The name `aim eval --planners` uses.
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &str;
 
     /// One goal per robot of `view.robots`.
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision;

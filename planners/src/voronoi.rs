@@ -30,7 +30,7 @@ pub fn owners(view: &PlannerView<'_>) -> Vec<Option<usize>> {
 }
 
 impl Planner for Voronoi {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         "voronoi"
     }
 

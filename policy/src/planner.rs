@@ -19,7 +19,7 @@ pub enum Choice<'a> {
 }
 
 pub struct AimPlanner {
-    name: &'static str,
+    name: String,
     policy: Arc<Policy>,
     history: History,
     /// The residual base planner (the network config's `residual_base`).
@@ -66,7 +66,8 @@ impl AimPlanner {
             "aim"
         } else {
             "ncm"
-        };
+        }
+        .to_owned();
         let history = History::new(policy.meta.net.history);
         // `NetConfig::validate` (run when the policy was built) checked the name.
         let base = policy
@@ -86,9 +87,9 @@ impl AimPlanner {
 
     /// The same planner reported under another name (ablation rows of
     /// `aim eval`).
-    pub fn named(name: &'static str, policy: Arc<Policy>, config: PlannerConfig) -> Self {
+    pub fn named(name: &str, policy: Arc<Policy>, config: PlannerConfig) -> Self {
         Self {
-            name,
+            name: name.to_owned(),
             ..Self::new(policy, config)
         }
     }
@@ -238,8 +239,8 @@ impl AimPlanner {
 }
 
 impl Planner for AimPlanner {
-    fn name(&self) -> &'static str {
-        self.name
+    fn name(&self) -> &str {
+        &self.name
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {

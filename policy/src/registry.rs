@@ -12,7 +12,7 @@ use crate::{AimPlanner, Policy, PolicyError};
 /// Learned planners known by label.
 #[derive(Default, Clone)]
 pub struct Registry {
-    models: BTreeMap<String, (&'static str, Arc<Policy>)>,
+    models: BTreeMap<String, Arc<Policy>>,
 }
 
 /// Where a learned planner's weights come from.
@@ -100,10 +100,7 @@ impl Registry {
     }
 
     fn insert(&mut self, label: &str, policy: Policy) {
-        // Planner names are 'static; one small leak per registered model.
-        let name: &'static str = Box::leak(label.to_owned().into_boxed_str());
-        self.models
-            .insert(label.to_owned(), (name, Arc::new(policy)));
+        self.models.insert(label.to_owned(), Arc::new(policy));
     }
 
     /// A planner by name (classical or registered).
@@ -113,8 +110,8 @@ impl Registry {
         config: PlannerConfig,
     ) -> Result<Box<dyn Planner>, PlannerError> {
         match self.models.get(name) {
-            Some((label, policy)) => Ok(Box::new(AimPlanner::named(
-                label,
+            Some(policy) => Ok(Box::new(AimPlanner::named(
+                name,
                 Arc::clone(policy),
                 config,
             ))),
