@@ -5,13 +5,15 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use aim_mapping::generator::SizeClass;
 use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
 use aim_mapping::{OccupancyGrid, WorldPoint};
+
+use crate::children::ChildGuard;
 use aim_proto::keys::FleetKeys;
 use aim_proto::validate::{self, WireLimits};
 use aim_proto::RobotId;
@@ -51,27 +53,6 @@ pub struct DemoArgs {
     max_secs: u64,
     #[arg(long, default_value = "aim-demo")]
     out: PathBuf,
-}
-
-struct Child2(Child, &'static str);
-
-impl Drop for Child2 {
-    fn drop(&mut self) {
-        // SAFETY: kill(2) on our own child.
-        unsafe {
-            libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM);
-        }
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        tracing::warn!("{} did not stop on SIGTERM; killing it", self.1);
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 #[derive(Default)]
@@ -148,22 +129,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     std::fs::write(&planner_path, toml::to_string(&planner_cfg)?)?;
     std::fs::write(&sim_path, toml::to_string(&sim_cfg)?)?;
     let exe = std::env::current_exe()?;
-    let _planner = Child2(
-        Command::new(&exe)
-            .arg("planner")
-            .arg("--config")
-            .arg(&planner_path)
-            .spawn()?,
-        "aim planner",
-    );
-    let _sim = Child2(
-        Command::new(&exe)
-            .arg("sim")
-            .arg("--config")
-            .arg(&sim_path)
-            .spawn()?,
-        "aim sim",
-    );
+    let mut planner_cmd = Command::new(&exe);
+    planner_cmd
+        .arg("planner")
+        .arg("--config")
+        .arg(&planner_path);
+    let mut planner = ChildGuard::spawn(planner_cmd, "aim planner", &args.out.join("planner.log"))?;
+    let mut sim_cmd = Command::new(&exe);
+    sim_cmd.arg("sim").arg("--config").arg(&sim_path);
+    let mut sim = ChildGuard::spawn(sim_cmd, "aim sim", &args.out.join("sim.log"))?;
 
     // Watch as a third participant.
     let transport = aim_transport::open(&connect)?;
@@ -261,6 +235,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut complete = false;
     while start.elapsed() < Duration::from_secs(args.max_secs) {
         std::thread::sleep(Duration::from_millis(250));
+        // Neither child exits on its own before the planner reports
+        // completion: one that did has failed, and waiting is pointless.
+        if let Err(e) = planner.check_running().and_then(|()| sim.check_running()) {
+            bar.finish_and_clear();
+            return Err(e);
+        }
         let o = observed
             .lock()
             .map_err(|_| anyhow::anyhow!("observer lock poisoned"))?;

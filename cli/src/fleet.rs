@@ -4,13 +4,15 @@
 //! second per robot.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use aim_sim_bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
 use aim_transport::{TransportConfig, TransportKind};
 use anyhow::Context;
 use clap::Args;
+
+use crate::children::ChildGuard;
 
 #[derive(Args)]
 pub struct FleetArgs {
@@ -30,22 +32,6 @@ pub struct FleetArgs {
     rate_hz: f64,
     #[arg(long, default_value = "target/aim-bench-fleet")]
     work_dir: PathBuf,
-}
-
-fn terminate(child: &mut Child, timeout: Duration) {
-    // SAFETY: kill(2) on our own child.
-    unsafe {
-        libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
-    }
-    let end = Instant::now() + timeout;
-    while Instant::now() < end {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 /// (utime + stime seconds, peak RSS MiB) of a live process.
@@ -128,32 +114,34 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
             std::fs::write(&sc, toml::to_string(&sim_cfg)?)?;
             let _ = std::fs::remove_file(&pr);
             let _ = std::fs::remove_file(&sr);
-            let mut planner = Command::new(&exe)
-                .arg("planner")
+            let mut cmd = Command::new(&exe);
+            cmd.arg("planner")
                 .arg("--config")
                 .arg(&pc)
                 .arg("--report")
                 .arg(&pr)
-                .env("AIM_LOG", "warn")
-                .spawn()?;
+                .env("AIM_LOG", "warn");
+            let mut planner = ChildGuard::spawn(cmd, "aim planner", &dir.join("planner.log"))?
+                .with_grace(Duration::from_secs(20));
             std::thread::sleep(Duration::from_secs(1));
-            let mut sim = Command::new(&exe)
-                .arg("sim")
+            let mut cmd = Command::new(&exe);
+            cmd.arg("sim")
                 .arg("--config")
                 .arg(&sc)
                 .arg("--report")
                 .arg(&sr)
-                .env("AIM_LOG", "warn")
-                .spawn()?;
+                .env("AIM_LOG", "warn");
+            let mut sim = ChildGuard::spawn(cmd, "aim sim", &dir.join("sim.log"))?
+                .with_grace(Duration::from_secs(20));
             let (cpu0, _) = cpu_and_peak_rss(planner.id());
             let start = Instant::now();
             std::thread::sleep(Duration::from_secs(args.secs));
             let (cpu1, rss) = cpu_and_peak_rss(planner.id());
             let elapsed = start.elapsed().as_secs_f64();
             // Stop the senders first, let the last messages arrive, then the planner.
-            terminate(&mut sim, Duration::from_secs(20));
+            sim.stop();
             std::thread::sleep(Duration::from_secs(2));
-            terminate(&mut planner, Duration::from_secs(20));
+            planner.stop();
             let (p, s) = match (read_json(&pr), read_json(&sr)) {
                 (Ok(p), Ok(s)) => (p, s),
                 (p, s) => {

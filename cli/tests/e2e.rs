@@ -83,3 +83,25 @@ fn the_shipped_aim_model_explores_a_small_world() {
     check(&summary, "zenoh");
     assert_eq!(summary["planner"], "aim");
 }
+
+/// A child that dies ends the demo at once with a failure and the child's
+/// own last words (its log is kept next to the results), instead of a demo
+/// that waits out `--max-secs` for a planner that is gone.
+#[test]
+fn a_demo_whose_planner_fails_stops_with_the_planners_log() {
+    let out = std::env::temp_dir().join(format!("aim-e2e-badplanner-{}", std::process::id()));
+    let result = Command::new(env!("CARGO_BIN_EXE_aim"))
+        .args(["demo", "--planner", "warp-drive", "--max-secs", "3600"])
+        .arg("--out")
+        .arg(&out)
+        .env("AIM_LOG", "warn")
+        .output()
+        .expect("aim demo runs");
+    assert!(!result.status.success(), "the demo failed");
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("aim planner exited early"), "{stderr}");
+    assert!(stderr.contains("unknown planner \"warp-drive\""), "{stderr}");
+    let log = std::fs::read_to_string(out.join("planner.log")).expect("planner.log kept");
+    assert!(log.contains("unknown planner"), "{log}");
+    let _ = std::fs::remove_dir_all(&out);
+}
