@@ -100,7 +100,10 @@ fn a_demo_whose_planner_fails_stops_with_the_planners_log() {
     assert!(!result.status.success(), "the demo failed");
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("aim planner exited early"), "{stderr}");
-    assert!(stderr.contains("unknown planner \"warp-drive\""), "{stderr}");
+    assert!(
+        stderr.contains("unknown planner \"warp-drive\""),
+        "{stderr}"
+    );
     let log = std::fs::read_to_string(out.join("planner.log")).expect("planner.log kept");
     assert!(log.contains("unknown planner"), "{log}");
     let _ = std::fs::remove_dir_all(&out);
