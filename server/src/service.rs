@@ -25,19 +25,32 @@ use crate::{Counters, ServiceConfig, ServiceError};
 pub type PlannerFactory<'a> =
     dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> + 'a;
 
+/// Decision latencies kept for the percentiles: the most recent ones, so a
+/// status tick costs the same after a day as after a minute.
+pub const LATENCY_WINDOW: usize = 4096;
+
 /// What a run of the service did.
 #[derive(Debug, Clone, Default)]
 pub struct ServiceReport {
     pub decisions: u64,
     pub complete: bool,
     pub counters: Counters,
-    pub decision_ms: Vec<f64>,
+    /// The last [`LATENCY_WINDOW`] decision latencies, milliseconds.
+    decision_ms: std::collections::VecDeque<f64>,
 }
 
 impl ServiceReport {
-    /// A percentile (0..1) of the decision latencies, milliseconds (0 before any).
+    fn record_decision_ms(&mut self, ms: f64) {
+        if self.decision_ms.len() == LATENCY_WINDOW {
+            self.decision_ms.pop_front();
+        }
+        self.decision_ms.push_back(ms);
+    }
+
+    /// A percentile (0..1) of the last [`LATENCY_WINDOW`] decision latencies,
+    /// milliseconds (0 before any).
     pub fn decision_ms_percentile(&self, p: f64) -> f64 {
-        let mut sorted = self.decision_ms.clone();
+        let mut sorted: Vec<f64> = self.decision_ms.iter().copied().collect();
         sorted.sort_by(f64::total_cmp);
         let Some(last) = sorted.len().checked_sub(1) else {
             return 0.0;
@@ -189,7 +202,7 @@ impl Service<'_> {
         else {
             return Ok(());
         };
-        self.report.decision_ms.push(decided.ms);
+        self.report.record_decision_ms(decided.ms);
         self.report.decisions += 1;
         self.report.complete = decided.complete;
         if let Some(map) = self.fleet.joint.as_ref() {
@@ -218,5 +231,27 @@ impl Service<'_> {
             self.lockstep.answered(set);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_percentiles_cover_the_most_recent_window() {
+        let mut r = ServiceReport::default();
+        assert_eq!(r.decision_ms_percentile(0.5), 0.0, "0 before any decision");
+        let n = LATENCY_WINDOW + 904;
+        for ms in 0..n {
+            r.record_decision_ms(ms as f64);
+        }
+        assert_eq!(r.decision_ms.len(), LATENCY_WINDOW);
+        assert_eq!(
+            r.decision_ms_percentile(0.0),
+            904.0,
+            "the oldest are dropped"
+        );
+        assert_eq!(r.decision_ms_percentile(1.0), (n - 1) as f64);
     }
 }
