@@ -70,19 +70,12 @@ struct Observed {
 }
 
 fn transport_configs(kind: TransportKind) -> anyhow::Result<(TransportConfig, TransportConfig)> {
-    let mut listen = TransportConfig {
-        kind,
-        ..TransportConfig::default()
-    };
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    listen.zenoh.listen = vec![format!("tcp/127.0.0.1:{port}")];
-    listen.iceoryx2.prefix = format!("aimdemo{}_", std::process::id());
-    listen.iceoryx2.max_publishers = 8;
-    let mut connect = listen.clone();
-    connect.zenoh.listen = Vec::new();
-    connect.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
+    let port = TransportConfig::free_loopback_port()?;
+    let prefix = format!("aimdemo{}_", std::process::id());
+    let (mut listen, mut connect) = TransportConfig::loopback_pair(kind, port, &prefix);
+    for cfg in [&mut listen, &mut connect] {
+        cfg.iceoryx2.max_publishers = 8;
+    }
     Ok((listen, connect))
 }
 

@@ -73,21 +73,14 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                 kind.name(),
                 args.secs
             );
-            let port = std::net::TcpListener::bind("127.0.0.1:0")?
-                .local_addr()?
-                .port();
-            let mut listen = TransportConfig {
-                kind,
-                ..TransportConfig::default()
-            };
-            listen.zenoh.listen = vec![format!("tcp/127.0.0.1:{port}")];
-            listen.iceoryx2.prefix = format!("aimfleet{}_{port}_", std::process::id());
-            // Every agent subscribes to the planner's goals and map on its own.
-            listen.iceoryx2.max_subscribers = n + 8;
-            listen.iceoryx2.max_nodes = n + 8;
-            let mut connect = listen.clone();
-            connect.zenoh.listen = Vec::new();
-            connect.zenoh.connect = vec![format!("tcp/127.0.0.1:{port}")];
+            let port = TransportConfig::free_loopback_port()?;
+            let prefix = format!("aimfleet{}_{port}_", std::process::id());
+            let (mut listen, mut connect) = TransportConfig::loopback_pair(kind, port, &prefix);
+            for cfg in [&mut listen, &mut connect] {
+                // Every agent subscribes to the planner's goals and map on its own.
+                cfg.iceoryx2.max_subscribers = n + 8;
+                cfg.iceoryx2.max_nodes = n + 8;
+            }
             let dir = args.work_dir.join(format!("{}-{n}", kind.name()));
             std::fs::create_dir_all(&dir)?;
             let planner_cfg = aim_server::PlannerProcessConfig {

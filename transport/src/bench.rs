@@ -84,18 +84,9 @@ const PHASE_END: u8 = 3;
 const HEADER: usize = 9; // phase (1) + stamp (8)
 
 fn config_for(kind: TransportKind, port: u16, prefix: &str, listen: bool) -> TransportConfig {
-    let mut cfg = TransportConfig {
-        kind,
-        ..TransportConfig::default()
-    };
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    if listen {
-        cfg.zenoh.listen = vec![endpoint];
-    } else {
-        cfg.zenoh.connect = vec![endpoint];
-    }
+    let (listening, connecting) = TransportConfig::loopback_pair(kind, port, prefix);
+    let mut cfg = if listen { listening } else { connecting };
     cfg.zenoh.shm_pool_bytes = 256 * 1024 * 1024;
-    cfg.iceoryx2.prefix = prefix.to_owned();
     cfg.iceoryx2.max_payload_bytes = 1024 * 1024;
     cfg
 }
@@ -123,9 +114,7 @@ pub fn run(exe: &Path, options: &BenchOptions) -> Result<Vec<BenchRow>, Transpor
     for &kind in &options.kinds {
         for &payload in &options.payloads {
             let memcpy = memcpy_us(payload);
-            let port = std::net::TcpListener::bind("127.0.0.1:0")
-                .and_then(|l| l.local_addr())
-                .map(|a| a.port())
+            let port = TransportConfig::free_loopback_port()
                 .map_err(|e| TransportError::Config(format!("no free port: {e}")))?;
             let prefix = format!("aimbench{}_{port}_", std::process::id());
             let key = format!("bench/{port}/data");

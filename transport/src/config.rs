@@ -135,6 +135,31 @@ impl Default for Iceoryx2Config {
 }
 
 impl TransportConfig {
+    /// Two processes on this machine: the first config listens on
+    /// `tcp/127.0.0.1:<port>` (Zenoh), the second connects to it; both share
+    /// the iceoryx2 service prefix `prefix`. The one loopback setup of
+    /// `aim demo`, `aim bench fleet` and `aim bench transport`.
+    pub fn loopback_pair(kind: TransportKind, port: u16, prefix: &str) -> (Self, Self) {
+        let mut listen = Self {
+            kind,
+            ..Self::default()
+        };
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        listen.zenoh.listen = vec![endpoint.clone()];
+        listen.iceoryx2.prefix = prefix.to_owned();
+        let mut connect = listen.clone();
+        connect.zenoh.listen = Vec::new();
+        connect.zenoh.connect = vec![endpoint];
+        (listen, connect)
+    }
+
+    /// A TCP port on 127.0.0.1 that was free a moment ago.
+    pub fn free_loopback_port() -> std::io::Result<u16> {
+        Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port())
+    }
+
     /// Parses a TOML document whose top level is this section's contents.
     pub fn from_toml(text: &str) -> Result<Self, crate::TransportError> {
         toml::from_str(text).map_err(|e| crate::TransportError::Config(e.to_string()))
