@@ -95,11 +95,7 @@ pub fn evaluate(
     for p in &opts.planners {
         match p.strip_prefix(TEACHER_PREFIX) {
             Some(base) => {
-                let cfg = TeacherConfig {
-                    base: base.to_owned(),
-                    ..TeacherConfig::default()
-                };
-                RolloutTeacher::new(cfg, opts.planner)?;
+                RolloutTeacher::new(TeacherConfig::on(base), opts.planner)?;
             }
             None => {
                 factory(p, opts.planner)?;
@@ -130,11 +126,7 @@ pub fn evaluate(
             let name = &opts.planners[pi];
             let r = match name.strip_prefix(TEACHER_PREFIX) {
                 Some(base) => {
-                    let cfg = TeacherConfig {
-                        base: base.to_owned(),
-                        ..TeacherConfig::default()
-                    };
-                    let teacher = RolloutTeacher::new(cfg, config)?;
+                    let teacher = RolloutTeacher::new(TeacherConfig::on(base), config)?;
                     let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;
                     run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
                 }

@@ -43,6 +43,16 @@ impl Default for TeacherConfig {
     }
 }
 
+impl TeacherConfig {
+    /// The default teacher on `base`.
+    pub fn on(base: &str) -> Self {
+        Self {
+            base: base.to_owned(),
+            ..Self::default()
+        }
+    }
+}
+
 /// One robot's tried goals and their rollout scores.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotAdvice {

@@ -45,6 +45,26 @@ pub struct EpisodeLog {
     pub teacher_gain_steps: f64,
 }
 
+impl EpisodeLog {
+    /// The log of the finished episode in `env`.
+    fn of(
+        env: &ExplorationEnv,
+        transitions: Vec<Transition>,
+        labels: usize,
+        teacher_gain_steps: f64,
+    ) -> Self {
+        let m = env.metrics();
+        Self {
+            transitions,
+            coverage: m.coverage,
+            steps: m.steps,
+            t95: m.t95,
+            labels,
+            teacher_gain_steps,
+        }
+    }
+}
+
 /// Who picks the goals.
 pub enum Driver {
     Expert(Box<dyn Planner>),
@@ -111,15 +131,7 @@ pub fn run(
             soft_targets: Vec::new(),
         });
     }
-    let m = env.metrics();
-    Ok(EpisodeLog {
-        transitions,
-        coverage: m.coverage,
-        steps: m.steps,
-        t95: m.t95,
-        labels: 0,
-        teacher_gain_steps: 0.0,
-    })
+    Ok(EpisodeLog::of(&env, transitions, 0, 0.0))
 }
 
 /// The teacher's scores as soft targets over the network's frontier nodes:
@@ -205,13 +217,5 @@ pub fn run_dagger(
         let goals: Vec<_> = decision.iter().map(|g| g.target).collect();
         env.step(&goals)?;
     }
-    let m = env.metrics();
-    Ok(EpisodeLog {
-        transitions,
-        coverage: m.coverage,
-        steps: m.steps,
-        t95: m.t95,
-        labels,
-        teacher_gain_steps: gain,
-    })
+    Ok(EpisodeLog::of(&env, transitions, labels, gain))
 }
