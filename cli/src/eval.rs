@@ -90,7 +90,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         records,
         pictures,
         skipped,
-    } = aim_eval::evaluate(&opts, &|name, cfg| registry.planner(name, cfg), &progress)?;
+    } = aim_eval::evaluate(&opts, &registry, &progress)?;
     bar.finish_and_clear();
     for s in &skipped {
         match s.robots {

@@ -83,13 +83,7 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
     let registry = learned_planners(&cfg.planner)?;
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let report = aim_server::run(
-        transport,
-        &keys,
-        &cfg.planner,
-        &|n, c| registry.planner(n, c),
-        &stop,
-    )?;
+    let report = aim_server::run(transport, &keys, &cfg.planner, &registry, &stop)?;
     tracing::info!(
         decisions = report.decisions,
         complete = report.complete,

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use aim_mapping::generator::SizeClass;
-use aim_planners::PlannerConfig;
+use aim_planners::{PlannerConfig, PlannerFactory};
 use aim_sim::{EnvConfig, World};
 use aim_tests::{Proc, TestNet};
 use aim_transport::TransportKind;
@@ -26,7 +26,7 @@ fn in_process(case: &Case) -> (u64, f64, bool) {
     let world = Arc::new(World::procedural(case.size_class, case.world_seed).expect("world"));
     let registry = aim_policy::Registry::load(&[], &[case.planner.to_owned()]).expect("planners");
     let mut planner = registry
-        .planner(
+        .create(
             case.planner,
             PlannerConfig {
                 seed: case.seed,

@@ -7,10 +7,10 @@ use std::sync::Arc;
 
 use aim_mapping::generator::SizeClass;
 use aim_mapping::{CellState, Pose2};
-use aim_planners::{Goal, Planner, PlannerView};
+use aim_planners::{Goal, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 
-use crate::{planner_view, run_episode};
+use crate::run_episode;
 
 /// Makes a fresh planner (the same one every call).
 pub type MakePlanner<'a> = dyn Fn() -> Box<dyn Planner> + 'a;
@@ -56,7 +56,7 @@ pub fn assert_goals(view: &PlannerView<'_>, decision: &[Goal], planner: &str) {
 pub fn valid_goals_for_every_robot_count(make: &MakePlanner<'_>) {
     for robots in [1, 3, 5, 16] {
         let e = env(SizeClass::Large, 4, robots, 2);
-        let view = planner_view(&e, false);
+        let view = e.view(false);
         let mut p = make();
         let d = p.decide(&view);
         assert_goals(&view, &d, p.name());
@@ -66,7 +66,7 @@ pub fn valid_goals_for_every_robot_count(make: &MakePlanner<'_>) {
 /// Two fresh planners decide the same on the same view.
 pub fn same_view_same_decisions(make: &MakePlanner<'_>) {
     let e = env(SizeClass::Medium, 1, 4, 3);
-    let view = planner_view(&e, false);
+    let view = e.view(false);
     let (mut a, mut b) = (make(), make());
     assert_eq!(a.decide(&view), b.decide(&view), "{}", a.name());
 }
@@ -74,18 +74,18 @@ pub fn same_view_same_decisions(make: &MakePlanner<'_>) {
 /// Without frontiers every robot holds where it is.
 pub fn zero_frontiers_means_everyone_holds(make: &MakePlanner<'_>) {
     let e = env(SizeClass::Small, 2, 3, 1);
-    let o = e.observation();
+    let robots = e.view(false).robots;
     let view = PlannerView {
         clusters: &[],
         distance_m: &[Vec::new(), Vec::new(), Vec::new()],
-        ..planner_view(&e, false)
+        ..e.view(false)
     };
     let mut p = make();
     let d = p.decide(&view);
     assert_eq!(d.len(), 3, "{}", p.name());
     for (r, g) in d.iter().enumerate() {
         assert_eq!(g.cluster, None, "{}", p.name());
-        assert_eq!(g.target, o.poses[r].position());
+        assert_eq!(g.target, robots[r].position());
     }
 }
 
@@ -93,7 +93,7 @@ pub fn zero_frontiers_means_everyone_holds(make: &MakePlanner<'_>) {
 /// others still get valid goals.
 pub fn a_robot_inside_an_obstacle_breaks_nothing(make: &MakePlanner<'_>) {
     let e = env(SizeClass::Medium, 3, 3, 5);
-    let base = planner_view(&e, false);
+    let base = e.view(false);
     let g = base.joint.geometry();
     let wall = (0..g.len())
         .find(|&i| base.joint.cells()[i] == CellState::Occupied)
@@ -145,6 +145,23 @@ pub fn explores_a_small_world_deterministically(make: &MakePlanner<'_>) {
         "{}",
         a.planner
     );
+}
+
+/// The factory half of the suite: every name a factory lists makes a planner
+/// of that name, and an unknown name is a typed error, not a panic.
+pub fn factory_makes_every_name_it_lists(factory: &dyn PlannerFactory) {
+    let names = factory.names();
+    assert!(!names.is_empty(), "a factory lists its planners");
+    for name in &names {
+        let p = factory
+            .create(name, PlannerConfig::default())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(p.name(), name);
+    }
+    assert!(matches!(
+        factory.create("no-such-planner", PlannerConfig::default()),
+        Err(PlannerError::UnknownPlanner(_))
+    ));
 }
 
 /// Every check of the suite.

@@ -9,7 +9,7 @@ use aim_planners::Planner;
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 use serde::Serialize;
 
-use crate::{planner_view, EvalError};
+use crate::EvalError;
 
 /// One row of `episodes.csv` (plus what the summary and plots need).
 #[derive(Debug, Clone, Serialize)]
@@ -75,7 +75,7 @@ pub fn run_episode(
 ) -> Result<(EpisodeRecord, Option<Canvas>), EvalError> {
     planner.reset();
     let name = planner.name().to_owned();
-    let mut decide = |env: &ExplorationEnv| planner.decide(&planner_view(env, false));
+    let mut decide = |env: &ExplorationEnv| planner.decide(&env.view(false));
     run_episode_with(world, robots, seed, &name, &mut decide, cfg, render)
 }
 

@@ -9,20 +9,18 @@ pub mod error;
 pub mod mapset;
 pub mod report;
 pub mod teacher;
-pub mod view;
 
 pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use teacher::{Advice, RolloutTeacher, TeacherConfig};
-pub use view::planner_view;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use aim_mapping::render::Canvas;
-use aim_planners::PlannerConfig;
+use aim_planners::{PlannerConfig, PlannerFactory};
 use aim_sim::{EnvConfig, World};
 use rayon::prelude::*;
 
@@ -41,12 +39,6 @@ pub struct EvalOptions {
 /// `aim eval --planners rollout-<base>`: the rollout teacher on that base
 /// planner, a privileged reference row (it reads the simulator's state).
 pub const TEACHER_PREFIX: &str = "rollout-";
-
-/// Builds a planner by name (`aim eval` passes the registry of classical and
-/// learned planners).
-pub type PlannerFactory<'a> = dyn Fn(&str, PlannerConfig) -> Result<Box<dyn aim_planners::Planner>, aim_planners::PlannerError>
-    + Sync
-    + 'a;
 
 /// A planner's name and a picture of its first episode.
 pub type Picture = (String, Canvas);
@@ -75,7 +67,7 @@ pub struct Evaluation {
 /// episode. A map that cannot be used is skipped and reported, not fatal.
 pub fn evaluate(
     opts: &EvalOptions,
-    factory: &PlannerFactory<'_>,
+    factory: &dyn PlannerFactory,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Evaluation, EvalError> {
     let mut worlds: Vec<Arc<World>> = Vec::new();
@@ -98,7 +90,7 @@ pub fn evaluate(
                 RolloutTeacher::new(TeacherConfig::on(base), opts.planner)?;
             }
             None => {
-                factory(p, opts.planner)?;
+                factory.create(p, opts.planner)?;
             }
         }
     }
@@ -131,7 +123,7 @@ pub fn evaluate(
                     run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
                 }
                 None => {
-                    let mut planner = factory(name, config)?;
+                    let mut planner = factory.create(name, config)?;
                     run_episode(world, robots, seed, planner.as_mut(), opts.env, render)
                 }
             };

@@ -15,8 +15,6 @@ use aim_planners::{Decision, Planner, PlannerConfig, PlannerError};
 use aim_sim::ExplorationEnv;
 use serde::{Deserialize, Serialize};
 
-use crate::planner_view;
-
 /// Coverage at which a rollout ends (the T95 metric).
 pub const ROLLOUT_TARGET_COVERAGE: f64 = 0.95;
 
@@ -101,7 +99,7 @@ impl RolloutTeacher {
     /// limit.
     pub fn rollout(&self, env: &ExplorationEnv, decision: &Decision) -> f64 {
         let mut sim = env.clone();
-        let start = sim.observation().step;
+        let start = sim.step_count();
         let cap = match self.cfg.rollout_steps {
             0 => u64::MAX,
             n => start + n,
@@ -112,7 +110,7 @@ impl RolloutTeacher {
             if sim.step(&goals).is_err() {
                 return f64::INFINITY;
             }
-            let step = sim.observation().step;
+            let step = sim.step_count();
             let coverage = sim.coverage();
             if coverage >= ROLLOUT_TARGET_COVERAGE {
                 return (step - start) as f64;
@@ -122,7 +120,7 @@ impl RolloutTeacher {
                 return (step - start) as f64 + (ROLLOUT_TARGET_COVERAGE - coverage) * limit;
             }
             goals = base
-                .decide(&planner_view(&sim, false))
+                .decide(&sim.view(false))
                 .iter()
                 .map(|g| g.target)
                 .collect();
@@ -131,7 +129,7 @@ impl RolloutTeacher {
 
     /// The teacher's decision at `env`'s state, with every candidate's score.
     pub fn advise(&self, env: &ExplorationEnv) -> Advice {
-        let view = planner_view(env, false);
+        let view = env.view(false);
         let mut decision = self.base().decide(&view);
         let base_score = self.rollout(env, &decision);
         let mut best = base_score;

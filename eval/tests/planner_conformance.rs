@@ -11,6 +11,11 @@ aim_eval::planner_conformance_tests!(CLASSICAL.iter().map(|&name| {
 }));
 
 #[test]
+fn the_classical_factory_makes_every_classical_planner() {
+    aim_eval::conformance::factory_makes_every_name_it_lists(&aim_planners::Classical);
+}
+
+#[test]
 fn same_seeds_give_the_same_csv() {
     let opts = aim_eval::EvalOptions {
         planners: vec!["nearest".into(), "coscan".into()],
@@ -22,7 +27,7 @@ fn same_seeds_give_the_same_csv() {
         planner: PlannerConfig::default(),
     };
     let run = || {
-        let records = aim_eval::evaluate(&opts, &|n, c| classical(n, c), &|_, _| {})
+        let records = aim_eval::evaluate(&opts, &aim_planners::Classical, &|_, _| {})
             .expect("eval")
             .records;
         // The two latency columns are wall clock; everything else must repeat.

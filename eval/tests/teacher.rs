@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use aim_eval::{planner_view, RolloutTeacher, TeacherConfig};
+use aim_eval::{RolloutTeacher, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
 use aim_sim::{EnvConfig, ExplorationEnv, World};
@@ -32,7 +32,7 @@ fn a_clone_continues_exactly_as_the_original() {
     // Part-way into the episode, with noise streams and supervisor state in use.
     for _ in 0..3 {
         let goals: Vec<_> = base
-            .decide(&planner_view(&a, false))
+            .decide(&a.view(false))
             .iter()
             .map(|g| g.target)
             .collect();
@@ -41,13 +41,13 @@ fn a_clone_continues_exactly_as_the_original() {
     let mut b = a.clone();
     while !a.is_done() {
         let goals: Vec<_> = base
-            .decide(&planner_view(&a, false))
+            .decide(&a.view(false))
             .iter()
             .map(|g| g.target)
             .collect();
         let (oa, ob) = (a.step(&goals).expect("step"), b.step(&goals).expect("step"));
         assert_eq!(oa, ob);
-        assert_eq!(a.observation().poses, b.observation().poses);
+        assert_eq!(a.view(false).robots, b.view(false).robots);
     }
     assert!(b.is_done());
     assert_eq!(a.metrics().coverage_curve, b.metrics().coverage_curve);
@@ -58,7 +58,7 @@ fn the_base_proposal_rollout_is_the_base_planners_episode() {
     let start = env(SizeClass::Small, 3, 4);
     let teacher = RolloutTeacher::new(TeacherConfig::default(), planner_config()).expect("teacher");
     let mut base = aim_planners::classical("coscan", planner_config()).expect("coscan");
-    let first = base.decide(&planner_view(&start, false));
+    let first = base.decide(&start.view(false));
     let predicted = teacher.rollout(&start, &first);
     let mut e = start.clone();
     let mut goals: Vec<_> = first.iter().map(|g| g.target).collect();
@@ -68,13 +68,13 @@ fn the_base_proposal_rollout_is_the_base_planners_episode() {
             break;
         }
         goals = base
-            .decide(&planner_view(&e, false))
+            .decide(&e.view(false))
             .iter()
             .map(|g| g.target)
             .collect();
     }
     assert!(e.coverage() >= 0.95, "the base planner reaches 95 %");
-    let steps = e.observation().step - start.observation().step;
+    let steps = e.step_count() - start.step_count();
     assert_eq!(predicted, steps as f64);
 }
 
@@ -93,7 +93,7 @@ fn the_teacher_never_scores_worse_than_its_base() {
         if e.is_done() {
             break;
         }
-        let view = planner_view(&e, false);
+        let view = e.view(false);
         let advice = teacher.advise(&e);
         assert!(advice.score <= advice.base_score);
         assert_eq!(advice.robots.len(), 3);

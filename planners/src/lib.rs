@@ -33,6 +33,31 @@ pub const CLASSICAL: [&str; 6] = [
     "hungarian",
 ];
 
+/// Makes planners by name: [`Classical`] here, the learned planners'
+/// registry in `aim-policy`. The evaluation harness and the planner service
+/// take one of these, whichever planners it knows.
+pub trait PlannerFactory: Sync {
+    /// Every name [`create`](Self::create) accepts.
+    fn names(&self) -> Vec<String>;
+
+    /// A fresh planner called `name`.
+    fn create(&self, name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError>;
+}
+
+/// The classical planners ([`CLASSICAL`]) as a factory.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Classical;
+
+impl PlannerFactory for Classical {
+    fn names(&self) -> Vec<String> {
+        CLASSICAL.iter().map(|&n| n.to_owned()).collect()
+    }
+
+    fn create(&self, name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
+        classical(name, config)
+    }
+}
+
 /// A classical planner by name.
 pub fn classical(name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
     Ok(match name {

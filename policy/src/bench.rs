@@ -8,7 +8,6 @@ use std::process::Command;
 use std::sync::Arc;
 use std::time::Instant;
 
-use aim_eval::planner_view;
 use aim_mapping::generator::SizeClass;
 use aim_planners::{Planner, PlannerConfig};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
@@ -68,7 +67,7 @@ fn mid_episode(robots: usize) -> Result<ExplorationEnv, PolicyError> {
     let mut expert = aim_planners::classical("hungarian", PlannerConfig::default())
         .map_err(|e| PolicyError::Train(e.to_string()))?;
     for _ in 0..8 {
-        let d = expert.decide(&planner_view(&env, false));
+        let d = expert.decide(&env.view(false));
         let goals: Vec<_> = d.iter().map(|g| g.target).collect();
         env.step(&goals)?;
     }
@@ -81,7 +80,7 @@ fn decision_latency(
     env: &ExplorationEnv,
     runs: usize,
 ) -> LatencyRow {
-    let view = planner_view(env, false);
+    let view = env.view(false);
     let mut planner = AimPlanner::new(Arc::clone(&policy), PlannerConfig::default());
     let frontiers = planner.prepare(&view).frontier_count();
     planner.reset();
@@ -197,7 +196,7 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
     for robots in [3, 5] {
         progress(&format!("decision latency, {robots} robots ..."));
         let env = mid_episode(robots)?;
-        let g = env.observation().joint.geometry();
+        let g = env.view(false).joint.geometry();
         map_cells = (g.width, g.height);
         decisions.push(decision_latency(
             Arc::clone(&paper),

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use aim_planners::{Planner, PlannerConfig, PlannerError};
+use aim_planners::{Planner, PlannerConfig, PlannerError, PlannerFactory};
 
 use crate::{AimPlanner, Policy, PolicyError};
 
@@ -102,13 +102,17 @@ impl Registry {
     fn insert(&mut self, label: &str, policy: Policy) {
         self.models.insert(label.to_owned(), Arc::new(policy));
     }
+}
 
-    /// A planner by name (classical or registered).
-    pub fn planner(
-        &self,
-        name: &str,
-        config: PlannerConfig,
-    ) -> Result<Box<dyn Planner>, PlannerError> {
+/// The classical planners and the registered learned ones.
+impl PlannerFactory for Registry {
+    fn names(&self) -> Vec<String> {
+        let mut names = aim_planners::Classical.names();
+        names.extend(self.models.keys().cloned());
+        names
+    }
+
+    fn create(&self, name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
         match self.models.get(name) {
             Some(policy) => Ok(Box::new(AimPlanner::named(
                 name,

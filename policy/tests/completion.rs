@@ -48,8 +48,7 @@ fn run(
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
     };
-    let out = evaluate(&opts, &|name, cfg| registry.planner(name, cfg), &|_, _| {})
-        .expect("the evaluation runs");
+    let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
     assert!(
         out.skipped.is_empty(),
         "maps that could not be used: {:?}",

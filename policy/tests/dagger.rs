@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use aim_eval::{planner_view, RolloutTeacher, TeacherConfig};
+use aim_eval::{RolloutTeacher, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
 use aim_policy::train::{rollout::soft_targets, train, Options, TrainConfig};
@@ -34,7 +34,7 @@ fn soft_targets_are_distributions_favouring_the_best_rollout() {
     let mut learner = AimPlanner::new(policy, pc);
     let mut labelled = 0;
     for _ in 0..3 {
-        let view = planner_view(&env, false);
+        let view = env.view(false);
         let input = learner.prepare(&view);
         let advice = teacher.advise(&env);
         let targets = soft_targets(&advice, &input, 4.0);

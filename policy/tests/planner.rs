@@ -3,7 +3,6 @@
 
 use std::sync::Arc;
 
-use aim_eval::planner_view;
 use aim_mapping::generator::SizeClass;
 use aim_planners::{Planner, PlannerConfig};
 use aim_policy::{AimPlanner, ModelMeta, NetConfig, Policy};
@@ -35,7 +34,7 @@ fn goals_are_cluster_centres_for_any_fleet_size() {
                 ExplorationEnv::reset_sampled(Arc::clone(&world), robots, 9, cfg).expect("env");
             let mut decisions = 0;
             while !env.is_done() {
-                let view = planner_view(&env, false);
+                let view = env.view(false);
                 let d = p.decide(&view);
                 assert_eq!(d.len(), robots);
                 for (r, g) in d.iter().enumerate() {
@@ -73,7 +72,7 @@ fn same_input_same_decisions() {
             .expect("env");
         let mut trace = Vec::new();
         while !env.is_done() {
-            let d = p.decide(&planner_view(&env, false));
+            let d = p.decide(&env.view(false));
             let goals: Vec<_> = d.iter().map(|g| g.target).collect();
             trace.push(goals.clone());
             env.step(&goals).expect("step");
@@ -110,7 +109,7 @@ fn the_untrained_residual_policy_is_its_base_planner() {
         let mut env = ExplorationEnv::reset_sampled(world, robots, 5, cfg).expect("env");
         let mut decisions = 0;
         while !env.is_done() {
-            let view = planner_view(&env, false);
+            let view = env.view(false);
             let expected = base.decide(&view);
             let got = residual.decide(&view);
             assert_eq!(got, expected, "{class:?} {index}, decision {decisions}");

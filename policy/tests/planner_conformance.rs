@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use aim_planners::{Planner, PlannerConfig};
+use aim_planners::{Planner, PlannerConfig, PlannerFactory};
 use aim_policy::{AimPlanner, ModelMeta, NetConfig, Policy, Registry};
 
 fn learned() -> Vec<(String, Arc<Policy>)> {
@@ -41,9 +41,7 @@ fn the_registry_builds_every_shipped_planner() {
         .collect();
     let registry = Registry::load(&[], &names).expect("registry");
     for n in &names {
-        let p = registry
-            .planner(n, PlannerConfig::default())
-            .expect("planner");
-        assert_eq!(p.name(), n);
+        assert!(registry.names().contains(n), "{n}");
     }
+    aim_eval::conformance::factory_makes_every_name_it_lists(&registry);
 }

@@ -21,4 +21,4 @@ mod service;
 pub use config::{PlannerProcessConfig, ServiceConfig};
 pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
-pub use service::{run, PlannerFactory, ServiceReport, LATENCY_WINDOW};
+pub use service::{run, ServiceReport, LATENCY_WINDOW};

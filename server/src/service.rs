@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use aim_mapping::CellState;
-use aim_planners::{Planner, PlannerConfig, PlannerError};
+use aim_planners::PlannerFactory;
 use aim_proto::keys::FleetKeys;
 use aim_proto::validate::WireLimits;
 use aim_proto::{now_ns, pb, GoalSet, RobotId};
@@ -20,10 +20,6 @@ use crate::fleet::Fleet;
 use crate::lockstep::Lockstep;
 use crate::publish::{JointMapPublisher, Publishers};
 use crate::{Counters, ServiceConfig, ServiceError};
-
-/// Builds the configured planner by name.
-pub type PlannerFactory<'a> =
-    dyn Fn(&str, PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> + 'a;
 
 /// Decision latencies kept for the percentiles: the most recent ones, so a
 /// status tick costs the same after a day as after a minute.
@@ -77,10 +73,10 @@ pub fn run(
     transport: Arc<dyn Transport>,
     keys: &FleetKeys,
     cfg: &ServiceConfig,
-    factory: &PlannerFactory<'_>,
+    factory: &dyn PlannerFactory,
     stop: &AtomicBool,
 ) -> Result<ServiceReport, ServiceError> {
-    let planner = factory(&cfg.planner, cfg.classical)?;
+    let planner = factory.create(&cfg.planner, cfg.classical)?;
     let pubs = Publishers::new(transport.as_ref(), keys)?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(8192);
     let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;

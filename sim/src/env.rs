@@ -11,12 +11,12 @@
 use std::sync::Arc;
 
 use aim_mapping::analysis::{AnalysisConfig, FrontierAnalysis};
-use aim_mapping::cluster::FrontierCluster;
 use aim_mapping::exploration::{Supervisor, SupervisorConfig};
 use aim_mapping::follow::GoalFollower;
 use aim_mapping::navigate::passable_components;
 use aim_mapping::raycast::integrate_scan_with;
 use aim_mapping::{CellState, FastMarching, OccupancyGrid, Pose2, WorldPoint};
+use aim_planners::{PlannerView, Privileged};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -57,27 +57,6 @@ impl Default for EnvConfig {
             supervisor: SupervisorConfig::default(),
         }
     }
-}
-
-/// What a planner sees after a reset or a step. `truth` and `explorable` are the
-/// privileged view, for training only.
-#[derive(Debug, Clone, Copy)]
-pub struct Observation<'a> {
-    pub joint: &'a OccupancyGrid,
-    /// Where robots may drive (the inflated joint map).
-    pub passable: &'a [bool],
-    pub poses: &'a [Pose2],
-    pub trajectories: &'a [Vec<WorldPoint>],
-    pub clusters: &'a [FrontierCluster],
-    /// Geodesic distance robot -> cluster, metres, `[robot][cluster]`;
-    /// infinite when unreachable.
-    pub cluster_distance_m: &'a [Vec<f64>],
-    /// The goals of every past decision, oldest first.
-    pub goal_history: &'a [Vec<WorldPoint>],
-    pub step: u64,
-    pub done: bool,
-    pub truth: &'a OccupancyGrid,
-    pub explorable: &'a [bool],
 }
 
 /// What one `step` did.
@@ -191,20 +170,34 @@ impl ExplorationEnv {
         self.poses.len()
     }
 
-    pub fn observation(&self) -> Observation<'_> {
-        Observation {
+    /// What a planner sees now: the planners' own view type, so the
+    /// environment, the planner service and every planner share one shape.
+    /// `privileged` adds the ground truth (training and evaluation only).
+    pub fn view(&self, privileged: bool) -> PlannerView<'_> {
+        PlannerView {
             joint: &self.joint,
+            robots: &self.poses,
             passable: &self.analysis.passable,
-            poses: &self.poses,
-            trajectories: &self.trajectories,
             clusters: &self.analysis.clusters,
-            cluster_distance_m: &self.analysis.distance_m,
+            distance_m: &self.analysis.distance_m,
+            trajectories: &self.trajectories,
             goal_history: &self.goal_history,
             step: self.step,
-            done: self.done,
-            truth: &self.sim.world().truth,
-            explorable: &self.explorable,
+            privileged: privileged.then_some(Privileged {
+                truth: &self.sim.world().truth,
+                explorable: &self.explorable,
+            }),
         }
+    }
+
+    /// Environment steps taken so far.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Explorable cells of the ground truth (the coverage denominator's mask).
+    pub fn explorable(&self) -> &[bool] {
+        &self.explorable
     }
 
     /// Each robot's own map (what its sensor saw).

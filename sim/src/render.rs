@@ -10,7 +10,8 @@ use crate::{ExplorationEnv, ROBOT_RADIUS_M};
 /// Renders the environment's joint map at `scale` pixels per cell with frontier
 /// clusters, each robot's trajectory and position, and its current goal (X).
 pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Canvas {
-    let obs = env.observation();
+    let obs = env.view(false);
+    let truth = &env.world().truth;
     let mut canvas = Canvas::from_grid(obs.joint, scale);
     for c in obs.clusters {
         canvas.fill_cells(&c.members, FRONTIER);
@@ -18,7 +19,7 @@ pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Ca
     for (r, trajectory) in obs.trajectories.iter().enumerate() {
         canvas.polyline(trajectory, robot_colour(r));
     }
-    for (r, pose) in obs.poses.iter().enumerate() {
+    for (r, pose) in obs.robots.iter().enumerate() {
         canvas.disc(pose.position(), ROBOT_RADIUS_M, robot_colour(r));
         if let Some(goal) = goals.get(r) {
             canvas.cross(*goal, 3 * scale as i64, robot_colour(r));
@@ -26,8 +27,8 @@ pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Ca
     }
     // Crop to the world's extent (its free space) plus a 2 m margin.
     let mut bounds = RegionBuilder::default();
-    let g = obs.truth.geometry();
-    for (i, c) in obs.truth.cells().iter().enumerate() {
+    let g = truth.geometry();
+    for (i, c) in truth.cells().iter().enumerate() {
         if *c == CellState::Free {
             bounds.add(g.cell_at_index(i));
         }

@@ -5,17 +5,18 @@ use std::sync::Arc;
 
 use aim_mapping::generator::SizeClass;
 use aim_mapping::WorldPoint;
-use aim_sim::{EnvConfig, ExplorationEnv, Observation, SimError, World};
+use aim_planners::PlannerView;
+use aim_sim::{EnvConfig, ExplorationEnv, SimError, World};
 
 /// Each robot heads for its nearest reachable cluster centre (a test driver,
 /// not one of the product's planners).
-fn greedy(obs: &Observation<'_>) -> Vec<WorldPoint> {
+fn greedy(obs: &PlannerView<'_>) -> Vec<WorldPoint> {
     let g = obs.joint.geometry();
-    obs.poses
+    obs.robots
         .iter()
         .enumerate()
         .map(|(r, pose)| {
-            obs.cluster_distance_m[r]
+            obs.distance_m[r]
                 .iter()
                 .enumerate()
                 .filter(|(_, d)| d.is_finite())
@@ -32,7 +33,7 @@ fn run(world: Arc<World>, robots: usize, seed: u64) -> (aim_sim::EpisodeMetrics,
         ExplorationEnv::reset_sampled(world, robots, seed, EnvConfig::default()).expect("reset");
     let mut decisions = 0;
     while !env.is_done() {
-        let goals = greedy(&env.observation());
+        let goals = greedy(&env.view(false));
         env.step(&goals).expect("step");
         decisions += 1;
     }
@@ -62,7 +63,7 @@ fn greedy_exploration_completes_a_small_world_deterministically() {
 fn an_episode_renders_to_png() {
     let world = Arc::new(World::procedural(SizeClass::Small, 2).expect("world"));
     let mut env = ExplorationEnv::reset_sampled(world, 3, 4, EnvConfig::default()).expect("reset");
-    let goals = greedy(&env.observation());
+    let goals = greedy(&env.view(false));
     env.step(&goals).expect("step");
     let canvas = aim_sim::render::episode_png(&env, &goals, 2);
     assert!(
@@ -98,18 +99,15 @@ fn goals_are_checked() {
 fn observation_distances_match_clusters() {
     let world = Arc::new(World::procedural(SizeClass::Medium, 2).expect("world"));
     let env = ExplorationEnv::reset_sampled(world, 4, 9, EnvConfig::default()).expect("reset");
-    let obs = env.observation();
-    assert_eq!(obs.poses.len(), 4);
+    let obs = env.view(true);
+    assert_eq!(obs.robots.len(), 4);
     assert!(!obs.clusters.is_empty(), "a first scan leaves frontiers");
-    for row in obs.cluster_distance_m {
+    for row in obs.distance_m {
         assert_eq!(row.len(), obs.clusters.len());
     }
-    assert!(obs
-        .cluster_distance_m
-        .iter()
-        .flatten()
-        .any(|d| d.is_finite()));
-    assert_eq!(obs.explorable.len(), obs.truth.cells().len());
+    assert!(obs.distance_m.iter().flatten().any(|d| d.is_finite()));
+    let truth = obs.privileged.expect("asked for the privileged view");
+    assert_eq!(truth.explorable.len(), truth.truth.cells().len());
 }
 
 #[test]
@@ -123,11 +121,8 @@ fn a_batch_steps_in_parallel_like_one_by_one() {
     };
     let mut single: Vec<ExplorationEnv> = (0..4).map(make).collect();
     for _ in 0..5 {
-        let goals: Vec<Vec<WorldPoint>> = batch
-            .envs
-            .iter()
-            .map(|e| greedy(&e.observation()))
-            .collect();
+        let goals: Vec<Vec<WorldPoint>> =
+            batch.envs.iter().map(|e| greedy(&e.view(false))).collect();
         for r in batch.step(&goals) {
             r.expect("step");
         }
@@ -148,9 +143,9 @@ fn incremental_coverage_is_the_one_definition() {
     let mut env = ExplorationEnv::reset_sampled(world, 3, 2, EnvConfig::default()).expect("reset");
     let mut checked = 0;
     while !env.is_done() {
-        let o = env.observation();
-        let cells = o.explorable.iter().filter(|&&e| e).count();
-        let expected = aim_sim::map_coverage(o.explorable, cells, o.joint);
+        let o = env.view(false);
+        let cells = env.explorable().iter().filter(|&&e| e).count();
+        let expected = aim_sim::map_coverage(env.explorable(), cells, o.joint);
         assert!(
             (env.coverage() - expected).abs() < 1e-12,
             "{} vs {expected}",

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use aim_eval::{planner_view, Advice, RolloutTeacher};
+use aim_eval::{Advice, RolloutTeacher};
 use aim_planners::{Planner, PlannerConfig};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 use rand::{Rng, SeedableRng};
@@ -107,7 +107,7 @@ pub fn run(
     });
     let mut transitions = Vec::new();
     while !env.is_done() {
-        let view = planner_view(&env, true);
+        let view = env.view(true);
         let input = student.prepare(&view);
         let (actions, log_prob, decision) = match &mut driver {
             Driver::Expert(expert) => {
@@ -194,7 +194,7 @@ pub fn run_dagger(
     let mut transitions = Vec::new();
     let (mut labels, mut gain) = (0, 0.0);
     while !env.is_done() {
-        let view = planner_view(&env, false);
+        let view = env.view(false);
         let input = learner.prepare(&view);
         let (actions, _) = learner.choose(&input, Choice::Greedy)?;
         let decision = learner.finish(&view, &input, &actions);
