@@ -90,7 +90,7 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
         rejected = report.counters.rejected_total(),
         "planner service stopped"
     );
-    let pct = |p: f64| report.decision_ms_percentile(p);
+    let [p50, p99] = report.decision_ms_percentiles([0.5, 0.99]);
     let received: serde_json::Map<String, serde_json::Value> = report
         .counters
         .received
@@ -107,8 +107,8 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
         serde_json::json!({
             "decisions": report.decisions,
             "complete": report.complete,
-            "decision_ms_p50": pct(0.5),
-            "decision_ms_p99": pct(0.99),
+            "decision_ms_p50": p50,
+            "decision_ms_p99": p99,
             "received": received,
             "rejected": report.counters.rejected_total(),
         }),

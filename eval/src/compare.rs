@@ -9,8 +9,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::episode::percentile;
 use crate::EpisodeRecord;
+use aim_stats::{median, percentile_of_sorted};
 
 /// Bootstrap resamples per interval.
 pub const RESAMPLES: usize = 10_000;
@@ -62,20 +62,6 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
-}
-
 /// Compares `a` with `b` on their common episodes (pairs `(a_t95, b_t95)`).
 fn paired(pairs: &[(f64, f64)], seed: u64) -> (f64, (f64, f64), f64, (f64, f64)) {
     let a: Vec<f64> = pairs.iter().map(|p| p.0).collect();
@@ -97,7 +83,8 @@ fn paired(pairs: &[(f64, f64)], seed: u64) -> (f64, (f64, f64), f64, (f64, f64))
     }
     diffs.sort_by(f64::total_cmp);
     rels.sort_by(f64::total_cmp);
-    let ci = |v: &[f64]| (percentile(v, 0.025), percentile(v, 0.975));
+    let at = |v: &[f64], p| percentile_of_sorted(v, p).unwrap_or(f64::NAN);
+    let ci = |v: &[f64]| (at(v, 0.025), at(v, 0.975));
     (diff, ci(&diffs), rel, ci(&rels))
 }
 

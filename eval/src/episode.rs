@@ -57,13 +57,6 @@ impl EpisodeRecord {
     }
 }
 
-pub fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
 /// Runs one episode; with `render`, also returns a picture of the final state.
 pub fn run_episode(
     world: Arc<World>,
@@ -101,8 +94,7 @@ pub fn run_episode_with(
         env.step(&last_goals)?;
     }
     let m = env.metrics();
-    let mut sorted = decision_ms.clone();
-    sorted.sort_by(f64::total_cmp);
+    let [p50, p99] = aim_stats::percentiles(decision_ms.iter().copied(), [0.5, 0.99]);
     let picture = render.then(|| aim_sim::render::episode_png(&env, &last_goals, 2));
     Ok((
         EpisodeRecord {
@@ -117,8 +109,8 @@ pub fn run_episode_with(
             t95: m.t95,
             total_distance_m: m.total_distance_m,
             overlap_ratio: m.overlap_ratio,
-            decision_ms_p50: percentile(&sorted, 0.5),
-            decision_ms_p99: percentile(&sorted, 0.99),
+            decision_ms_p50: p50,
+            decision_ms_p99: p99,
             complete: m.complete,
             reachable_coverage: m.reachable_coverage,
             goal_overrides: m.goal_overrides,

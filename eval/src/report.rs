@@ -8,7 +8,6 @@ use std::path::Path;
 use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
 use serde::Serialize;
 
-use crate::episode::percentile;
 use crate::{EpisodeRecord, EvalError};
 
 /// One aggregated row of `summary.json`: a planner on one size class with one
@@ -63,11 +62,10 @@ pub fn summarize(records: &[EpisodeRecord], max_steps: u64) -> Vec<SummaryRow> {
         .map(|g| {
             let steps_mean = mean(g.iter().map(|r| r.steps as f64));
             let var = mean(g.iter().map(|r| (r.steps as f64 - steps_mean).powi(2)));
-            let mut latencies: Vec<f64> = g
-                .iter()
-                .flat_map(|r| r.decision_ms.iter().copied())
-                .collect();
-            latencies.sort_by(f64::total_cmp);
+            let [latency_p99] = aim_stats::percentiles(
+                g.iter().flat_map(|r| r.decision_ms.iter().copied()),
+                [0.99],
+            );
             SummaryRow {
                 planner: g[0].planner.clone(),
                 size_class: g[0].size_class.clone(),
@@ -84,7 +82,7 @@ pub fn summarize(records: &[EpisodeRecord], max_steps: u64) -> Vec<SummaryRow> {
                 complete: g.iter().filter(|r| r.complete).count(),
                 premature: g.iter().filter(|r| r.premature()).count(),
                 stalled: g.iter().filter(|r| r.stalled()).count(),
-                decision_ms_p99: percentile(&latencies, 0.99),
+                decision_ms_p99: latency_p99,
             }
         })
         .collect()

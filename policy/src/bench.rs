@@ -53,10 +53,10 @@ pub struct BenchReport {
     pub forwards: Vec<ForwardRow>,
 }
 
-fn percentiles(mut v: Vec<f64>) -> (f64, f64) {
-    v.sort_by(f64::total_cmp);
-    let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-    (at(0.5), at(0.99))
+/// The median and the 99th percentile.
+fn percentiles(v: Vec<f64>) -> (f64, f64) {
+    let [p50, p99] = aim_stats::percentiles(v, [0.5, 0.99]);
+    (p50, p99)
 }
 
 /// A mid-exploration state of a 480 x 480 world: `robots` robots after a

@@ -46,12 +46,13 @@ impl ServiceReport {
     /// A percentile (0..1) of the last [`LATENCY_WINDOW`] decision latencies,
     /// milliseconds (0 before any).
     pub fn decision_ms_percentile(&self, p: f64) -> f64 {
-        let mut sorted: Vec<f64> = self.decision_ms.iter().copied().collect();
-        sorted.sort_by(f64::total_cmp);
-        let Some(last) = sorted.len().checked_sub(1) else {
-            return 0.0;
-        };
-        sorted[(last as f64 * p.clamp(0.0, 1.0)).round() as usize]
+        let [v] = self.decision_ms_percentiles([p]);
+        v
+    }
+
+    /// Several percentiles of the window with one sort.
+    pub fn decision_ms_percentiles<const N: usize>(&self, ps: [f64; N]) -> [f64; N] {
+        aim_stats::percentiles(self.decision_ms.iter().copied(), ps)
     }
 }
 
@@ -163,7 +164,7 @@ impl Service<'_> {
         let known_free_m2 = self.fleet.joint.as_ref().map_or(0.0, |j| {
             j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()
         });
-        let pct = |p: f64| self.report.decision_ms_percentile(p);
+        let [p50, p99] = self.report.decision_ms_percentiles([0.5, 0.99]);
         let msg = pb::PlannerStatus {
             seq: self.status_seq,
             stamp_ns: now_ns(),
@@ -173,8 +174,8 @@ impl Service<'_> {
             coverage: -1.0,
             frontier_clusters: self.cycle.frontier_clusters,
             decisions: self.report.decisions,
-            decision_ms_p50: pct(0.5),
-            decision_ms_p99: pct(0.99),
+            decision_ms_p50: p50,
+            decision_ms_p99: p99,
             counters: self.report.counters.to_wire(),
             complete: self.report.complete,
             goal_overrides: self.cycle.supervisor().overrides(),

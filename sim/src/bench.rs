@@ -45,9 +45,10 @@ pub struct MappingReport {
     pub naive_sim_robot_steps_per_sec: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// The (upper) median of the timings.
+fn median(v: Vec<f64>) -> f64 {
+    let [m] = aim_stats::percentiles(v, [0.5]);
+    m
 }
 
 /// Runs every mapping benchmark. `work_dir` holds the venv and scratch files.

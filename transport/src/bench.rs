@@ -104,7 +104,7 @@ pub fn memcpy_us(len: usize) -> f64 {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    aim_stats::percentile_of_sorted(&times, 0.5).unwrap_or(0.0)
 }
 
 /// Runs the whole benchmark; `exe` is a binary whose `bench transport-peer`
@@ -272,12 +272,7 @@ pub fn run_peer(cfg: &TransportConfig, key: &str) -> Result<(), TransportError> 
         }
     }
     latencies.sort_unstable();
-    let pct = |p: f64| {
-        latencies
-            .get(((latencies.len() as f64 - 1.0) * p).round() as usize)
-            .copied()
-            .unwrap_or(0)
-    };
+    let pct = |p: f64| aim_stats::percentile_of_sorted(&latencies, p).unwrap_or(0);
     let secs = tp_first.map_or(0.0, |f| tp_last.saturating_sub(f) as f64 / 1e9);
     let report = PeerReport {
         received,
