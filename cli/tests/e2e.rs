@@ -9,10 +9,11 @@ fn demo(transport: &str, seed: u64) -> serde_json::Value {
 }
 
 fn demo_with(transport: &str, seed: u64, planner: &str) -> serde_json::Value {
-    let out = std::env::temp_dir().join(format!(
-        "aim-e2e-{transport}-{planner}-{}",
-        std::process::id()
-    ));
+    let scratch = tempfile::Builder::new()
+        .prefix(&format!("aim-e2e-{transport}-{planner}-"))
+        .tempdir()
+        .expect("temp dir");
+    let out = scratch.path().join("demo");
     let status = Command::new(env!("CARGO_BIN_EXE_aim"))
         .args([
             "demo",
@@ -44,7 +45,6 @@ fn demo_with(transport: &str, seed: u64, planner: &str) -> serde_json::Value {
         assert!(out.join(f).exists(), "{f} written");
     }
     let summary: serde_json::Value = serde_json::from_str(&text).expect("json");
-    let _ = std::fs::remove_dir_all(&out);
     summary
 }
 
@@ -89,7 +89,8 @@ fn the_shipped_aim_model_explores_a_small_world() {
 /// that waits out `--max-secs` for a planner that is gone.
 #[test]
 fn a_demo_whose_planner_fails_stops_with_the_planners_log() {
-    let out = std::env::temp_dir().join(format!("aim-e2e-badplanner-{}", std::process::id()));
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let out = scratch.path().join("demo");
     let result = Command::new(env!("CARGO_BIN_EXE_aim"))
         .args(["demo", "--planner", "warp-drive", "--max-secs", "3600"])
         .arg("--out")
@@ -106,5 +107,4 @@ fn a_demo_whose_planner_fails_stops_with_the_planners_log() {
     );
     let log = std::fs::read_to_string(out.join("planner.log")).expect("planner.log kept");
     assert!(log.contains("unknown planner"), "{log}");
-    let _ = std::fs::remove_dir_all(&out);
 }

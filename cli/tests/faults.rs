@@ -12,18 +12,16 @@ use aim_tests::{Proc, TestNet};
 use aim_transport::TransportKind;
 
 struct Fleet {
-    dir: std::path::PathBuf,
+    dir: tempfile::TempDir,
     net: TestNet,
 }
 
 impl Fleet {
     fn new(name: &str, kind: TransportKind) -> Self {
-        let dir = std::env::temp_dir().join(format!(
-            "aim-faults-{name}-{}-{}",
-            kind.name(),
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).expect("temp dir");
+        let dir = tempfile::Builder::new()
+            .prefix(&format!("aim-faults-{name}-{}-", kind.name()))
+            .tempdir()
+            .expect("temp dir");
         Self {
             dir,
             net: TestNet::new(kind),
@@ -35,7 +33,7 @@ impl Fleet {
     }
 
     fn planner(&self) -> Proc {
-        let path = self.dir.join("planner.toml");
+        let path = self.dir.path().join("planner.toml");
         let text = format!(
             "fleet = \"faults\"\n{}[planner]\nplanner = \"hungarian\"\ncycle_ms = 300\n",
             self.transport(true)
@@ -52,7 +50,7 @@ impl Fleet {
     }
 
     fn sim(&self, prefix: &str, robots: usize, seed: u64) -> Proc {
-        let path = self.dir.join(format!("sim-{prefix}.toml"));
+        let path = self.dir.path().join(format!("sim-{prefix}.toml"));
         let text = format!(
             "fleet = \"faults\"\n{}[world]\nsize_class = \"medium\"\nworld_seed = 4\n[sim]\nrobots = {robots}\nrate_hz = 40.0\nseed = {seed}\nrobot_prefix = \"{prefix}\"\n",
             self.transport(false)
@@ -75,7 +73,7 @@ type WatchState = (bool, Vec<String>, u64);
 impl Fleet {
     /// One `aim agent` process (a simulated robot) with its own id.
     fn agent(&self, robot: &str, seed: u64) -> Proc {
-        let path = self.dir.join(format!("agent-{robot}.toml"));
+        let path = self.dir.path().join(format!("agent-{robot}.toml"));
         let text = format!(
             "fleet = \"faults\"\nrobot = \"{robot}\"\n{}[backend]\nkind = \"sim\"\n[backend.world]\nsize_class = \"medium\"\nworld_seed = 4\n[backend.sim]\nrate_hz = 40.0\nseed = {seed}\n",
             self.transport(false)

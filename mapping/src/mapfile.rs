@@ -692,19 +692,19 @@ mod tests {
     use CellState::{Free, Occupied, Unknown};
 
     /// A scratch directory, removed on drop.
-    struct Scratch(PathBuf);
+    struct Scratch(tempfile::TempDir);
 
     impl Scratch {
         fn new(name: &str) -> Self {
-            let dir =
-                std::env::temp_dir().join(format!("aim-mapfile-{}-{name}", std::process::id()));
-            std::fs::remove_dir_all(&dir).ok();
-            std::fs::create_dir_all(&dir).expect("temp dir");
+            let dir = tempfile::Builder::new()
+                .prefix(&format!("aim-mapfile-{name}-"))
+                .tempdir()
+                .expect("temp dir");
             Self(dir)
         }
 
         fn write(&self, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
-            let path = self.0.join(name);
+            let path = self.0.path().join(name);
             if let Some(parent) = path.parent() {
                 std::fs::create_dir_all(parent).expect("dir");
             }
@@ -716,12 +716,6 @@ mod tests {
         fn load(&self, yaml: &str, image: &str, bytes: &[u8]) -> Result<MapFile, MapError> {
             self.write(image, bytes);
             load_map(&self.write("map.yaml", yaml), LoadOptions::default())
-        }
-    }
-
-    impl Drop for Scratch {
-        fn drop(&mut self) {
-            std::fs::remove_dir_all(&self.0).ok();
         }
     }
 
@@ -803,7 +797,7 @@ mod tests {
         grid.set(Cell::new(3, 4), Free);
         // A name that needs quoting in YAML.
         for name in ["room.yaml", "my room #2.yaml"] {
-            let yaml = dir.0.join(name);
+            let yaml = dir.0.path().join(name);
             write_map_server(&grid, &yaml).expect("write");
             let back = load_map(&yaml, LoadOptions::default()).expect("read");
             assert_eq!(back.grid, grid);
@@ -1179,7 +1173,7 @@ mod tests {
         let map = load_map(&yaml, LoadOptions::default()).expect("relative");
         assert_eq!(image_order(&map), [Occupied]);
         assert_eq!(map.source, yaml);
-        let absolute = dir.0.join("maps/sub/a.pgm");
+        let absolute = dir.0.path().join("maps/sub/a.pgm");
         let yaml = dir.write(
             "elsewhere/m.yaml",
             format!(
@@ -1346,7 +1340,8 @@ mod tests {
         dir.write("a.img", b"GIF89a");
         let e = load_map(&yaml_path, LoadOptions::default()).expect_err("gif");
         assert!(e.to_string().contains("a.img"), "{e}");
-        let e = load_map(&dir.0.join("none.yaml"), LoadOptions::default()).expect_err("missing");
+        let e =
+            load_map(&dir.0.path().join("none.yaml"), LoadOptions::default()).expect_err("missing");
         assert!(matches!(e, MapError::Io { .. }), "{e}");
     }
 

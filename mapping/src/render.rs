@@ -272,9 +272,9 @@ mod tests {
         );
         assert_eq!(canvas.pixel(7, 0), Some(OCCUPIED));
         assert_eq!(canvas.pixel(3, 3), Some(UNKNOWN));
-        let path = std::env::temp_dir().join(format!("aim-render-{}.png", std::process::id()));
+        let scratch = tempfile::tempdir().expect("temp dir");
+        let path = scratch.path().join("render.png");
         canvas.save_png(&path).expect("write");
         assert!(std::fs::metadata(&path).expect("exists").len() > 50);
-        std::fs::remove_file(&path).ok();
     }
 }

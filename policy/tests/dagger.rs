@@ -75,8 +75,8 @@ fn soft_targets_are_distributions_favouring_the_best_rollout() {
 
 #[test]
 fn a_dagger_run_trains_checkpoints_and_resumes() {
-    let dir = std::env::temp_dir().join(format!("aim-dagger-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let dir = scratch.path().join("run");
     let mut cfg = TrainConfig::teacher();
     cfg.maps = vec!["procedural:small:1".into()];
     cfg.robots = vec![3];
@@ -129,5 +129,4 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
         .next()
         .is_some_and(|h| h.ends_with(",loss_no-residual,loss_ncm")));
     assert!(dir.join("curves.png").exists());
-    let _ = std::fs::remove_dir_all(&dir);
 }

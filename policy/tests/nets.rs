@@ -287,7 +287,8 @@ fn one_training_loss_reaches_every_parameter() {
 fn checkpoint_round_trip_and_bad_files() {
     let cfg = small_net();
     let p = policy(cfg.clone());
-    let dir = std::env::temp_dir().join(format!("aim-policy-ckpt-{}", std::process::id()));
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let dir = scratch.path();
     let path = dir.join("m.safetensors");
     p.save(&path).expect("save");
     let q = Policy::load(&path).expect("load");
@@ -312,7 +313,6 @@ fn checkpoint_round_trip_and_bad_files() {
     assert!(Policy::from_bytes(b"not safetensors", &meta).is_err());
     std::fs::remove_file(path.with_extension("json")).expect("rm");
     assert!(Policy::load(&path).is_err());
-    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// The MI network learns: on pairs (global map, partial view of it) the

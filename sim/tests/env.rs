@@ -70,10 +70,10 @@ fn an_episode_renders_to_png() {
         canvas.width() > 40 && canvas.width() < 960,
         "cropped to the building"
     );
-    let path = std::env::temp_dir().join(format!("aim-episode-{}.png", std::process::id()));
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let path = scratch.path().join("episode.png");
     canvas.save_png(&path).expect("write");
     assert!(std::fs::metadata(&path).expect("written").len() > 1000);
-    std::fs::remove_file(&path).ok();
 }
 
 #[test]

@@ -8,7 +8,12 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant};
 
-use aim_transport::TransportKind;
+use aim_transport::{TransportConfig, TransportKind, ZenohMode};
+
+/// TOML of a config the tests build (serialising our own types cannot fail).
+fn to_toml(value: &impl serde::Serialize) -> String {
+    toml::to_string(value).unwrap_or_else(|e| panic!("config to TOML: {e}"))
+}
 
 pub const ALL_BACKENDS: [TransportKind; 3] = [
     TransportKind::Zenoh,
@@ -16,20 +21,15 @@ pub const ALL_BACKENDS: [TransportKind; 3] = [
     TransportKind::Iceoryx2,
 ];
 
-/// A loopback TCP port that was free a moment ago.
-pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap_or(17447)
-}
-
 /// The network of one test: which backend, which port or prefix.
 #[derive(Debug, Clone)]
 pub struct TestNet {
     pub kind: TransportKind,
     pub port: u16,
     pub iox_prefix: String,
+    /// Where [`write_config`](Self::write_config) puts files; removed when the
+    /// last clone of this net is dropped.
+    scratch: std::sync::Arc<tempfile::TempDir>,
 }
 
 impl TestNet {
@@ -38,49 +38,54 @@ impl TestNet {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         Self {
             kind,
-            port: free_port(),
+            port: TransportConfig::free_loopback_port().unwrap_or(17447),
             iox_prefix: format!("aimt{}x{n}_", std::process::id()),
+            scratch: std::sync::Arc::new(
+                tempfile::Builder::new()
+                    .prefix("aim-tests-")
+                    .tempdir()
+                    .unwrap_or_else(|e| panic!("cannot make a temp dir: {e}")),
+            ),
         }
+    }
+
+    /// The listening and the connecting transport config of this test's
+    /// network: `TransportConfig::loopback_pair` (the one loopback setup) in
+    /// Zenoh peer mode.
+    pub fn configs(&self) -> (TransportConfig, TransportConfig) {
+        let (mut listen, mut connect) =
+            TransportConfig::loopback_pair(self.kind, self.port, &self.iox_prefix);
+        listen.zenoh.mode = Some(ZenohMode::Peer);
+        connect.zenoh.mode = Some(ZenohMode::Peer);
+        (listen, connect)
     }
 
     /// `[transport]` TOML for the process that listens (Zenoh) on the test port.
     pub fn listener_toml(&self) -> String {
-        self.toml(&format!("listen = [\"tcp/127.0.0.1:{}\"]", self.port))
+        to_toml(&self.configs().0)
     }
 
     /// `[transport]` TOML for a process that connects to the listener.
     pub fn connector_toml(&self) -> String {
-        self.toml(&format!("connect = [\"tcp/127.0.0.1:{}\"]", self.port))
+        to_toml(&self.configs().1)
     }
 
     /// The `[transport]` section of a process config (planner, sim):
     /// listening (Zenoh) or connecting.
     pub fn transport_section(&self, listen: bool) -> String {
-        let body = if listen {
-            self.listener_toml()
-        } else {
-            self.connector_toml()
-        };
-        format!(
-            "[transport]\n{}",
-            body.replace("[zenoh]", "[transport.zenoh]")
-                .replace("[iceoryx2]", "[transport.iceoryx2]")
-        )
-    }
-
-    fn toml(&self, endpoint: &str) -> String {
-        format!(
-            "kind = \"{}\"\n\n[zenoh]\nmode = \"peer\"\n{endpoint}\nmulticast_scouting = false\n\n[iceoryx2]\nprefix = \"{}\"\nmax_publishers = 32\n",
-            self.kind.name(),
-            self.iox_prefix
-        )
+        #[derive(serde::Serialize)]
+        struct Section {
+            transport: TransportConfig,
+        }
+        let (l, c) = self.configs();
+        to_toml(&Section {
+            transport: if listen { l } else { c },
+        })
     }
 
     /// Writes a TOML config into a temp file and returns its path.
     pub fn write_config(&self, name: &str, toml: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("aim-tests-{}", std::process::id()));
-        let _ = std::fs::create_dir_all(&dir);
-        let path = dir.join(format!("{}-{}-{name}.toml", self.iox_prefix, self.port));
+        let path = self.scratch.path().join(format!("{name}.toml"));
         if let Err(e) = std::fs::write(&path, toml) {
             panic!("cannot write {}: {e}", path.display());
         }
