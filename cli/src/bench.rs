@@ -24,6 +24,7 @@ pub enum BenchCommand {
         work_dir: PathBuf,
     },
     /// Learned-planner decision latency on a 480 x 480 map; SCNet in candle vs PyTorch.
+    #[cfg(feature = "learned")]
     Policy {
         /// Where the PyTorch venv goes.
         #[arg(long, default_value = "target")]
@@ -85,6 +86,7 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             print!("{}", aim_sim::bench::markdown(&report));
             Ok(())
         }
+        #[cfg(feature = "learned")]
         BenchCommand::Policy {
             work_dir,
             decisions,

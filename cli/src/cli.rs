@@ -22,7 +22,8 @@ pub enum Command {
     Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
     Eval(crate::eval::EvalArgs),
-    /// Train the AIM policy: behaviour cloning, then PPO (asymmetric critic, MI reward).
+    /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
+    #[cfg(feature = "learned")]
     Train(crate::train::TrainArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
     Bench {
@@ -45,6 +46,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which } => crate::bench::run(which),
         Command::Eval(args) => crate::eval::run(args),
+        #[cfg(feature = "learned")]
         Command::Train(args) => crate::train::run(args),
         Command::Demo(args) => crate::demo::run(args),
         Command::Planner(arg) => crate::services::planner(arg),

@@ -17,7 +17,7 @@ pub struct EvalArgs {
     /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;
     /// the label can then be listed in --planners).
     #[arg(long = "model")]
-    models: Vec<aim_policy::ModelSpec>,
+    models: Vec<crate::planners::ModelArg>,
     /// Map sets: `procedural:small|medium|large:N`, a directory of maps, or a map
     /// file; comma-separated or repeated.
     #[arg(
@@ -43,16 +43,11 @@ pub struct EvalArgs {
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let planners: Vec<String> = if args.planners.is_empty() {
-        aim_planners::CLASSICAL
-            .iter()
-            .copied()
-            .chain(aim_policy::registry::shipped_names())
-            .map(str::to_owned)
-            .collect()
+        crate::planners::default_names()
     } else {
         args.planners.clone()
     };
-    let registry = aim_policy::Registry::load(&args.models, &planners)?;
+    let factory = crate::planners::factory(&args.models, &planners)?;
     let map_sets = args
         .maps
         .iter()
@@ -90,7 +85,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         records,
         pictures,
         skipped,
-    } = aim_eval::evaluate(&opts, &registry, &progress)?;
+    } = aim_eval::evaluate(&opts, factory.as_ref(), &progress)?;
     bar.finish_and_clear();
     for s in &skipped {
         match s.robots {

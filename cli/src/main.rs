@@ -7,7 +7,9 @@ mod cli;
 mod demo;
 mod eval;
 mod fleet;
+mod planners;
 mod services;
+#[cfg(feature = "learned")]
 mod train;
 
 fn main() -> std::process::ExitCode {

@@ -60,30 +60,13 @@ pub fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// Loads the learned planner the service config names (nothing for a
-/// classical one).
-fn learned_planners(cfg: &aim_server::ServiceConfig) -> anyhow::Result<aim_policy::Registry> {
-    let specs: Vec<aim_policy::ModelSpec> = if cfg.model.is_empty() {
-        Vec::new()
-    } else {
-        vec![aim_policy::ModelSpec {
-            label: cfg.planner.clone(),
-            weights: cfg.model.clone().into(),
-        }]
-    };
-    Ok(aim_policy::Registry::load(
-        &specs,
-        std::slice::from_ref(&cfg.planner),
-    )?)
-}
-
 pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
     let cfg: aim_server::PlannerProcessConfig = read_config(&arg.config)?;
     let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
-    let registry = learned_planners(&cfg.planner)?;
+    let factory = crate::planners::for_service(&cfg.planner)?;
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let report = aim_server::run(transport, &keys, &cfg.planner, &registry, &stop)?;
+    let report = aim_server::run(transport, &keys, &cfg.planner, factory.as_ref(), &stop)?;
     tracing::info!(
         decisions = report.decisions,
         complete = report.complete,

@@ -15,6 +15,11 @@ pub enum TransportError {
     Shm(String),
     #[error("iceoryx2: {0}")]
     Iceoryx2(String),
+    #[error("transport {kind:?} is not in this build: rebuild with the cargo feature `{feature}` (on by default), or choose another [transport] kind")]
+    NotBuilt {
+        kind: &'static str,
+        feature: &'static str,
+    },
     #[error("the transport is shut down")]
     Closed,
 }

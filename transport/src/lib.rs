@@ -8,7 +8,8 @@
 //! * `zenoh-shm`: Zenoh with large payloads written into a shared-memory provider
 //!   buffer, travelling zero-copy between processes on one host;
 //! * `iceoryx2`: same-host zero-copy IPC; liveliness tokens are iceoryx2 nodes,
-//!   so a killed process's tokens disappear as soon as its node is seen dead.
+//!   so a killed process's tokens disappear as soon as its node is seen dead
+//!   (cargo feature `iceoryx2`, on by default).
 //!
 //! Received payloads are handed to a callback as `&[u8]` borrowed from transport
 //! memory (shared memory for the zero-copy backends): decode there, keep the
@@ -18,6 +19,7 @@ mod api;
 pub mod bench;
 mod config;
 mod error;
+#[cfg(feature = "iceoryx2")]
 mod iceoryx2_backend;
 pub mod keyexpr;
 mod writebuf;
@@ -44,8 +46,14 @@ pub fn open(config: &TransportConfig) -> Result<Arc<dyn Transport>, TransportErr
             &config.zenoh,
             true,
         )?)),
+        #[cfg(feature = "iceoryx2")]
         TransportKind::Iceoryx2 => Ok(Arc::new(iceoryx2_backend::Iceoryx2Transport::open(
             &config.iceoryx2,
         )?)),
+        #[cfg(not(feature = "iceoryx2"))]
+        TransportKind::Iceoryx2 => Err(TransportError::NotBuilt {
+            kind: "iceoryx2",
+            feature: "iceoryx2",
+        }),
     }
 }

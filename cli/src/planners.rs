@@ -1,0 +1,75 @@
+//! Which planners this build of `aim` can make: the classical ones always,
+//! the learned ones (`aim`, `ncm`, `--model LABEL=PATH`) with the `learned`
+//! cargo feature. `aim eval`, `aim planner` and `aim demo` get their factory
+//! here, so a classical-only build refuses a learned planner with one clear
+//! message.
+
+use aim_planners::PlannerFactory;
+
+/// A `--model LABEL=PATH.safetensors` argument.
+#[cfg(feature = "learned")]
+pub type ModelArg = aim_policy::ModelSpec;
+/// A `--model` argument; a build without the learned planners refuses it.
+#[cfg(not(feature = "learned"))]
+pub type ModelArg = String;
+
+/// The planners `aim eval` lists when none are asked for.
+pub fn default_names() -> Vec<String> {
+    let classical = aim_planners::CLASSICAL.iter().copied();
+    #[cfg(feature = "learned")]
+    let names = classical.chain(aim_policy::registry::shipped_names());
+    #[cfg(not(feature = "learned"))]
+    let names = classical;
+    names.map(str::to_owned).collect()
+}
+
+/// The factory for `wanted`, with the learned planners of `models` (and the
+/// shipped `aim` / `ncm` when wanted).
+#[cfg(feature = "learned")]
+pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn PlannerFactory>> {
+    Ok(Box::new(aim_policy::Registry::load(models, wanted)?))
+}
+
+/// The factory for `wanted`: classical planners only in this build.
+#[cfg(not(feature = "learned"))]
+pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn PlannerFactory>> {
+    let classical = |name: &str| {
+        aim_planners::CLASSICAL.contains(&name)
+            || name
+                .strip_prefix(aim_eval::TEACHER_PREFIX)
+                .is_some_and(|base| aim_planners::CLASSICAL.contains(&base))
+    };
+    if let Some(m) = models.first() {
+        anyhow::bail!("--model {m}: {}", not_built());
+    }
+    if let Some(w) = wanted.iter().find(|w| !classical(w)) {
+        anyhow::bail!(
+            "planner {w:?} is not a classical planner ({}), and {}",
+            aim_planners::CLASSICAL.join(", "),
+            not_built()
+        );
+    }
+    Ok(Box::new(aim_planners::Classical))
+}
+
+/// The factory of a planner service: its planner, learned from `model` when
+/// that is set.
+pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn PlannerFactory>> {
+    let wanted = std::slice::from_ref(&cfg.planner);
+    if cfg.model.is_empty() {
+        return factory(&[], wanted);
+    }
+    #[cfg(feature = "learned")]
+    let model = aim_policy::ModelSpec {
+        label: cfg.planner.clone(),
+        weights: cfg.model.clone().into(),
+    };
+    #[cfg(not(feature = "learned"))]
+    let model = cfg.model.clone();
+    factory(&[model], wanted)
+}
+
+#[cfg(not(feature = "learned"))]
+fn not_built() -> &'static str {
+    "this aim was built without the learned planners: rebuild with the cargo feature `learned` (on by default)"
+}
