@@ -16,6 +16,12 @@ fn planner_toml_parses() {
         toml::from_str(&read("planner.toml")).expect("planner.toml");
     assert_eq!(cfg.planner.planner, "hungarian");
     assert!(aim_planners::classical(&cfg.planner.planner, cfg.planner.classical).is_ok());
+    // The file shows the defaults of the limits.
+    assert_eq!(cfg.planner.limits, aim_server::FleetLimits::default());
+    assert_eq!(
+        cfg.transport.zenoh.max_message_bytes,
+        aim_transport::ZenohConfig::default().max_message_bytes
+    );
 }
 
 #[test]

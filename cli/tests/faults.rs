@@ -33,9 +33,14 @@ impl Fleet {
     }
 
     fn planner(&self) -> Proc {
+        self.planner_with("")
+    }
+
+    /// The planner with extra `[planner]` keys.
+    fn planner_with(&self, planner_keys: &str) -> Proc {
         let path = self.dir.path().join("planner.toml");
         let text = format!(
-            "fleet = \"faults\"\n{}[planner]\nplanner = \"hungarian\"\ncycle_ms = 300\n",
+            "fleet = \"faults\"\n{}[planner]\nplanner = \"hungarian\"\ncycle_ms = 300\n{planner_keys}",
             self.transport(true)
         );
         std::fs::write(&path, text).expect("write");
@@ -67,8 +72,9 @@ impl Fleet {
     }
 }
 
-/// (complete seen, robots of the last assignment, assignments seen)
-type WatchState = (bool, Vec<String>, u64);
+/// (complete seen, robots of the last assignment, assignments seen, every
+/// robot ever assigned)
+type WatchState = (bool, Vec<String>, u64, std::collections::BTreeSet<String>);
 
 impl Fleet {
     /// One `aim agent` process (a simulated robot) with its own id.
@@ -102,7 +108,8 @@ impl Watcher {
         let cfg: aim_transport::TransportConfig =
             toml::from_str(&net.connector_toml()).expect("transport config");
         let transport = aim_transport::open(&cfg).expect("session");
-        let state = Arc::new(Mutex::new((false, Vec::new(), 0)));
+        let state: Arc<Mutex<WatchState>> =
+            Arc::new(Mutex::new((false, Vec::new(), 0, Default::default())));
         let s = Arc::clone(&state);
         let sub = transport
             .subscribe(
@@ -113,6 +120,8 @@ impl Watcher {
                             s.0 |= g.complete;
                             s.1 = g.goals.iter().map(|g| g.robot.to_string()).collect();
                             s.2 += 1;
+                            let robots = s.1.clone();
+                            s.3.extend(robots);
                         }
                     }
                 }),
@@ -185,6 +194,59 @@ fn separate_agent_processes_explore_together() {
         s.1.len() == 2
     });
     watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
+}
+
+/// The robot-table attack: poses for 520 made-up robot ids without
+/// liveliness tokens, sent over a real Zenoh session while a real agent
+/// joins a planner with room for 4 robots. Before, the made-up ids took the
+/// slots and the real robot was refused (`too_many_robots`) for good; now only
+/// a robot that holds a token can take a slot, and pending ids never get
+/// goals.
+#[test]
+fn tokenless_robot_ids_cannot_lock_a_real_robot_out() {
+    let fleet = Fleet::new("flood", TransportKind::Zenoh);
+    let _planner = fleet.planner_with("max_robots = 4\n");
+    let watcher = Watcher::new(&fleet.net);
+    let cfg: aim_transport::TransportConfig =
+        toml::from_str(&fleet.net.connector_toml()).expect("transport config");
+    let attacker = aim_transport::open(&cfg).expect("attacker session");
+    let keys = aim_proto::keys::FleetKeys::new(aim_proto::RobotId::new("faults").expect("id"));
+    let fakes: Vec<_> = (0..520)
+        .map(|k| aim_proto::RobotId::new(format!("intruder{k}")).expect("id"))
+        .collect();
+    let publishers: Vec<_> = fakes
+        .iter()
+        .map(|id| attacker.publisher(&keys.agent_pose(id)).expect("publisher"))
+        .collect();
+    let flood = |seq: u64| {
+        for (id, p) in fakes.iter().zip(&publishers) {
+            let msg =
+                aim_proto::encode::robot_pose(id, seq, 0, aim_mapping::Pose2::new(1.0, 1.0, 0.0));
+            p.put(&prost::Message::encode_to_vec(&msg)).expect("put");
+        }
+    };
+    // The planner hears the flood first ...
+    for seq in 1..=3 {
+        flood(seq);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // ... and keeps hearing it while the real robot joins.
+    let _agent = fleet.agent("real", 1);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut seq = 4;
+    while Instant::now() < deadline {
+        flood(seq);
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(200));
+        if watcher.state.lock().is_ok_and(|s| s.1 == ["real"]) {
+            break;
+        }
+    }
+    watcher.wait(
+        Duration::from_secs(5),
+        "goals for the real robot only",
+        |s| s.1 == ["real"] && s.3.iter().all(|r| r == "real"),
+    );
 }
 
 #[test]

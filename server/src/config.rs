@@ -23,6 +23,8 @@ pub struct ServiceConfig {
     pub status_period_ms: u64,
     /// Largest number of robots served; more are rejected and counted.
     pub max_robots: usize,
+    /// What a peer may make the service hold (`[planner.limits]`).
+    pub limits: FleetLimits,
     pub analysis: AnalysisConfig,
     /// Giving up frontiers and overriding goals (the in-process
     /// environment's rule, `EnvConfig::supervisor`).
@@ -40,9 +42,51 @@ impl Default for ServiceConfig {
             full_frame_every: 10,
             status_period_ms: 1000,
             max_robots: 512,
+            limits: FleetLimits::default(),
             analysis: AnalysisConfig::default(),
             supervisor: SupervisorConfig::default(),
             classical: PlannerConfig::default(),
+        }
+    }
+}
+
+/// Bounds on what peers can make the planner service hold, and how fast they
+/// may send. Every bound is counted when it bites (`rejected.<topic>.<kind>`
+/// in `PlannerStatus.counters`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FleetLimits {
+    /// Robots heard from (pose or map) whose liveliness token has not been
+    /// seen yet, at most (their data is refused beyond that, as
+    /// `no_liveliness`); a robot's token always gets it a table slot, evicting
+    /// such a pending entry (or a robot whose token is gone) if the table is
+    /// full. Pending robots never get goals. Lockstep mode (a simulation that
+    /// waits for every message it listed) has no pending limit.
+    pub max_pending_robots: usize,
+    /// A pending robot whose token does not appear within this time is
+    /// forgotten, milliseconds.
+    pub pending_ttl_ms: u64,
+    /// Messages per second each robot may send per topic (pose, map), with
+    /// bursts of `burst_msgs`; more are dropped (`rate_limited`). 0: no limit.
+    /// Lockstep mode, where the sim sets the pace, is never limited.
+    pub msgs_per_sec_per_robot: f64,
+    pub burst_msgs: f64,
+    /// Trajectory points kept per robot (the oldest are dropped).
+    pub max_trajectory_points: usize,
+    /// Events queued between the transport's callbacks and the service loop;
+    /// when full the callbacks wait (backpressure, nothing dropped).
+    pub event_queue: usize,
+}
+
+impl Default for FleetLimits {
+    fn default() -> Self {
+        Self {
+            max_pending_robots: 64,
+            pending_ttl_ms: 10_000,
+            msgs_per_sec_per_robot: 500.0,
+            burst_msgs: 1000.0,
+            max_trajectory_points: 100_000,
+            event_queue: 8192,
         }
     }
 }

@@ -18,7 +18,7 @@ mod lockstep;
 mod publish;
 mod service;
 
-pub use config::{PlannerProcessConfig, ServiceConfig};
+pub use config::{FleetLimits, PlannerProcessConfig, ServiceConfig};
 pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
 pub use service::{run, ServiceReport, LATENCY_WINDOW};

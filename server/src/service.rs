@@ -79,7 +79,7 @@ pub fn run(
 ) -> Result<ServiceReport, ServiceError> {
     let planner = factory.create(&cfg.planner, cfg.classical)?;
     let pubs = Publishers::new(transport.as_ref(), keys)?;
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(8192);
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(cfg.limits.event_queue.max(1));
     let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;
     let _token = transport.declare_token(&keys.alive_planner())?;
     tracing::info!(planner = cfg.planner, transport = transport.kind(), fleet = %keys.fleet(), lockstep = cfg.lockstep, "planner service up");
@@ -87,7 +87,7 @@ pub fn run(
     let mut svc = Service {
         cfg,
         report: ServiceReport::default(),
-        fleet: Fleet::default(),
+        fleet: Fleet::new(cfg.max_robots, cfg.limits.clone(), cfg.lockstep),
         cycle: DecisionCycle::new(planner, cfg.supervisor),
         joint_map: JointMapPublisher::default(),
         lockstep: Lockstep::default(),
@@ -156,10 +156,15 @@ impl Service<'_> {
             return;
         }
         self.fleet
-            .handle(event, &mut self.report.counters, self.cfg.max_robots);
+            .handle(event, &mut self.report.counters, Instant::now());
     }
 
     fn publish_status(&mut self, pubs: &Publishers) -> Result<(), ServiceError> {
+        for _ in 0..self.fleet.expire_pending(Instant::now()) {
+            self.report
+                .counters
+                .reject("robot", "expired_without_liveliness");
+        }
         self.status_seq += 1;
         let known_free_m2 = self.fleet.joint.as_ref().map_or(0.0, |j| {
             j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()

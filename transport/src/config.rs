@@ -83,6 +83,13 @@ pub struct ZenohConfig {
     /// Send every message at once instead of batching small ones (lower latency,
     /// lower small-message throughput).
     pub express: bool,
+    /// Largest message Zenoh reassembles from a link, bytes; bigger ones are
+    /// dropped before they reach the application (Zenoh's own default is
+    /// 1 GiB). 0 leaves Zenoh's setting.
+    pub max_message_bytes: usize,
+    /// Most unicast sessions (peers or clients) this process accepts; 0
+    /// leaves Zenoh's setting (1000).
+    pub max_sessions: usize,
 }
 
 impl Default for ZenohConfig {
@@ -97,6 +104,8 @@ impl Default for ZenohConfig {
             shm_pool_bytes: 64 * 1024 * 1024,
             shm_threshold_bytes: 1024,
             express: false,
+            max_message_bytes: 32 * 1024 * 1024,
+            max_sessions: 0,
         }
     }
 }

@@ -67,6 +67,18 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
     if shm {
         set("transport/shared_memory/enabled", "true".into())?;
     }
+    if cfg.max_message_bytes > 0 {
+        set(
+            "transport/link/rx/max_message_size",
+            cfg.max_message_bytes.to_string(),
+        )?;
+    }
+    if cfg.max_sessions > 0 {
+        set(
+            "transport/unicast/max_sessions",
+            cfg.max_sessions.to_string(),
+        )?;
+    }
     Ok(zc)
 }
 
