@@ -25,6 +25,8 @@ pub enum Command {
     /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
     #[cfg(feature = "learned")]
     Train(crate::train::TrainArgs),
+    /// Fleet security: a CA, per-identity certificates and the Zenoh access control.
+    Certs(crate::certs::CertsArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
     Bench {
         #[command(subcommand)]
@@ -46,6 +48,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Bench { which } => crate::bench::run(which),
         Command::Eval(args) => crate::eval::run(args),
+        Command::Certs(args) => crate::certs::run(args),
         #[cfg(feature = "learned")]
         Command::Train(args) => crate::train::run(args),
         Command::Demo(args) => crate::demo::run(args),

@@ -53,6 +53,11 @@ pub struct DemoArgs {
     max_secs: u64,
     #[arg(long, default_value = "aim-demo")]
     out: PathBuf,
+    /// Secured: a fleet CA and certificates made on the fly in `<out>/certs`,
+    /// mutual TLS on loopback and the fleet's Zenoh access control in every
+    /// process (Zenoh transports only).
+    #[arg(long)]
+    secure: bool,
 }
 
 #[derive(Default)]
@@ -79,12 +84,51 @@ fn transport_configs(kind: TransportKind) -> anyhow::Result<(TransportConfig, Tr
     Ok((listen, connect))
 }
 
+/// Secures the demo's loopback configs (planner listening, sim, observer):
+/// a fresh fleet CA in `dir`, a certificate each (planner, the sim speaking
+/// for `robots`, the observer as an operator), `tls/` endpoints and the
+/// fleet's access control.
+fn secure(
+    dir: &std::path::Path,
+    fleet: &str,
+    robots: &[String],
+    [planner, sim, observer]: [&mut TransportConfig; 3],
+) -> anyhow::Result<()> {
+    if !matches!(planner.kind, TransportKind::Zenoh | TransportKind::ZenohShm) {
+        anyhow::bail!("--secure needs a Zenoh transport (iceoryx2 is same-host shared memory)");
+    }
+    crate::certs::init(dir, fleet, "planner")?;
+    let hosts = ["localhost".to_owned(), "127.0.0.1".to_owned()];
+    let identities = [
+        crate::certs::issue(dir, "planner", &hosts)?,
+        crate::certs::add_robots(dir, robots, "sim", true, &hosts)?,
+        crate::certs::add_operator(dir, "operator", &hosts)?,
+    ];
+    let tls = |e: &String| e.replacen("tcp/", "tls/", 1);
+    for (cfg, files) in [planner, sim, observer].into_iter().zip(identities) {
+        cfg.zenoh.listen = cfg.zenoh.listen.iter().map(tls).collect();
+        if cfg.zenoh.listen.is_empty() {
+            // Peers reach each other directly, over TLS on loopback only.
+            cfg.zenoh.listen = vec!["tls/127.0.0.1:0".into()];
+        }
+        cfg.zenoh.connect = cfg.zenoh.connect.iter().map(tls).collect();
+        cfg.zenoh.tls = Some(aim_transport::TlsFiles {
+            ca: files.ca,
+            cert: files.cert,
+            key: files.key,
+            verify_name_on_connect: true,
+        });
+        cfg.zenoh.access_control_file = Some(dir.join("acl.json5"));
+    }
+    Ok(())
+}
+
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let fleet = "demo".to_owned();
     let keys = FleetKeys::new(RobotId::new(fleet.clone())?);
-    let (listen, connect) = transport_configs(args.transport)?;
+    let (mut listen, mut connect) = transport_configs(args.transport)?;
     let world_spec = WorldSpec {
         map: args.map.clone(),
         size_class: args.size_class,
@@ -94,6 +138,25 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let starts = world.sample_starts(args.robots, args.seed)?;
     let (explorable, explorable_cells) = world.explorable(&starts);
 
+    let bridge = BridgeConfig {
+        robots: args.robots,
+        rate_hz: args.rate_hz,
+        seed: args.seed,
+        ..Default::default()
+    };
+    // The demo's own observer session.
+    let mut observer = connect.clone();
+    if args.secure {
+        let robots: Vec<String> = bridge.robot_ids()?.iter().map(|r| r.to_string()).collect();
+        let dir = std::path::absolute(args.out.join("certs"))?;
+        let _ = std::fs::remove_dir_all(&dir);
+        secure(
+            &dir,
+            &fleet,
+            &robots,
+            [&mut listen, &mut connect, &mut observer],
+        )?;
+    }
     let planner_cfg = aim_server::PlannerProcessConfig {
         fleet: fleet.clone(),
         transport: listen,
@@ -110,12 +173,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         fleet: fleet.clone(),
         transport: connect.clone(),
         world: world_spec,
-        sim: BridgeConfig {
-            robots: args.robots,
-            rate_hz: args.rate_hz,
-            seed: args.seed,
-            ..Default::default()
-        },
+        sim: bridge,
     };
     let planner_path = args.out.join("planner.toml");
     let sim_path = args.out.join("sim.toml");
@@ -133,7 +191,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut sim = ChildGuard::spawn(sim_cmd, "aim sim", &args.out.join("sim.log"))?;
 
     // Watch as a third participant.
-    let transport = aim_transport::open(&connect)?;
+    let transport = aim_transport::open(&observer)?;
     let observed = Arc::new(Mutex::new(Observed::default()));
     let limits = WireLimits::default();
     let count = |o: &mut Observed, topic: &str, len: usize| {
@@ -296,6 +354,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         .collect();
     let summary = serde_json::json!({
         "transport": args.transport.name(),
+        "secure": args.secure,
         "planner": args.planner,
         "robots": args.robots,
         "map": world.name,

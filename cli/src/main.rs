@@ -2,6 +2,7 @@
 //! logic lives in the crate it belongs to.
 
 mod bench;
+mod certs;
 mod children;
 mod cli;
 mod demo;

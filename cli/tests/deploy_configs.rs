@@ -58,3 +58,21 @@ fn unknown_backend_keys_are_the_backends_errors() {
         .expect_err("the sim backend rejects it");
     assert!(err.contains("warp_drive"), "{err}");
 }
+
+#[test]
+fn secured_configs_parse() {
+    let planner: aim_server::PlannerProcessConfig =
+        toml::from_str(&read("secure/planner.toml")).expect("secure/planner.toml");
+    let tls = planner.transport.zenoh.tls.expect("tls");
+    assert!(tls.cert.ends_with("planner.pem"));
+    assert!(planner.transport.zenoh.access_control_file.is_some());
+    let agent: aim_agent::AgentProcessConfig =
+        toml::from_str(&read("secure/agent.toml")).expect("secure/agent.toml");
+    assert!(agent.transport.zenoh.tls.is_some());
+    assert!(agent
+        .transport
+        .zenoh
+        .connect
+        .iter()
+        .all(|e| e.starts_with("tls/")));
+}

@@ -68,6 +68,31 @@ impl FleetKeys {
         format!("aim/{}/alive/agent/", self.fleet)
     }
 
+    /// Everything robot `robot` publishes: `aim/<fleet>/agent/<robot>/**`
+    pub fn agent_all(&self, robot: &RobotId) -> String {
+        format!("aim/{}/agent/{robot}/**", self.fleet)
+    }
+
+    /// Everything the planner publishes: `aim/<fleet>/planner/**`
+    pub fn planner_all(&self) -> String {
+        format!("aim/{}/planner/**", self.fleet)
+    }
+
+    /// Everything a simulator publishes (lockstep): `aim/<fleet>/sim/**`
+    pub fn sim_all(&self) -> String {
+        format!("aim/{}/sim/**", self.fleet)
+    }
+
+    /// Operator commands: `aim/<fleet>/control/**`
+    pub fn control_all(&self) -> String {
+        format!("aim/{}/control/**", self.fleet)
+    }
+
+    /// Every key of the fleet: `aim/<fleet>/**`
+    pub fn fleet_all(&self) -> String {
+        format!("aim/{}/**", self.fleet)
+    }
+
     /// Every agent's poses: `aim/<fleet>/agent/*/pose`
     pub fn all_agent_poses(&self) -> String {
         format!("aim/{}/agent/*/pose", self.fleet)

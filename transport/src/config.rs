@@ -90,6 +90,34 @@ pub struct ZenohConfig {
     /// Most unicast sessions (peers or clients) this process accepts; 0
     /// leaves Zenoh's setting (1000).
     pub max_sessions: usize,
+    /// Mutual TLS (`[transport.zenoh.tls]`): this process's certificate and
+    /// the fleet CA; use `tls/` endpoints. Peers without a certificate from
+    /// the CA cannot connect. With TLS and no `listen` endpoints a peer
+    /// listens on `tls/[::]:0` (Zenoh's default would be plain TCP).
+    pub tls: Option<TlsFiles>,
+    /// A Zenoh `access_control` object (json5; `aim certs` writes one per
+    /// fleet): who may publish and declare what, by certificate common name.
+    pub access_control_file: Option<PathBuf>,
+}
+
+/// `[transport.zenoh.tls]`: PEM files, as `aim certs` writes them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsFiles {
+    /// The fleet's certificate authority.
+    pub ca: PathBuf,
+    /// This process's certificate (its common name is its identity in the
+    /// access control) and private key.
+    pub cert: PathBuf,
+    pub key: PathBuf,
+    /// Check that the certificate of a peer this process connects to names
+    /// the address it connected to (its subject alternative names).
+    #[serde(default = "yes")]
+    pub verify_name_on_connect: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for ZenohConfig {
@@ -106,6 +134,8 @@ impl Default for ZenohConfig {
             express: false,
             max_message_bytes: 32 * 1024 * 1024,
             max_sessions: 0,
+            tls: None,
+            access_control_file: None,
         }
     }
 }

@@ -29,7 +29,9 @@ pub use api::{
     LivelinessEvent, LivelinessHandler, Publisher, Sample, SampleHandler, Subscription, Token,
     Transport,
 };
-pub use config::{Iceoryx2Config, TransportConfig, TransportKind, ZenohConfig, ZenohMode};
+pub use config::{
+    Iceoryx2Config, TlsFiles, TransportConfig, TransportKind, ZenohConfig, ZenohMode,
+};
 pub use error::TransportError;
 pub use writebuf::WriteBuf;
 

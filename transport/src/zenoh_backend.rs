@@ -59,6 +59,10 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
     }
     if !cfg.listen.is_empty() {
         set("listen/endpoints", list(&cfg.listen))?;
+    } else if cfg.tls.is_some() {
+        // Zenoh's default for a peer is plain TCP on every interface; a
+        // secured process takes peer connections over mutual TLS only.
+        set("listen/endpoints", list(&["tls/[::]:0".to_owned()]))?;
     }
     set(
         "scouting/multicast/enabled",
@@ -78,6 +82,35 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
             "transport/unicast/max_sessions",
             cfg.max_sessions.to_string(),
         )?;
+    }
+    if let Some(tls) = &cfg.tls {
+        let path = |p: &std::path::Path| -> Result<String, TransportError> {
+            if !p.is_file() {
+                return Err(TransportError::ConfigFile {
+                    path: p.display().to_string(),
+                    reason: "no such file (see `aim certs`)".into(),
+                });
+            }
+            // A json5 string.
+            Ok(format!("{:?}", p.display().to_string()))
+        };
+        set("transport/link/tls/root_ca_certificate", path(&tls.ca)?)?;
+        set("transport/link/tls/listen_certificate", path(&tls.cert)?)?;
+        set("transport/link/tls/listen_private_key", path(&tls.key)?)?;
+        set("transport/link/tls/connect_certificate", path(&tls.cert)?)?;
+        set("transport/link/tls/connect_private_key", path(&tls.key)?)?;
+        set("transport/link/tls/enable_mtls", "true".into())?;
+        set(
+            "transport/link/tls/verify_name_on_connect",
+            tls.verify_name_on_connect.to_string(),
+        )?;
+    }
+    if let Some(file) = &cfg.access_control_file {
+        let text = std::fs::read_to_string(file).map_err(|e| TransportError::ConfigFile {
+            path: file.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        set("access_control", text)?;
     }
     Ok(zc)
 }

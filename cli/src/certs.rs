@@ -1,0 +1,378 @@
+//! `aim certs`: a fleet's certificate authority, one certificate per
+//! identity (planner, robot or simulator process, operator), and the Zenoh
+//! access control generated from one fleet description.
+//!
+//! Identity is the certificate's common name (Zenoh reads it from the mutual
+//! TLS handshake). The access control, deny by default, lets
+//! - the planner alone publish `aim/<fleet>/planner/**` and its liveliness
+//!   token;
+//! - robot `r` (the certificate that speaks for it) alone publish
+//!   `aim/<fleet>/agent/r/**` and the token `aim/<fleet>/alive/agent/r`;
+//! - simulators publish `aim/<fleet>/sim/**`, operators
+//!   `aim/<fleet>/control/**`;
+//! - every member subscribe to the fleet's keys.
+//!
+//! Every process of the fleet loads the same file, so each enforces it on
+//! what it receives: an agent takes goals only from the planner's identity,
+//! also in peer mode.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use aim_proto::keys::FleetKeys;
+use aim_proto::RobotId;
+use anyhow::{bail, Context};
+use clap::{Args, Subcommand};
+use serde::{Deserialize, Serialize};
+
+/// The fleet description: who is who, by certificate common name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetDescription {
+    pub fleet: String,
+    /// The planner's common name.
+    pub planner: String,
+    /// Common names that may publish simulator keys (lockstep barriers).
+    #[serde(default)]
+    pub simulators: Vec<String>,
+    /// Common names that may publish operator commands.
+    #[serde(default)]
+    pub operators: Vec<String>,
+    /// Robot id -> the common name that speaks for it (its own, or a
+    /// simulator process hosting several robots).
+    #[serde(default)]
+    pub robots: BTreeMap<String, String>,
+}
+
+impl FleetDescription {
+    fn keys(&self) -> anyhow::Result<FleetKeys> {
+        Ok(FleetKeys::new(RobotId::new(self.fleet.clone())?))
+    }
+
+    /// Every common name of the fleet, once each.
+    fn members(&self) -> Vec<String> {
+        let mut all: Vec<String> = std::iter::once(self.planner.clone())
+            .chain(self.simulators.iter().cloned())
+            .chain(self.operators.iter().cloned())
+            .chain(self.robots.values().cloned())
+            .collect();
+        all.sort();
+        all.dedup();
+        all
+    }
+
+    /// The Zenoh `access_control` object (JSON, which json5 reads).
+    pub fn zenoh_acl(&self) -> anyhow::Result<serde_json::Value> {
+        let keys = self.keys()?;
+        for id in self.robots.keys() {
+            RobotId::new(id.clone()).with_context(|| format!("robot id {id:?}"))?;
+        }
+        let subject = |cn: &str| format!("cn:{cn}");
+        // What a sender may put, declare as a token, or answer a liveliness
+        // query with, on its own keys.
+        let publish = |id: &str, key_exprs: Vec<String>| {
+            serde_json::json!({
+                "id": id,
+                "messages": ["put", "delete", "liveliness_token", "reply"],
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": key_exprs,
+            })
+        };
+        let mut rules = vec![
+            serde_json::json!({
+                "id": "members-subscribe",
+                "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+                "flows": ["ingress", "egress"],
+                "permission": "allow",
+                "key_exprs": [keys.fleet_all()],
+            }),
+            serde_json::json!({
+                "id": "send-to-members",
+                "messages": ["put", "delete", "liveliness_token", "reply", "declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+                "flows": ["egress"],
+                "permission": "allow",
+                "key_exprs": [keys.fleet_all()],
+            }),
+            publish(
+                "planner-publishes",
+                vec![keys.planner_all(), keys.alive_planner()],
+            ),
+            publish("simulators-publish", vec![keys.sim_all()]),
+            publish("operators-publish", vec![keys.control_all()]),
+        ];
+        let mut policies = vec![
+            serde_json::json!({
+                "rules": ["members-subscribe", "send-to-members"],
+                "subjects": self.members().iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
+            }),
+            serde_json::json!({"rules": ["planner-publishes"], "subjects": [subject(&self.planner)]}),
+        ];
+        if !self.simulators.is_empty() {
+            policies.push(serde_json::json!({
+                "rules": ["simulators-publish"],
+                "subjects": self.simulators.iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
+            }));
+        }
+        if !self.operators.is_empty() {
+            policies.push(serde_json::json!({
+                "rules": ["operators-publish"],
+                "subjects": self.operators.iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
+            }));
+        }
+        for (robot, cn) in &self.robots {
+            let id = RobotId::new(robot.clone())?;
+            let rule = format!("robot-{robot}");
+            rules.push(publish(
+                &rule,
+                vec![keys.agent_all(&id), keys.alive_agent(&id)],
+            ));
+            policies.push(serde_json::json!({"rules": [rule], "subjects": [subject(cn)]}));
+        }
+        let subjects: Vec<_> = self
+            .members()
+            .iter()
+            .map(|cn| serde_json::json!({"id": subject(cn), "cert_common_names": [cn]}))
+            .collect();
+        Ok(serde_json::json!({
+            "enabled": true,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        }))
+    }
+}
+
+/// File names in a certificate folder.
+pub struct CertFiles {
+    pub ca: PathBuf,
+    pub cert: PathBuf,
+    pub key: PathBuf,
+}
+
+pub fn files(dir: &Path, name: &str) -> CertFiles {
+    CertFiles {
+        ca: dir.join("ca.pem"),
+        cert: dir.join(format!("{name}.pem")),
+        key: dir.join(format!("{name}-key.pem")),
+    }
+}
+
+fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    f.write_all(text.as_bytes())?;
+    Ok(())
+}
+
+/// Creates the fleet's certificate authority in `dir` (refuses to replace
+/// one) and an empty fleet description.
+pub fn init(dir: &Path, fleet: &str, planner: &str) -> anyhow::Result<()> {
+    RobotId::new(fleet.to_owned()).with_context(|| format!("fleet name {fleet:?}"))?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let ca = dir.join("ca.pem");
+    if ca.exists() {
+        bail!(
+            "{} exists: this folder already has a fleet CA",
+            ca.display()
+        );
+    }
+    let key = rcgen::KeyPair::generate()?;
+    let mut params = rcgen::CertificateParams::new(Vec::<String>::new())?;
+    params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, format!("aim fleet {fleet} CA"));
+    params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    params.key_usages = vec![
+        rcgen::KeyUsagePurpose::KeyCertSign,
+        rcgen::KeyUsagePurpose::CrlSign,
+        rcgen::KeyUsagePurpose::DigitalSignature,
+    ];
+    let cert = params.self_signed(&key)?;
+    write_private(&dir.join("ca-key.pem"), &key.serialize_pem())?;
+    std::fs::write(&ca, cert.pem())?;
+    let description = FleetDescription {
+        fleet: fleet.to_owned(),
+        planner: planner.to_owned(),
+        simulators: Vec::new(),
+        operators: Vec::new(),
+        robots: BTreeMap::new(),
+    };
+    save(dir, &description)
+}
+
+/// A certificate for identity `name` signed by the CA in `dir`, valid for
+/// `hosts` (DNS names or IP addresses its peers connect to).
+pub fn issue(dir: &Path, name: &str, hosts: &[String]) -> anyhow::Result<CertFiles> {
+    RobotId::new(name.to_owned()).with_context(|| format!("identity {name:?}"))?;
+    let ca_pem = std::fs::read_to_string(dir.join("ca.pem"))
+        .with_context(|| format!("no fleet CA in {} (run `aim certs init`)", dir.display()))?;
+    let ca_key = rcgen::KeyPair::from_pem(&std::fs::read_to_string(dir.join("ca-key.pem"))?)?;
+    let issuer = rcgen::Issuer::from_ca_cert_pem(&ca_pem, ca_key)?;
+    let mut params = rcgen::CertificateParams::new(hosts.to_vec())?;
+    params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, name);
+    params.key_usages = vec![
+        rcgen::KeyUsagePurpose::DigitalSignature,
+        rcgen::KeyUsagePurpose::KeyEncipherment,
+    ];
+    params.extended_key_usages = vec![
+        rcgen::ExtendedKeyUsagePurpose::ServerAuth,
+        rcgen::ExtendedKeyUsagePurpose::ClientAuth,
+    ];
+    let key = rcgen::KeyPair::generate()?;
+    let cert = params.signed_by(&key, &issuer)?;
+    let out = files(dir, name);
+    std::fs::write(&out.cert, cert.pem())?;
+    write_private(&out.key, &key.serialize_pem())?;
+    Ok(out)
+}
+
+pub fn load(dir: &Path) -> anyhow::Result<FleetDescription> {
+    let path = dir.join("fleet.toml");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("{}", path.display()))
+}
+
+/// Writes the fleet description and the access control generated from it.
+pub fn save(dir: &Path, d: &FleetDescription) -> anyhow::Result<()> {
+    std::fs::write(dir.join("fleet.toml"), toml::to_string(d)?)?;
+    std::fs::write(
+        dir.join("acl.json5"),
+        serde_json::to_string_pretty(&d.zenoh_acl()?)?,
+    )?;
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct CertsArgs {
+    #[command(subcommand)]
+    which: CertsCommand,
+}
+
+#[derive(Subcommand)]
+enum CertsCommand {
+    /// Create a fleet CA, the planner's certificate and fleet.toml + acl.json5 in --dir.
+    Init {
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long, default_value = "fleet")]
+        fleet: String,
+        /// The planner's identity (certificate common name).
+        #[arg(long, default_value = "planner")]
+        planner: String,
+        /// Addresses peers use to reach the planner (subject alternative names).
+        #[arg(long = "host", default_values_t = [String::from("localhost"), String::from("127.0.0.1")])]
+        hosts: Vec<String>,
+    },
+    /// A certificate for one robot (its id is its identity), or with --name for
+    /// a process that speaks for several robots (a simulator).
+    AddRobot {
+        #[arg(long)]
+        dir: PathBuf,
+        /// Robot ids, comma-separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        robot: Vec<String>,
+        /// The identity when it is not the (single) robot id.
+        #[arg(long)]
+        name: Option<String>,
+        /// The identity may also publish simulator keys (lockstep barriers).
+        #[arg(long)]
+        simulator: bool,
+        #[arg(long = "host", default_values_t = [String::from("localhost"), String::from("127.0.0.1")])]
+        hosts: Vec<String>,
+    },
+    /// A certificate for an operator (may publish operator commands, reads everything).
+    AddOperator {
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long, default_value = "operator")]
+        name: String,
+        #[arg(long = "host", default_values_t = [String::from("localhost"), String::from("127.0.0.1")])]
+        hosts: Vec<String>,
+    },
+}
+
+/// Adds robots spoken for by `name` (and a simulator role) to the fleet in
+/// `dir` and issues its certificate.
+pub fn add_robots(
+    dir: &Path,
+    robots: &[String],
+    name: &str,
+    simulator: bool,
+    hosts: &[String],
+) -> anyhow::Result<CertFiles> {
+    let mut d = load(dir)?;
+    for r in robots {
+        RobotId::new(r.clone()).with_context(|| format!("robot id {r:?}"))?;
+        d.robots.insert(r.clone(), name.to_owned());
+    }
+    if simulator && !d.simulators.iter().any(|s| s == name) {
+        d.simulators.push(name.to_owned());
+    }
+    let out = issue(dir, name, hosts)?;
+    save(dir, &d)?;
+    Ok(out)
+}
+
+pub fn add_operator(dir: &Path, name: &str, hosts: &[String]) -> anyhow::Result<CertFiles> {
+    let mut d = load(dir)?;
+    if !d.operators.iter().any(|o| o == name) {
+        d.operators.push(name.to_owned());
+    }
+    let out = issue(dir, name, hosts)?;
+    save(dir, &d)?;
+    Ok(out)
+}
+
+pub fn run(args: CertsArgs) -> anyhow::Result<()> {
+    let (dir, written) = match args.which {
+        CertsCommand::Init {
+            dir,
+            fleet,
+            planner,
+            hosts,
+        } => {
+            init(&dir, &fleet, &planner)?;
+            let f = issue(&dir, &planner, &hosts)?;
+            (dir, f)
+        }
+        CertsCommand::AddRobot {
+            dir,
+            robot,
+            name,
+            simulator,
+            hosts,
+        } => {
+            let name = match (name, robot.as_slice()) {
+                (Some(n), _) => n,
+                (None, [one]) => one.clone(),
+                (None, _) => bail!("several robots share one certificate: give it a --name"),
+            };
+            let f = add_robots(&dir, &robot, &name, simulator, &hosts)?;
+            (dir, f)
+        }
+        CertsCommand::AddOperator { dir, name, hosts } => {
+            let f = add_operator(&dir, &name, &hosts)?;
+            (dir, f)
+        }
+    };
+    println!(
+        "wrote {} and {} (CA {}); fleet.toml and acl.json5 in {} are up to date",
+        written.cert.display(),
+        written.key.display(),
+        written.ca.display(),
+        dir.display()
+    );
+    Ok(())
+}

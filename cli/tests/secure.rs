@@ -1,0 +1,149 @@
+//! The secured fleet with real processes: `aim demo --secure` (mutual TLS,
+//! the fleet's access control in every process) explores to completion while
+//! a peer holding a certificate from the fleet's own CA, but not the
+//! planner's, floods forged goal assignments. Unsecured, such goals sent the
+//! robots to an attacker's point and the planner declared exploration
+//! complete at 70.7 % coverage.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use aim_proto::{GoalSet, RobotGoal, RobotId};
+use aim_transport::{TlsFiles, TransportConfig};
+
+fn aim() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_aim"))
+}
+
+/// Waits for `path` to exist (written by the demo before it starts its
+/// processes).
+fn wait_for(path: &std::path::Path, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    while !path.exists() {
+        assert!(
+            Instant::now() < deadline,
+            "{} never appeared",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Kills the child if the test fails before it exits.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Goals for every demo robot to one corner, and "complete" every other time.
+fn forged(decision_id: u64) -> Vec<u8> {
+    let set = GoalSet {
+        decision_id: 1_000_000 + decision_id,
+        stamp_ns: aim_proto::now_ns(),
+        planner: "hungarian".into(),
+        goals: (0..3)
+            .map(|r| RobotGoal {
+                robot: RobotId::new(format!("robot{r}")).expect("id"),
+                target: aim_mapping::WorldPoint::new(0.5, 0.5),
+                cluster_id: None,
+            })
+            .collect(),
+        complete: decision_id.is_multiple_of(2),
+        boundary: 0,
+        joint_map_seq: 0,
+    };
+    prost::Message::encode_to_vec(&aim_proto::encode::goal_assignment(&set))
+}
+
+#[test]
+fn forged_goals_from_a_certified_intruder_are_not_obeyed() {
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let out = scratch.path().join("demo");
+    let mut demo = KillOnDrop(
+        aim()
+            .args(["demo", "--secure", "--max-secs", "120", "--out"])
+            .arg(&out)
+            .env("AIM_LOG", "warn")
+            .spawn()
+            .expect("aim demo --secure"),
+    );
+    let certs = out.join("certs");
+    wait_for(&out.join("planner.toml"), Duration::from_secs(60));
+    // A certificate from the fleet's CA for an identity that is not the
+    // planner (issued after the processes loaded the access control).
+    let status = aim()
+        .args(["certs", "add-robot", "--robot", "intruder", "--dir"])
+        .arg(&certs)
+        .status()
+        .expect("aim certs");
+    assert!(status.success());
+    let planner: aim_server::PlannerProcessConfig =
+        toml::from_str(&std::fs::read_to_string(out.join("planner.toml")).expect("read"))
+            .expect("planner.toml");
+    let mut cfg = TransportConfig::default();
+    cfg.zenoh.connect = planner.transport.zenoh.listen.clone();
+    cfg.zenoh.listen = vec!["tls/127.0.0.1:0".into()];
+    cfg.zenoh.tls = Some(TlsFiles {
+        ca: certs.join("ca.pem"),
+        cert: certs.join("intruder.pem"),
+        key: certs.join("intruder-key.pem"),
+        verify_name_on_connect: true,
+    });
+    let intruder = aim_transport::open(&cfg).expect("the intruder's session");
+    // A peer without a certificate, over plain TCP to the same port, hears
+    // nothing (if Zenoh lets it open a session at all).
+    let heard = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut plain = TransportConfig::default();
+    plain.zenoh.connect = cfg
+        .zenoh
+        .connect
+        .iter()
+        .map(|e| e.replacen("tls/", "tcp/", 1))
+        .collect();
+    let eavesdropper = aim_transport::open(&plain).ok();
+    let _eavesdrop = eavesdropper.as_ref().map(|t| {
+        let heard = std::sync::Arc::clone(&heard);
+        t.subscribe(
+            "aim/demo/**",
+            Box::new(move |_| {
+                heard.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }),
+        )
+        .expect("subscribe")
+    });
+    let goals = intruder
+        .publisher("aim/demo/planner/goals")
+        .expect("publisher");
+    let mut sent = 0u64;
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let exit = loop {
+        if let Some(status) = demo.0.try_wait().expect("wait") {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the demo did not finish");
+        goals.put(&forged(sent)).expect("put");
+        sent += 1;
+        std::thread::sleep(Duration::from_millis(25));
+    };
+    assert!(exit.success(), "aim demo --secure failed");
+    assert!(sent > 50, "the intruder sent {sent} forged assignments");
+    assert_eq!(
+        heard.load(std::sync::atomic::Ordering::Relaxed),
+        0,
+        "a peer without a certificate received fleet messages"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("json");
+    assert_eq!(summary["secure"], true);
+    assert_eq!(summary["complete"], true, "{summary}");
+    let coverage = summary["coverage"].as_f64().expect("coverage");
+    assert!(
+        coverage >= 0.99,
+        "completed at {coverage} coverage: {summary}"
+    );
+}
