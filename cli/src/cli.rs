@@ -18,6 +18,8 @@ pub enum Command {
     Planner(crate::services::ConfigArg),
     /// One robot's agent (backend chosen in the config; today a simulated robot).
     Agent(crate::services::ConfigArg),
+    /// A Zenoh router in this process (planner and robots connect as clients).
+    Router(crate::services::ConfigArg),
     /// The sim-bridge: simulated robots, each a real agent, over the transport.
     Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
@@ -55,5 +57,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Planner(arg) => crate::services::planner(arg),
         Command::Agent(arg) => crate::services::agent(arg),
         Command::Sim(arg) => crate::services::sim(arg),
+        Command::Router(arg) => crate::services::router(arg),
     }
 }

@@ -167,3 +167,45 @@ pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
     let agents = aim_sim_bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
     report_agents(&agents, &arg.report, serde_json::Value::Null)
 }
+
+/// `aim router --config F`: the whole file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RouterProcessConfig {
+    /// `kind = "zenoh"` with `[transport.zenoh] mode = "router"` and the
+    /// endpoints to listen on (and the TLS and access control of a secured
+    /// fleet).
+    pub transport: aim_transport::TransportConfig,
+}
+
+/// `aim router`: a Zenoh router in this process, for fleets whose robots
+/// come and go (planner and robots are its clients), until SIGINT or SIGTERM.
+pub fn router(arg: ConfigArg) -> anyhow::Result<()> {
+    let cfg: RouterProcessConfig = read_config(&arg.config)?;
+    let z = &cfg.transport.zenoh;
+    if !matches!(
+        cfg.transport.kind,
+        aim_transport::TransportKind::Zenoh | aim_transport::TransportKind::ZenohShm
+    ) || z.mode != Some(aim_transport::ZenohMode::Router)
+    {
+        anyhow::bail!(
+            "{}: a router needs [transport] kind = \"zenoh\" and [transport.zenoh] mode = \"router\"",
+            arg.config.display()
+        );
+    }
+    if z.listen.is_empty() {
+        anyhow::bail!(
+            "{}: a router needs [transport.zenoh] listen endpoints",
+            arg.config.display()
+        );
+    }
+    let session = aim_transport::open(&cfg.transport)?;
+    let stop = stop_on_signal()?;
+    tracing::info!(listen = ?z.listen, secured = z.tls.is_some(), acl = z.access_control_file.is_some(), "router up");
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    drop(session);
+    tracing::info!("router stopped");
+    write_report(&arg.report, serde_json::json!({"stopped": true}))
+}

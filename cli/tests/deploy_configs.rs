@@ -76,3 +76,21 @@ fn secured_configs_parse() {
         .iter()
         .all(|e| e.starts_with("tls/")));
 }
+
+#[test]
+fn router_configs_parse() {
+    for name in ["router.toml", "secure/router.toml"] {
+        let text = read(name);
+        let cfg: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let transport: aim_transport::TransportConfig = cfg["transport"]
+            .clone()
+            .try_into()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(
+            transport.zenoh.mode,
+            Some(aim_transport::ZenohMode::Router),
+            "{name}"
+        );
+        assert!(!transport.zenoh.listen.is_empty(), "{name}");
+    }
+}

@@ -14,6 +14,8 @@ use aim_transport::TransportKind;
 struct Fleet {
     dir: tempfile::TempDir,
     net: TestNet,
+    /// Planner, sims and agents are clients of an `aim router` on this port.
+    router: Option<u16>,
 }
 
 impl Fleet {
@@ -25,13 +27,51 @@ impl Fleet {
         Self {
             dir,
             net: TestNet::new(kind),
+            router: None,
         }
     }
 
-    fn transport(&self, listen: bool) -> String {
-        format!("{}\n", self.net.transport_section(listen))
+    /// A fleet around `aim router` (Zenoh, clients only).
+    fn with_router(name: &str) -> Self {
+        let mut f = Self::new(name, TransportKind::Zenoh);
+        f.router = Some(f.net.port);
+        f
     }
 
+    fn transport(&self, listen: bool) -> String {
+        match self.router {
+            Some(port) => client_section(port),
+            None => format!("{}\n", self.net.transport_section(listen)),
+        }
+    }
+
+    /// `aim router` listening on the fleet's port.
+    fn router(&self) -> Proc {
+        let port = self.router.expect("a router fleet");
+        let path = self.dir.path().join("router.toml");
+        let text = format!(
+            "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"router\"\nlisten = [\"tcp/127.0.0.1:{port}\"]\n"
+        );
+        std::fs::write(&path, text).expect("write");
+        Proc::spawn(
+            "router",
+            Command::new(env!("CARGO_BIN_EXE_aim"))
+                .args(["router", "--config"])
+                .arg(&path)
+                .env("AIM_LOG", "warn"),
+        )
+        .expect("router")
+    }
+}
+
+/// `[transport]` of a client of the router on `port`.
+fn client_section(port: u16) -> String {
+    format!(
+        "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"client\"\nconnect = [\"tcp/127.0.0.1:{port}\"]\n"
+    )
+}
+
+impl Fleet {
     fn planner(&self) -> Proc {
         self.planner_with("")
     }
@@ -105,8 +145,12 @@ struct Watcher {
 
 impl Watcher {
     fn new(net: &TestNet) -> Self {
-        let cfg: aim_transport::TransportConfig =
-            toml::from_str(&net.connector_toml()).expect("transport config");
+        Self::on(&net.connector_toml())
+    }
+
+    /// A watcher whose transport is the `[transport]` body `toml`.
+    fn on(toml: &str) -> Self {
+        let cfg: aim_transport::TransportConfig = toml::from_str(toml).expect("transport config");
         let transport = aim_transport::open(&cfg).expect("session");
         let state: Arc<Mutex<WatchState>> =
             Arc::new(Mutex::new((false, Vec::new(), 0, Default::default())));
@@ -179,6 +223,38 @@ fn agents_keep_going_while_the_planner_restarts(kind: TransportKind) {
     watcher.wait(
         Duration::from_secs(240),
         "exploration complete after the restart",
+        |s| s.0,
+    );
+}
+
+/// The router of a fleet dies (SIGKILL) mid-run and comes back on the same
+/// address: the planner and the sim, both its clients, reconnect and the run
+/// completes (agents resend full frames, so the planner's map is whole).
+#[test]
+fn a_killed_router_restarts_and_the_run_completes() {
+    let fleet = Fleet::with_router("router");
+    let mut router = fleet.router();
+    let _planner = fleet.planner();
+    let port = fleet.router.expect("router");
+    let body = client_section(port).replace(
+        "[transport]\nkind = \"zenoh\"\n[transport.zenoh]",
+        "kind = \"zenoh\"\n[zenoh]",
+    );
+    let watcher = Watcher::on(&body);
+    let _sim = fleet.sim("r", 3, 5);
+    watcher.wait(Duration::from_secs(60), "first decisions", |s| s.2 >= 3);
+    router.kill9();
+    std::thread::sleep(Duration::from_secs(2));
+    let before = watcher.state.lock().map(|s| s.2).unwrap_or(0);
+    let _router2 = fleet.router();
+    watcher.wait(
+        Duration::from_secs(60),
+        "decisions after the restart",
+        |s| s.2 > before + 3,
+    );
+    watcher.wait(
+        Duration::from_secs(240),
+        "exploration complete after the router restart",
         |s| s.0,
     );
 }

@@ -53,6 +53,8 @@ pub enum ZenohMode {
     #[default]
     Peer,
     Client,
+    /// Routes for clients and peers (`aim router`).
+    Router,
 }
 
 /// `[transport.zenoh]`, used by `zenoh` and `zenoh-shm`.
