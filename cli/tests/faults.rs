@@ -64,11 +64,18 @@ impl Fleet {
     }
 }
 
-/// `[transport]` of a client of the router on `port`.
+/// `[transport]` of a Zenoh client of the router (or listening peer) on
+/// `port`: it connects there and nowhere else.
 fn client_section(port: u16) -> String {
     format!(
-        "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"client\"\nconnect = [\"tcp/127.0.0.1:{port}\"]\n"
+        "[transport]\n{}",
+        client_body(port).replace("[zenoh]", "[transport.zenoh]")
     )
+}
+
+/// The same as a transport config's own TOML.
+fn client_body(port: u16) -> String {
+    format!("kind = \"zenoh\"\n[zenoh]\nmode = \"client\"\nconnect = [\"tcp/127.0.0.1:{port}\"]\n")
 }
 
 impl Fleet {
@@ -95,10 +102,14 @@ impl Fleet {
     }
 
     fn sim(&self, prefix: &str, robots: usize, seed: u64) -> Proc {
+        self.sim_on(prefix, robots, seed, &self.transport(false))
+    }
+
+    /// An `aim sim` with the `[transport]` section `transport`.
+    fn sim_on(&self, prefix: &str, robots: usize, seed: u64, transport: &str) -> Proc {
         let path = self.dir.path().join(format!("sim-{prefix}.toml"));
         let text = format!(
-            "fleet = \"faults\"\n{}[world]\nsize_class = \"medium\"\nworld_seed = 4\n[sim]\nrobots = {robots}\nrate_hz = 40.0\nseed = {seed}\nrobot_prefix = \"{prefix}\"\n",
-            self.transport(false)
+            "fleet = \"faults\"\n{transport}[world]\nsize_class = \"medium\"\nworld_seed = 4\n[sim]\nrobots = {robots}\nrate_hz = 40.0\nseed = {seed}\nrobot_prefix = \"{prefix}\"\n"
         );
         std::fs::write(&path, text).expect("write");
         Proc::spawn(
@@ -119,10 +130,14 @@ type WatchState = (bool, Vec<String>, u64, std::collections::BTreeSet<String>);
 impl Fleet {
     /// One `aim agent` process (a simulated robot) with its own id.
     fn agent(&self, robot: &str, seed: u64) -> Proc {
+        self.agent_on(robot, seed, &self.transport(false))
+    }
+
+    /// One `aim agent` process with the `[transport]` section `transport`.
+    fn agent_on(&self, robot: &str, seed: u64, transport: &str) -> Proc {
         let path = self.dir.path().join(format!("agent-{robot}.toml"));
         let text = format!(
-            "fleet = \"faults\"\nrobot = \"{robot}\"\n{}[backend]\nkind = \"sim\"\n[backend.world]\nsize_class = \"medium\"\nworld_seed = 4\n[backend.sim]\nrate_hz = 40.0\nseed = {seed}\n",
-            self.transport(false)
+            "fleet = \"faults\"\nrobot = \"{robot}\"\n{transport}[backend]\nkind = \"sim\"\n[backend.world]\nsize_class = \"medium\"\nworld_seed = 4\n[backend.sim]\nrate_hz = 40.0\nseed = {seed}\n"
         );
         std::fs::write(&path, text).expect("write");
         Proc::spawn(
@@ -151,7 +166,19 @@ impl Watcher {
     /// A watcher whose transport is the `[transport]` body `toml`.
     fn on(toml: &str) -> Self {
         let cfg: aim_transport::TransportConfig = toml::from_str(toml).expect("transport config");
-        let transport = aim_transport::open(&cfg).expect("session");
+        // A Zenoh client cannot open before the process it connects to
+        // listens: retry while that process starts.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let transport = loop {
+            match aim_transport::open(&cfg) {
+                Ok(t) => break t,
+                Err(e) if Instant::now() < deadline => {
+                    eprintln!("watcher: {e}; retrying");
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Err(e) => panic!("watcher session: {e}"),
+            }
+        };
         let state: Arc<Mutex<WatchState>> =
             Arc::new(Mutex::new((false, Vec::new(), 0, Default::default())));
         let s = Arc::clone(&state);
@@ -233,14 +260,11 @@ fn agents_keep_going_while_the_planner_restarts(kind: TransportKind) {
 #[test]
 fn a_killed_router_restarts_and_the_run_completes() {
     let fleet = Fleet::with_router("router");
-    let mut router = fleet.router();
+    // Clients start before their router and wait for it.
     let _planner = fleet.planner();
-    let port = fleet.router.expect("router");
-    let body = client_section(port).replace(
-        "[transport]\nkind = \"zenoh\"\n[transport.zenoh]",
-        "kind = \"zenoh\"\n[zenoh]",
-    );
-    let watcher = Watcher::on(&body);
+    std::thread::sleep(Duration::from_secs(1));
+    let mut router = fleet.router();
+    let watcher = Watcher::on(&client_body(fleet.router.expect("router")));
     let _sim = fleet.sim("r", 3, 5);
     watcher.wait(Duration::from_secs(60), "first decisions", |s| s.2 >= 3);
     router.kill9();
@@ -256,6 +280,58 @@ fn a_killed_router_restarts_and_the_run_completes() {
         Duration::from_secs(240),
         "exploration complete after the router restart",
         |s| s.0,
+    );
+}
+
+/// One robot loses its link to the planner for 10 s (a proxy cuts its TCP
+/// connection and refuses new ones): the planner drops it and reassigns the
+/// other, the robot keeps its last goal, and when the link heals it rejoins,
+/// is assigned again, and the run completes.
+#[test]
+fn a_partitioned_robot_rejoins_and_the_run_completes() {
+    let fleet = Fleet::new("partition", TransportKind::Zenoh);
+    let _planner = fleet.planner();
+    let proxy = aim_tests::TcpProxy::start(fleet.net.port).expect("proxy");
+    let watcher = Watcher::on(&client_body(fleet.net.port));
+    let _steady = fleet.agent_on("steady", 1, &client_section(fleet.net.port));
+    let _cut = fleet.agent_on("cut", 2, &client_section(proxy.port));
+    watcher.wait(Duration::from_secs(60), "both robots assigned", |s| {
+        s.1.len() == 2
+    });
+    let cut_at = Instant::now();
+    proxy.partition();
+    watcher.wait(
+        Duration::from_secs(9),
+        "the planner reassigns without the cut robot",
+        |s| s.1 == ["steady"],
+    );
+    std::thread::sleep(Duration::from_secs(10).saturating_sub(cut_at.elapsed()));
+    proxy.heal();
+    watcher.wait(Duration::from_secs(60), "the cut robot rejoins", |s| {
+        s.1.len() == 2
+    });
+    watcher.wait(Duration::from_secs(240), "exploration complete", |s| s.0);
+}
+
+/// Every byte between the simulated robots and the planner waits 50 ms and
+/// shares 300 kB/s per direction: the run still completes.
+#[test]
+fn latency_and_a_bandwidth_cap_still_complete() {
+    let fleet = Fleet::new("slow", TransportKind::Zenoh);
+    let _planner = fleet.planner();
+    let proxy = aim_tests::TcpProxy::start(fleet.net.port).expect("proxy");
+    proxy.set_delay(Duration::from_millis(50));
+    proxy.set_rate(300_000);
+    let watcher = Watcher::on(&client_body(fleet.net.port));
+    let _sim = fleet.sim_on("s", 3, 7, &client_section(proxy.port));
+    watcher.wait(
+        Duration::from_secs(240),
+        "exploration complete over a slow link",
+        |s| s.0,
+    );
+    assert!(
+        proxy.forwarded() > 10_000,
+        "the sim's traffic went through the proxy"
     );
 }
 

@@ -1,6 +1,7 @@
 //! Test utilities: per-test transport configs (Zenoh on a fresh loopback port with
 //! multicast scouting off, iceoryx2 with a fresh prefix), child processes whose
-//! output is read line by line, and waits that always carry a timeout.
+//! output is read line by line, waits that always carry a timeout, and a
+//! fault-injecting TCP proxy (partitions, latency, bandwidth caps).
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, ChildStdout, Command, Stdio};
@@ -9,6 +10,9 @@ use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant};
 
 use aim_transport::{TransportConfig, TransportKind, ZenohMode};
+
+mod proxy;
+pub use proxy::TcpProxy;
 
 /// TOML of a config the tests build (serialising our own types cannot fail).
 fn to_toml(value: &impl serde::Serialize) -> String {

@@ -92,6 +92,10 @@ pub struct ZenohConfig {
     /// Most unicast sessions (peers or clients) this process accepts; 0
     /// leaves Zenoh's setting (1000).
     pub max_sessions: usize,
+    /// A client waits for its router at start, retrying, instead of failing
+    /// when it is not up yet (processes start in any order; peers always
+    /// retry in the background). Zenoh's own default for a client is to fail.
+    pub retry_connect: bool,
     /// Mutual TLS (`[transport.zenoh.tls]`): this process's certificate and
     /// the fleet CA; use `tls/` endpoints. Peers without a certificate from
     /// the CA cannot connect. With TLS and no `listen` endpoints a peer
@@ -136,6 +140,7 @@ impl Default for ZenohConfig {
             express: false,
             max_message_bytes: 32 * 1024 * 1024,
             max_sessions: 0,
+            retry_connect: true,
             tls: None,
             access_control_file: None,
         }

@@ -57,6 +57,11 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
     };
     if !cfg.connect.is_empty() {
         set("connect/endpoints", list(&cfg.connect))?;
+        if cfg.retry_connect && cfg.mode == Some(ZenohMode::Client) {
+            // A client's open waits (retrying) for its router instead of
+            // failing at once; peers retry in the background anyway.
+            set("connect/timeout_ms", "-1".into())?;
+        }
     }
     if !cfg.listen.is_empty() {
         set("listen/endpoints", list(&cfg.listen))?;
