@@ -143,7 +143,7 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>) {
         }
         let delay = faults.delay_ms.load(Ordering::Relaxed);
         let rate = faults.rate_bytes_per_sec.load(Ordering::Relaxed);
-        let wait_ms = delay + if rate > 0 { n as u64 * 1000 / rate } else { 0 };
+        let wait_ms = delay + (n as u64 * 1000).checked_div(rate).unwrap_or(0);
         if wait_ms > 0 {
             std::thread::sleep(Duration::from_millis(wait_ms));
         }
