@@ -10,7 +10,10 @@
 //!   `aim/<fleet>/agent/r/**` and the token `aim/<fleet>/alive/agent/r`;
 //! - simulators publish `aim/<fleet>/sim/**`, operators
 //!   `aim/<fleet>/control/**`;
-//! - every member subscribe to the fleet's keys.
+//! - every member subscribe to the fleet's keys;
+//! - routers forward anything on the fleet's keys: a process behind a
+//!   router sees the router's identity on everything it routes, so the
+//!   router is trusted and enforces the rules above on what its clients send.
 //!
 //! Every process of the fleet loads the same file, so each enforces it on
 //! what it receives: an agent takes goals only from the planner's identity,
@@ -38,6 +41,9 @@ pub struct FleetDescription {
     /// Common names that may publish operator commands.
     #[serde(default)]
     pub operators: Vec<String>,
+    /// Common names of the fleet's routers (trusted to forward).
+    #[serde(default)]
+    pub routers: Vec<String>,
     /// Robot id -> the common name that speaks for it (its own, or a
     /// simulator process hosting several robots).
     #[serde(default)]
@@ -54,6 +60,7 @@ impl FleetDescription {
         let mut all: Vec<String> = std::iter::once(self.planner.clone())
             .chain(self.simulators.iter().cloned())
             .chain(self.operators.iter().cloned())
+            .chain(self.routers.iter().cloned())
             .chain(self.robots.values().cloned())
             .collect();
         all.sort();
@@ -100,6 +107,7 @@ impl FleetDescription {
             ),
             publish("simulators-publish", vec![keys.sim_all()]),
             publish("operators-publish", vec![keys.control_all()]),
+            publish("routers-forward", vec![keys.fleet_all()]),
         ];
         let mut policies = vec![
             serde_json::json!({
@@ -114,11 +122,16 @@ impl FleetDescription {
                 "subjects": self.simulators.iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
             }));
         }
-        if !self.operators.is_empty() {
-            policies.push(serde_json::json!({
-                "rules": ["operators-publish"],
-                "subjects": self.operators.iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
-            }));
+        for (rule, names) in [
+            ("operators-publish", &self.operators),
+            ("routers-forward", &self.routers),
+        ] {
+            if !names.is_empty() {
+                policies.push(serde_json::json!({
+                    "rules": [rule],
+                    "subjects": names.iter().map(|cn| subject(cn)).collect::<Vec<_>>(),
+                }));
+            }
         }
         for (robot, cn) in &self.robots {
             let id = RobotId::new(robot.clone())?;
@@ -204,6 +217,7 @@ pub fn init(dir: &Path, fleet: &str, planner: &str) -> anyhow::Result<()> {
         planner: planner.to_owned(),
         simulators: Vec::new(),
         operators: Vec::new(),
+        routers: Vec::new(),
         robots: BTreeMap::new(),
     };
     save(dir, &description)
@@ -292,6 +306,17 @@ enum CertsCommand {
         #[arg(long = "host", default_values_t = [String::from("localhost"), String::from("127.0.0.1")])]
         hosts: Vec<String>,
     },
+    /// A certificate for a router of the fleet (`aim router`): trusted to forward
+    /// what it routes, it enforces the access control on its clients.
+    AddRouter {
+        #[arg(long)]
+        dir: PathBuf,
+        #[arg(long, default_value = "router")]
+        name: String,
+        /// Addresses clients use to reach the router.
+        #[arg(long = "host", default_values_t = [String::from("localhost"), String::from("127.0.0.1")])]
+        hosts: Vec<String>,
+    },
     /// A certificate for an operator (may publish operator commands, reads everything).
     AddOperator {
         #[arg(long)]
@@ -325,10 +350,26 @@ pub fn add_robots(
     Ok(out)
 }
 
-pub fn add_operator(dir: &Path, name: &str, hosts: &[String]) -> anyhow::Result<CertFiles> {
+/// Which list of the fleet description a new identity joins.
+#[derive(Debug, Clone, Copy)]
+pub enum Role {
+    Operator,
+    Router,
+}
+
+pub fn add_member(
+    dir: &Path,
+    role: Role,
+    name: &str,
+    hosts: &[String],
+) -> anyhow::Result<CertFiles> {
     let mut d = load(dir)?;
-    if !d.operators.iter().any(|o| o == name) {
-        d.operators.push(name.to_owned());
+    let list = match role {
+        Role::Operator => &mut d.operators,
+        Role::Router => &mut d.routers,
+    };
+    if !list.iter().any(|o| o == name) {
+        list.push(name.to_owned());
     }
     let out = issue(dir, name, hosts)?;
     save(dir, &d)?;
@@ -363,7 +404,11 @@ pub fn run(args: CertsArgs) -> anyhow::Result<()> {
             (dir, f)
         }
         CertsCommand::AddOperator { dir, name, hosts } => {
-            let f = add_operator(&dir, &name, &hosts)?;
+            let f = add_member(&dir, Role::Operator, &name, &hosts)?;
+            (dir, f)
+        }
+        CertsCommand::AddRouter { dir, name, hosts } => {
+            let f = add_member(&dir, Role::Router, &name, &hosts)?;
             (dir, f)
         }
     };

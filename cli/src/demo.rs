@@ -102,7 +102,7 @@ fn secure(
     let identities = [
         crate::certs::issue(dir, "planner", &hosts)?,
         crate::certs::add_robots(dir, robots, "sim", true, &hosts)?,
-        crate::certs::add_operator(dir, "operator", &hosts)?,
+        crate::certs::add_member(dir, crate::certs::Role::Operator, "operator", &hosts)?,
     ];
     let tls = |e: &String| e.replacen("tcp/", "tls/", 1);
     for (cfg, files) in [planner, sim, observer].into_iter().zip(identities) {

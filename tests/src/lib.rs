@@ -108,7 +108,6 @@ impl Proc {
     pub fn spawn(name: &str, cmd: &mut Command) -> anyhow::Result<Proc> {
         let mut child = cmd
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
             .spawn()
             .map_err(|e| anyhow::anyhow!("cannot start {name}: {e}"))?;
         let stdout: ChildStdout = child

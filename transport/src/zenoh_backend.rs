@@ -65,7 +65,7 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
     }
     if !cfg.listen.is_empty() {
         set("listen/endpoints", list(&cfg.listen))?;
-    } else if cfg.tls.is_some() && cfg.mode != Some(ZenohMode::Router) {
+    } else if cfg.tls.is_some() && matches!(cfg.mode, None | Some(ZenohMode::Peer)) {
         // Zenoh's default for a peer is plain TCP on every interface; a
         // secured process takes peer connections over mutual TLS only.
         set("listen/endpoints", list(&["tls/[::]:0".to_owned()]))?;
