@@ -39,6 +39,17 @@ pub enum BenchCommand {
         #[arg(long)]
         model: Option<PathBuf>,
     },
+    /// Fuzzing: every wire decoder and config parser on structured, mutated and random inputs; counts panics.
+    Fuzz {
+        /// Inputs per wire decoder.
+        #[arg(long, default_value_t = 10_000_000)]
+        inputs: u64,
+        /// Inputs per config parser.
+        #[arg(long, default_value_t = 200_000)]
+        config_inputs: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// N simulated agents in one `aim sim` against one `aim planner`, per transport.
     Fleet(crate::fleet::FleetArgs),
     /// The subscriber process of `bench transport` (started by it).
@@ -111,6 +122,22 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             Ok(())
         }
         BenchCommand::Fleet(args) => crate::fleet::run(args),
+        BenchCommand::Fuzz {
+            inputs,
+            config_inputs,
+            seed,
+        } => {
+            let rows = crate::fuzz::run_all(seed, inputs, config_inputs);
+            print!("{}", crate::fuzz::markdown(&rows));
+            let panics: u64 = rows.iter().map(|(r, _)| r.panics).sum();
+            for (r, _) in rows.iter().filter(|(r, _)| r.panics > 0) {
+                eprintln!("{}: first panicking input {:?}", r.target, r.first_panic);
+            }
+            if panics > 0 {
+                anyhow::bail!("{panics} inputs panicked");
+            }
+            Ok(())
+        }
         BenchCommand::TransportPeer { config, key } => {
             let text = std::fs::read_to_string(&config)
                 .with_context(|| format!("reading {}", config.display()))?;

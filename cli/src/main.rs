@@ -8,6 +8,7 @@ mod cli;
 mod demo;
 mod eval;
 mod fleet;
+mod fuzz;
 mod planners;
 mod services;
 #[cfg(feature = "learned")]

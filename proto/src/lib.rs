@@ -9,6 +9,7 @@
 pub mod cells;
 pub mod encode;
 pub mod error;
+pub mod fuzz;
 pub mod keys;
 pub mod robot_id;
 pub mod validate;
