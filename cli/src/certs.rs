@@ -96,7 +96,7 @@ impl FleetDescription {
             }),
             serde_json::json!({
                 "id": "send-to-members",
-                "messages": ["put", "delete", "liveliness_token", "reply", "declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+                "messages": ["put", "delete", "liveliness_token", "reply"],
                 "flows": ["egress"],
                 "permission": "allow",
                 "key_exprs": [keys.fleet_all()],
@@ -259,13 +259,17 @@ pub fn load(dir: &Path) -> anyhow::Result<FleetDescription> {
 }
 
 /// Writes the fleet description and the access control generated from it.
+/// Each file is replaced atomically (written beside it, then renamed), so a
+/// process starting meanwhile reads the old access control or the new one,
+/// never a half-written file.
 pub fn save(dir: &Path, d: &FleetDescription) -> anyhow::Result<()> {
-    std::fs::write(dir.join("fleet.toml"), toml::to_string(d)?)?;
-    std::fs::write(
-        dir.join("acl.json5"),
-        serde_json::to_string_pretty(&d.zenoh_acl()?)?,
-    )?;
-    Ok(())
+    let replace = |name: &str, text: String| -> anyhow::Result<()> {
+        let (tmp, path) = (dir.join(format!(".{name}.tmp")), dir.join(name));
+        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("replacing {}", path.display()))
+    };
+    replace("fleet.toml", toml::to_string(d)?)?;
+    replace("acl.json5", serde_json::to_string_pretty(&d.zenoh_acl()?)?)
 }
 
 #[derive(Args)]
