@@ -166,19 +166,8 @@ impl Watcher {
     /// A watcher whose transport is the `[transport]` body `toml`.
     fn on(toml: &str) -> Self {
         let cfg: aim_transport::TransportConfig = toml::from_str(toml).expect("transport config");
-        // A Zenoh client cannot open before the process it connects to
-        // listens: retry while that process starts.
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let transport = loop {
-            match aim_transport::open(&cfg) {
-                Ok(t) => break t,
-                Err(e) if Instant::now() < deadline => {
-                    eprintln!("watcher: {e}; retrying");
-                    std::thread::sleep(Duration::from_millis(200));
-                }
-                Err(e) => panic!("watcher session: {e}"),
-            }
-        };
+        // A client waits for the process it connects to (`retry_connect`).
+        let transport = aim_transport::open(&cfg).expect("watcher session");
         let state: Arc<Mutex<WatchState>> =
             Arc::new(Mutex::new((false, Vec::new(), 0, Default::default())));
         let s = Arc::clone(&state);

@@ -61,7 +61,7 @@ pub fn run(target: &'static str, seed: u64, inputs: u64) -> FuzzReport {
         max_grid_cells: 512 * 512,
         max_goals: 64,
     };
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ fxhash(target));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ fnv1a(target));
     let mut report = FuzzReport {
         target,
         ..FuzzReport::default()
@@ -85,7 +85,8 @@ pub fn run(target: &'static str, seed: u64, inputs: u64) -> FuzzReport {
     report
 }
 
-fn fxhash(s: &str) -> u64 {
+/// FNV-1a of the target's name: each target gets its own input stream.
+fn fnv1a(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
     })
