@@ -17,10 +17,30 @@ pub struct ChildGuard {
 }
 
 impl ChildGuard {
-    /// Starts `cmd` with its stderr (the log) in `log`.
+    /// Starts `cmd` with its stderr (the log) in `log`. The child gets
+    /// SIGTERM if this process dies, however it dies (even by SIGKILL, when
+    /// no guard is dropped), so no planner or simulator outlives its demo.
+    /// Spawn from a thread that lives as long as the child: Linux sends the
+    /// signal when the spawning thread exits.
     pub fn spawn(mut cmd: Command, name: &str, log: &Path) -> anyhow::Result<Self> {
         let file = std::fs::File::create(log)
             .map_err(|e| anyhow::anyhow!("creating {}: {e}", log.display()))?;
+        // SAFETY: prctl is async-signal-safe and touches only the child's own
+        // process attributes; nothing is allocated between fork and exec.
+        let parent = std::process::id() as libc::pid_t;
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The parent died before the signal was armed.
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::other("the parent exited"));
+                }
+                Ok(())
+            });
+        }
         let child = cmd
             .stderr(Stdio::from(file))
             .spawn()
@@ -64,6 +84,13 @@ impl ChildGuard {
         )
     }
 
+    /// SIGKILL at once, no grace (what fault tests and the soak inject),
+    /// and reap it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
     /// SIGTERM, then SIGKILL once the grace period has passed.
     pub fn stop(&mut self) {
         if let Ok(Some(_)) = self.child.try_wait() {
@@ -81,8 +108,7 @@ impl ChildGuard {
             std::thread::sleep(Duration::from_millis(20));
         }
         tracing::warn!("{} did not stop on SIGTERM; killing it", self.name);
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.kill();
     }
 }
 

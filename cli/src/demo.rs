@@ -104,6 +104,27 @@ fn transport_configs(kind: TransportKind) -> anyhow::Result<(TransportConfig, Tr
     Ok((listen, connect))
 }
 
+/// The secured demo's fleet in `dir`: a fresh CA and the identities of the
+/// planner, the sim (speaking for `robots`) and the observer (an operator),
+/// each with a certificate and a password; their files in that order.
+fn demo_fleet(
+    dir: &std::path::Path,
+    fleet: &str,
+    robots: &[String],
+    kind: TransportKind,
+) -> anyhow::Result<[crate::certs::CertFiles; 3]> {
+    if !matches!(kind, TransportKind::Zenoh | TransportKind::ZenohShm) {
+        anyhow::bail!("--secure needs a Zenoh transport (iceoryx2 is same-host shared memory)");
+    }
+    crate::certs::init(dir, fleet, "planner")?;
+    let hosts = ["localhost".to_owned(), "127.0.0.1".to_owned()];
+    Ok([
+        crate::certs::issue(dir, "planner", &hosts)?,
+        crate::certs::add_robots(dir, robots, "sim", true, &hosts)?,
+        crate::certs::add_member(dir, crate::certs::Role::Operator, "operator", &hosts)?,
+    ])
+}
+
 /// Secures the demo's loopback configs (planner listening, sim, observer):
 /// a fresh fleet CA in `dir`, a certificate each (planner, the sim speaking
 /// for `robots`, the observer as an operator), `tls/` endpoints and the
@@ -114,16 +135,7 @@ fn secure(
     robots: &[String],
     [planner, sim, observer]: [&mut TransportConfig; 3],
 ) -> anyhow::Result<()> {
-    if !matches!(planner.kind, TransportKind::Zenoh | TransportKind::ZenohShm) {
-        anyhow::bail!("--secure needs a Zenoh transport (iceoryx2 is same-host shared memory)");
-    }
-    crate::certs::init(dir, fleet, "planner")?;
-    let hosts = ["localhost".to_owned(), "127.0.0.1".to_owned()];
-    let identities = [
-        crate::certs::issue(dir, "planner", &hosts)?,
-        crate::certs::add_robots(dir, robots, "sim", true, &hosts)?,
-        crate::certs::add_member(dir, crate::certs::Role::Operator, "operator", &hosts)?,
-    ];
+    let identities = demo_fleet(dir, fleet, robots, planner.kind)?;
     let tls = |e: &String| e.replacen("tcp/", "tls/", 1);
     for (cfg, files) in [planner, sim, observer].into_iter().zip(identities) {
         cfg.zenoh.listen = cfg.zenoh.listen.iter().map(tls).collect();
@@ -153,14 +165,8 @@ fn secure_usrpwd(
     robots: &[String],
     [planner, sim, observer]: [&mut TransportConfig; 3],
 ) -> anyhow::Result<crate::services::RouterProcessConfig> {
-    if !matches!(planner.kind, TransportKind::Zenoh | TransportKind::ZenohShm) {
-        anyhow::bail!("--secure needs a Zenoh transport (iceoryx2 is same-host shared memory)");
-    }
-    crate::certs::init(dir, fleet, "planner")?;
+    demo_fleet(dir, fleet, robots, planner.kind)?;
     let hosts = ["localhost".to_owned(), "127.0.0.1".to_owned()];
-    crate::certs::issue(dir, "planner", &hosts)?;
-    crate::certs::add_robots(dir, robots, "sim", true, &hosts)?;
-    crate::certs::add_member(dir, crate::certs::Role::Operator, "operator", &hosts)?;
     crate::certs::add_member(dir, crate::certs::Role::Router, "router", &hosts)?;
     let endpoint = format!("tcp/127.0.0.1:{}", TransportConfig::free_loopback_port()?);
     let mut router = TransportConfig {

@@ -188,15 +188,6 @@ impl Soak {
         Ok(child)
     }
 
-    /// SIGKILL, no grace: what the soak tests.
-    fn kill(child: &mut ChildGuard) {
-        // SAFETY: kill(2) on our own child, which has not been reaped yet.
-        unsafe {
-            libc::kill(child.id() as libc::pid_t, libc::SIGKILL);
-        }
-        child.stop();
-    }
-
     /// One mission; `planner` is replaced when the schedule restarts it.
     fn mission(
         &self,
@@ -226,7 +217,7 @@ impl Soak {
                 &mut [planner, &mut sim],
                 |s| s.coverage >= 0.4 || s.complete,
             )?;
-            Self::kill(&mut sim);
+            sim.kill();
             self.wait(
                 "the killed sim's robots to leave",
                 left(started.elapsed()),
@@ -244,7 +235,7 @@ impl Soak {
                 |s| s.coverage >= 0.6 || s.complete,
             )?;
             let seen = self.status().received;
-            Self::kill(planner);
+            planner.kill();
             *planner_life += 1;
             *planner = self.spawn_planner(*planner_life)?;
             // The new planner's first status.

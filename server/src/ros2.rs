@@ -183,24 +183,24 @@ impl Ros2Publisher {
         })
     }
 
-    /// Publishes the map and the markers if `min_period_ms` has passed
-    /// since the last time (`changed`), or `period_ms` has (a refresh for
+    /// Whether a publication is due: `min_period_ms` has passed since the
+    /// last one and something changed, or `period_ms` has (a refresh for
     /// late subscribers).
+    pub(crate) fn due(&self, changed: bool) -> bool {
+        self.last.is_none_or(|t| {
+            let since = Instant::now().saturating_duration_since(t);
+            since >= Duration::from_millis(self.cfg.period_ms)
+                || (changed && since >= Duration::from_millis(self.cfg.min_period_ms))
+        })
+    }
+
+    /// Publishes the map and the markers now (the caller checked [`Self::due`]).
     pub(crate) fn publish(
         &mut self,
         joint: &OccupancyGrid,
         overlay: &Overlay<'_>,
-        changed: bool,
     ) -> Result<(), ServiceError> {
         let now = Instant::now();
-        let due = self.last.is_none_or(|t| {
-            let since = now.saturating_duration_since(t);
-            since >= Duration::from_millis(self.cfg.period_ms)
-                || (changed && since >= Duration::from_millis(self.cfg.min_period_ms))
-        });
-        if !due {
-            return Ok(());
-        }
         self.last = Some(now);
         let header = Header {
             stamp: Time::from_ns(aim_proto::now_ns()),

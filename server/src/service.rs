@@ -214,6 +214,10 @@ impl Service<'_> {
         let (Some(ros2), Some(joint)) = (self.ros2.as_mut(), self.fleet.joint.as_ref()) else {
             return Ok(());
         };
+        // Called on every loop turn: nothing is built until a publication is due.
+        if !ros2.due(changed) {
+            return Ok(());
+        }
         let robots: Vec<(String, aim_mapping::Pose2)> = self
             .fleet
             .robots
@@ -226,7 +230,7 @@ impl Service<'_> {
             frontiers: &self.cycle.frontier_centres,
             robots: &robots,
         };
-        ros2.publish(joint, &overlay, changed)
+        ros2.publish(joint, &overlay)
     }
 
     fn new_mission(&mut self) {
