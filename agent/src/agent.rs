@@ -16,7 +16,7 @@ use aim_transport::{Publisher, Subscription, Token, Transport};
 use prost::Message;
 
 use crate::inbox::{self, Inbound, InboxCounters};
-use crate::{AgentConfig, AgentError, RobotBackend};
+use crate::{AgentConfig, AgentError, Drive, NavState, RobotBackend};
 
 mod lockstep;
 pub use lockstep::BoundaryAnswer;
@@ -67,6 +67,10 @@ pub struct Agent {
     /// Lockstep: the last goal set received that answers a barrier
     /// (boundary, joint_map_seq, complete).
     answered: Option<(u64, u64, bool)>,
+    /// The planner's last goal set said the exploration is complete: hold.
+    complete: bool,
+    /// A goal-driven backend's last report.
+    nav: NavState,
 }
 
 fn put_message(publisher: &dyn Publisher, msg: &impl Message) -> Result<(), AgentError> {
@@ -148,6 +152,8 @@ impl Agent {
             map_seq: 0,
             joint_seq: 0,
             answered: None,
+            complete: false,
+            nav: NavState::Idle,
         };
         agent.sense()?;
         Ok(agent)
@@ -180,12 +186,33 @@ impl Agent {
     /// One control step: take in planner messages, act, sense, publish.
     pub fn tick(&mut self) -> Result<(), AgentError> {
         self.drain_inbox();
-        let action = self.choose_action();
-        if self.backend.act(action).map_err(AgentError::Backend)? && action == Action::Forward {
-            self.counters.distance_m += self.motion.step_m;
+        match self.backend.drive() {
+            Drive::Actions if self.complete => {
+                self.backend.hold().map_err(AgentError::Backend)?;
+            }
+            Drive::Actions => {
+                let action = self.choose_action();
+                if self.backend.act(action).map_err(AgentError::Backend)?
+                    && action == Action::Forward
+                {
+                    self.counters.distance_m += self.motion.step_m;
+                }
+            }
+            Drive::Goals => {
+                let goal = if self.complete {
+                    None
+                } else {
+                    self.goal.map(|g| g.0)
+                };
+                self.nav = self.backend.navigate(goal).map_err(AgentError::Backend)?;
+            }
         }
         self.counters.steps += 1;
+        let before = self.pose.position();
         self.sense()?;
+        if self.backend.drive() == Drive::Goals {
+            self.counters.distance_m += before.distance_m(self.pose.position());
+        }
         if self.counters.steps.is_multiple_of(10) {
             self.publish_status()?;
         }
@@ -211,6 +238,7 @@ impl Agent {
                     if set.boundary > 0 {
                         self.answered = Some((set.boundary, set.joint_map_seq, set.complete));
                     }
+                    self.complete = set.complete;
                     if set.complete {
                         self.goal = None;
                         self.follower = None;
@@ -293,7 +321,8 @@ impl Agent {
             ));
         }
         self.pose = reading.pose;
-        if let Some(region) = integrate_scan(&mut self.local, reading.pose, &reading.scan) {
+        if let Some(region) = integrate_scan(&mut self.local, reading.sensor_pose(), &reading.scan)
+        {
             self.pending = Some(self.pending.map_or(region, |p| p.union(region)));
         }
         self.seq += 1;
@@ -350,10 +379,15 @@ impl Agent {
 
     fn publish_status(&self) -> Result<(), AgentError> {
         let c = self.counters();
-        let state = match (self.goal, self.has_path()) {
-            (None, _) => pb::AgentState::Idle,
-            (Some(_), false) => pb::AgentState::Stuck,
-            (Some(_), true) => pb::AgentState::Navigating,
+        let state = match (self.backend.drive(), self.goal, self.has_path()) {
+            (Drive::Goals, _, _) => match self.nav {
+                NavState::Idle => pb::AgentState::Idle,
+                NavState::Navigating => pb::AgentState::Navigating,
+                NavState::Stuck => pb::AgentState::Stuck,
+            },
+            (Drive::Actions, None, _) => pb::AgentState::Idle,
+            (Drive::Actions, Some(_), false) => pb::AgentState::Stuck,
+            (Drive::Actions, Some(_), true) => pb::AgentState::Navigating,
         };
         let msg = pb::AgentStatus {
             robot_id: self.id.to_string(),

@@ -1,18 +1,78 @@
 use aim_mapping::navigate::Action;
 use aim_mapping::raycast::RangeScan;
-use aim_mapping::Pose2;
+use aim_mapping::{Pose2, WorldPoint};
 
 /// A scan and the pose it was taken at.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reading {
+    /// The robot's pose (its base), in the frame the backend reports.
     pub pose: Pose2,
+    /// Where the range sensor sits on the robot (its mount in the base
+    /// frame; the identity for a sensor at the centre, facing forward).
+    pub sensor_in_robot: Pose2,
     pub scan: RangeScan,
 }
 
-/// The robot's hardware: a range sensor with a pose estimate, and the discrete
-/// actions of SPEC section 3.
+impl Reading {
+    /// The sensor's pose: where the scan's beams start and what their angles
+    /// are relative to.
+    pub fn sensor_pose(&self) -> Pose2 {
+        if self.sensor_in_robot == Pose2::default() {
+            return self.pose;
+        }
+        let iso = self.pose.world_from_robot() * self.sensor_in_robot.world_from_robot();
+        Pose2::new(iso.translation.x, iso.translation.y, iso.rotation.angle())
+    }
+}
+
+/// How a backend's robot is moved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Drive {
+    /// The agent plans the path (FMM on its maps) and sends the discrete
+    /// actions of SPEC section 3 ([`RobotBackend::act`]).
+    Actions,
+    /// The robot's own navigation stack (e.g. Nav2) drives to a goal the
+    /// agent hands it ([`RobotBackend::navigate`]).
+    Goals,
+}
+
+/// Where a goal-driven robot stands with its goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NavState {
+    /// No goal.
+    Idle,
+    /// On its way, making progress.
+    Navigating,
+    /// No progress for the backend's progress timeout.
+    Stuck,
+}
+
+/// The robot's hardware: a range sensor with a pose estimate, and a way to
+/// move: discrete actions, or goals for the robot's own navigation.
 pub trait RobotBackend: Send {
     fn read(&mut self) -> Result<Reading, String>;
-    /// Executes one action; returns whether the robot moved.
+
+    /// How this robot is moved; [`Drive::Actions`] unless it navigates
+    /// itself.
+    fn drive(&self) -> Drive {
+        Drive::Actions
+    }
+
+    /// [`Drive::Actions`]: executes one action; returns whether the robot
+    /// moved.
     fn act(&mut self, action: Action) -> Result<bool, String>;
+
+    /// [`Drive::Actions`]: stay where you are this tick (nothing to do: the
+    /// exploration is complete). A real base is told to stop.
+    fn hold(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// [`Drive::Goals`]: called every tick with the current goal (in the
+    /// backend's frame; `None` = hold where you are). The backend sends a new
+    /// goal to its navigation, watches progress and reports it.
+    fn navigate(&mut self, goal: Option<WorldPoint>) -> Result<NavState, String> {
+        let _ = goal;
+        Err("this backend is driven by actions, not goals".into())
+    }
 }

@@ -11,7 +11,7 @@ use aim_mapping::{Pose2, WorldPoint};
 use nalgebra::{Isometry2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::{Reading, RobotBackend};
+use crate::{Drive, NavState, Reading, RobotBackend};
 
 /// `[fleet_from_robot]` in `aim agent`'s config: where the robot's own frame
 /// sits in the fleet frame. Yaw is counter-clockwise from the fleet's +x
@@ -111,8 +111,21 @@ impl<B: RobotBackend> RobotBackend for Framed<B> {
         Ok(r)
     }
 
+    fn drive(&self) -> Drive {
+        self.inner.drive()
+    }
+
     fn act(&mut self, action: Action) -> Result<bool, String> {
         self.inner.act(action)
+    }
+
+    fn hold(&mut self) -> Result<(), String> {
+        self.inner.hold()
+    }
+
+    fn navigate(&mut self, goal: Option<WorldPoint>) -> Result<NavState, String> {
+        self.inner
+            .navigate(goal.map(|g| self.frame.point_to_robot(g)))
     }
 }
 

@@ -5,7 +5,8 @@ use crate::{Cell, CellRegion, CellState, GridGeometry, OccupancyGrid, Pose2, Wor
 
 /// A planar range scan, as ROS `sensor_msgs/LaserScan`: beam `k` points at
 /// `yaw + angle_min_rad + k * angle_increment_rad` in the world frame. A range at or
-/// beyond `range_max_m` (or non-finite) means "no return within range".
+/// beyond `range_max_m` (or infinite) means "no return within range"; NaN means
+/// no measurement (the beam is skipped).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RangeScan {
     pub angle_min_rad: f64,
@@ -117,8 +118,10 @@ pub fn cast_range(
 
 /// Integrates a scan taken at `pose` into `map` with the fusion rule of
 /// [`CellState::fuse`]: cells a beam passes are free, the cell a beam ends in is
-/// occupied when the beam returned. Non-finite ranges count as no return. Returns
-/// the region of cells that changed, if any.
+/// occupied when the beam returned. Infinite ranges (and ranges at or beyond
+/// `range_max_m`) count as no return: free out to `range_max_m`. NaN is no
+/// measurement (REP 117's invalid reading): the beam is skipped. Returns the
+/// region of cells that changed, if any.
 pub fn integrate_scan(
     map: &mut OccupancyGrid,
     pose: Pose2,
@@ -150,6 +153,9 @@ pub fn integrate_scan_with(
     for (k, &r) in scan.ranges_m.iter().enumerate() {
         let angle = pose.yaw_rad + scan.angle_min_rad + k as f64 * scan.angle_increment_rad;
         let (c, s) = (angle.cos(), angle.sin());
+        if r.is_nan() {
+            continue;
+        }
         let r = r as f64;
         let hit = r.is_finite() && r < scan.range_max_m;
         let free_len = if hit {
@@ -259,5 +265,26 @@ mod tests {
             integrate_scan(&mut map, pose, &scan).is_none(),
             "nothing new"
         );
+    }
+
+    #[test]
+    fn nan_beams_are_skipped_and_infinite_ones_are_free_to_the_maximum() {
+        let truth = room();
+        let pose = Pose2::new(1.0, 1.0, 0.0);
+        let scan = |r: f32| RangeScan {
+            angle_min_rad: 0.0,
+            angle_increment_rad: 0.0,
+            range_max_m: 0.5,
+            ranges_m: vec![r],
+        };
+        let mut map = OccupancyGrid::unknown(*truth.geometry());
+        assert!(integrate_scan(&mut map, pose, &scan(f32::NAN)).is_none());
+        assert_eq!(
+            map.count(CellState::Free) + map.count(CellState::Occupied),
+            0
+        );
+        assert!(integrate_scan(&mut map, pose, &scan(f32::INFINITY)).is_some());
+        assert!(map.count(CellState::Free) >= 5);
+        assert_eq!(map.count(CellState::Occupied), 0);
     }
 }

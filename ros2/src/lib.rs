@@ -10,10 +10,12 @@
 //! `visualization_msgs/MarkerArray`), each encoded field for field as its
 //! `.msg` definition lists them, per ROS 2 distribution where they differ.
 //! [`rmw`] is rmw_zenoh's side of the wire: data keys, per-sample
-//! attachments and the graph's liveliness tokens.
+//! attachments and the graph's liveliness tokens. [`node`] puts them
+//! together over an aim transport session: a ROS 2 node without ROS.
 
 pub mod cdr;
 pub mod msg;
+pub mod node;
 pub mod rmw;
 
 pub use cdr::{decode, encode, CdrError, CdrReader, CdrWriter, Message};

@@ -19,9 +19,10 @@ use aim_ros2::msg::{
     ColorRgba, Header, MapMetaData, Marker, MarkerArray, OccupancyGrid as RosGrid, Point, Pose,
     Quaternion, Time, Vector3,
 };
-use aim_ros2::rmw::{self, Attachment, AttachmentFormat, EntityKind, Node, Qos};
+use aim_ros2::node::{NodeError, NodeSettings, RosNode, RosPublisher};
+use aim_ros2::rmw::{AttachmentFormat, Qos};
 use aim_ros2::{encode, Distro};
-use aim_transport::{Publisher, Token, Transport};
+use aim_transport::Transport;
 use serde::{Deserialize, Serialize};
 
 use crate::ServiceError;
@@ -90,29 +91,6 @@ impl Ros2Output {
     }
 }
 
-/// One ROS topic this node publishes: its data publisher, graph token, GID
-/// and sequence counter.
-struct RosTopic {
-    publisher: Box<dyn Publisher>,
-    _token: Box<dyn Token>,
-    gid: [u8; 16],
-    seq: i64,
-}
-
-impl RosTopic {
-    fn put(&mut self, payload: &[u8], format: AttachmentFormat) -> Result<(), ServiceError> {
-        self.seq += 1;
-        let attachment = Attachment {
-            sequence_number: self.seq,
-            source_timestamp_ns: aim_proto::now_ns() as i64,
-            gid: self.gid,
-        };
-        self.publisher
-            .put_attached(payload, &attachment.encode(format))?;
-        Ok(())
-    }
-}
-
 /// What the markers show.
 pub(crate) struct Overlay<'a> {
     pub(crate) goals: &'a [(String, WorldPoint)],
@@ -123,48 +101,43 @@ pub(crate) struct Overlay<'a> {
 pub(crate) struct Ros2Publisher {
     cfg: Ros2Output,
     distro: Distro,
-    format: AttachmentFormat,
-    _node_token: Box<dyn Token>,
-    map: RosTopic,
-    markers: RosTopic,
+    _node: RosNode,
+    map: RosPublisher,
+    markers: RosPublisher,
     last: Option<Instant>,
 }
 
 impl Ros2Publisher {
     pub(crate) fn new(transport: &dyn Transport, cfg: &Ros2Output) -> Result<Self, ServiceError> {
         let distro = cfg.distro()?;
-        let format = cfg.attachment_format()?;
-        let err = |e: rmw::RmwError| ServiceError::Ros2(e.to_string());
-        let node = Node::new(
-            cfg.domain_id,
-            &transport.session_id(),
-            0,
-            &cfg.namespace,
-            &cfg.node_name,
+        let err = |e: NodeError| ServiceError::Ros2(e.to_string());
+        let mut node = RosNode::new(
+            transport,
+            NodeSettings {
+                domain_id: cfg.domain_id,
+                distro,
+                attachment: cfg.attachment_format()?,
+                namespace: cfg.namespace.clone(),
+                name: cfg.node_name.clone(),
+            },
         )
         .map_err(err)?;
-        let node_token = transport.declare_token(&node.token())?;
-        let topic =
-            |id: u64, name: &str, type_name: &str, qos: Qos| -> Result<RosTopic, ServiceError> {
-                let fq = rmw::qualified(&cfg.namespace, name).map_err(err)?;
-                let token = node
-                    .entity_token(id, EntityKind::Publisher, &fq, type_name, distro, qos)
-                    .map_err(err)?;
-                let key = rmw::data_key(cfg.domain_id, &fq, type_name, distro).map_err(err)?;
-                Ok(RosTopic {
-                    publisher: transport.publisher(&key)?,
-                    gid: rmw::gid(&token),
-                    _token: transport.declare_token(&token)?,
-                    seq: 0,
-                })
-            };
-        let map = topic(
-            1,
-            &cfg.map_topic,
-            <RosGrid as aim_ros2::Message>::TYPE_NAME,
-            Qos::LATCHED,
-        )?;
-        let markers = topic(2, &cfg.markers_topic, MarkerArray::TYPE_NAME, Qos::DEFAULT)?;
+        let map = node
+            .publisher(
+                transport,
+                &cfg.map_topic,
+                <RosGrid as aim_ros2::Message>::TYPE_NAME,
+                Qos::LATCHED,
+            )
+            .map_err(err)?;
+        let markers = node
+            .publisher(
+                transport,
+                &cfg.markers_topic,
+                MarkerArray::TYPE_NAME,
+                Qos::DEFAULT,
+            )
+            .map_err(err)?;
         tracing::info!(
             domain = cfg.domain_id,
             distro = cfg.distro,
@@ -175,8 +148,7 @@ impl Ros2Publisher {
         Ok(Self {
             cfg: cfg.clone(),
             distro,
-            format,
-            _node_token: node_token,
+            _node: node,
             map,
             markers,
             last: None,
@@ -206,10 +178,12 @@ impl Ros2Publisher {
             stamp: Time::from_ns(aim_proto::now_ns()),
             frame_id: self.cfg.frame_id.clone(),
         };
+        let err = |e: NodeError| ServiceError::Ros2(e.to_string());
         self.map
-            .put(&encode(&ros_grid(joint, header.clone())), self.format)?;
+            .put(&encode(&ros_grid(joint, header.clone())))
+            .map_err(err)?;
         let markers = markers(overlay, &header);
-        self.markers.put(&markers.encode(self.distro), self.format)
+        self.markers.put(&markers.encode(self.distro)).map_err(err)
     }
 }
 

@@ -23,6 +23,7 @@ impl RobotBackend for SimBackend {
             .ok_or_else(|| format!("no robot {}", self.robot))?;
         Ok(Reading {
             pose: r.pose,
+            sensor_in_robot: aim_mapping::Pose2::default(),
             scan: r.scan,
         })
     }

@@ -1,0 +1,227 @@
+//! A ROS 2 node over an aim transport session (Zenoh): publishers that put
+//! rmw_zenoh's attachment on every sample, subscriptions that read either
+//! attachment layout and drop (and count) samples without one, and the graph
+//! tokens that make the node and its topics show up in `ros2 node list` and
+//! `ros2 topic list`. The planner's RViz output and the agent's ROS 2
+//! backend are both built on it.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use aim_transport::{Publisher, Subscription, Token, Transport, TransportError};
+
+use crate::rmw::{self, Attachment, AttachmentFormat, EntityKind, Node, Qos, RmwError};
+use crate::Distro;
+
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error(transparent)]
+    Rmw(#[from] RmwError),
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+/// Who the node is on the ROS side.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeSettings {
+    /// `ROS_DOMAIN_ID`.
+    pub domain_id: u32,
+    /// Key form (type hashes) and message layouts.
+    pub distro: Distro,
+    /// The attachment layout written (both are read).
+    pub attachment: AttachmentFormat,
+    /// `/` for none, or e.g. `/robot1`; relative topics resolve inside it.
+    pub namespace: String,
+    pub name: String,
+}
+
+/// A node: its graph token, and the entity ids it hands out.
+pub struct RosNode {
+    node: Node,
+    settings: NodeSettings,
+    next_entity: u64,
+    _token: Box<dyn Token>,
+}
+
+impl RosNode {
+    pub fn new(transport: &dyn Transport, settings: NodeSettings) -> Result<Self, NodeError> {
+        let node = Node::new(
+            settings.domain_id,
+            &transport.session_id(),
+            0,
+            &settings.namespace,
+            &settings.name,
+        )?;
+        let token = transport.declare_token(&node.token())?;
+        Ok(Self {
+            node,
+            settings,
+            next_entity: 1,
+            _token: token,
+        })
+    }
+
+    pub fn settings(&self) -> &NodeSettings {
+        &self.settings
+    }
+
+    /// `topic` resolved in the node's namespace (`scan` -> `/robot1/scan`).
+    pub fn resolve(&self, topic: &str) -> Result<String, NodeError> {
+        Ok(rmw::qualified(&self.settings.namespace, topic)?)
+    }
+
+    fn entity(
+        &mut self,
+        kind: EntityKind,
+        topic: &str,
+        type_name: &str,
+        qos: Qos,
+    ) -> Result<(String, String), NodeError> {
+        let fq = self.resolve(topic)?;
+        let id = self.next_entity;
+        self.next_entity += 1;
+        let token = self
+            .node
+            .entity_token(id, kind, &fq, type_name, self.settings.distro, qos)?;
+        Ok((fq, token))
+    }
+
+    /// A publisher of `type_name` on `topic`.
+    pub fn publisher(
+        &mut self,
+        transport: &dyn Transport,
+        topic: &str,
+        type_name: &str,
+        qos: Qos,
+    ) -> Result<RosPublisher, NodeError> {
+        let (fq, token) = self.entity(EntityKind::Publisher, topic, type_name, qos)?;
+        let key = rmw::data_key(
+            self.settings.domain_id,
+            &fq,
+            type_name,
+            self.settings.distro,
+        )?;
+        Ok(RosPublisher {
+            publisher: transport.publisher(&key)?,
+            gid: rmw::gid(&token),
+            _token: transport.declare_token(&token)?,
+            seq: 0,
+            format: self.settings.attachment,
+            topic: fq,
+        })
+    }
+
+    /// Subscribes to `type_name` on `topic`, from publishers of either
+    /// distribution's key form. `handler` runs on the transport's thread
+    /// with each payload that came with a valid attachment.
+    pub fn subscribe(
+        &mut self,
+        transport: &dyn Transport,
+        topic: &str,
+        type_name: &str,
+        qos: Qos,
+        mut handler: Box<dyn FnMut(&[u8], Attachment) + Send + 'static>,
+    ) -> Result<RosSubscription, NodeError> {
+        let (fq, token) = self.entity(EntityKind::Subscription, topic, type_name, qos)?;
+        let pattern = rmw::data_pattern(self.settings.domain_id, &fq, type_name)?;
+        let counters = Arc::new(SubscriptionCounters::default());
+        let c = Arc::clone(&counters);
+        let sub = transport.subscribe(
+            &pattern,
+            Box::new(move |s| match s.attachment.map(Attachment::decode) {
+                Some(Ok(a)) => {
+                    c.received.fetch_add(1, Ordering::Relaxed);
+                    handler(s.payload, a);
+                }
+                Some(Err(_)) => {
+                    c.bad_attachment.fetch_add(1, Ordering::Relaxed);
+                }
+                None => {
+                    c.no_attachment.fetch_add(1, Ordering::Relaxed);
+                }
+            }),
+        )?;
+        Ok(RosSubscription {
+            _sub: sub,
+            _token: transport.declare_token(&token)?,
+            counters,
+            topic: fq,
+        })
+    }
+}
+
+/// One ROS topic this node publishes: its data publisher, graph token, GID
+/// and sequence counter.
+pub struct RosPublisher {
+    publisher: Box<dyn Publisher>,
+    _token: Box<dyn Token>,
+    gid: [u8; 16],
+    seq: i64,
+    format: AttachmentFormat,
+    topic: String,
+}
+
+impl RosPublisher {
+    /// Publishes one CDR payload with the next attachment.
+    pub fn put(&mut self, payload: &[u8]) -> Result<(), NodeError> {
+        self.seq += 1;
+        let attachment = Attachment {
+            sequence_number: self.seq,
+            source_timestamp_ns: now_ns(),
+            gid: self.gid,
+        };
+        self.publisher
+            .put_attached(payload, &attachment.encode(self.format))?;
+        Ok(())
+    }
+
+    /// The fully qualified topic.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    pub fn gid(&self) -> [u8; 16] {
+        self.gid
+    }
+
+    /// Samples put so far.
+    pub fn sent(&self) -> i64 {
+        self.seq
+    }
+}
+
+/// What a subscription let through and what it dropped.
+#[derive(Debug, Default)]
+pub struct SubscriptionCounters {
+    pub received: AtomicU64,
+    /// Samples without an attachment (not from an rmw_zenoh publisher).
+    pub no_attachment: AtomicU64,
+    /// Samples whose attachment is neither layout.
+    pub bad_attachment: AtomicU64,
+}
+
+/// Keeps a subscription and its graph token alive.
+pub struct RosSubscription {
+    _sub: Box<dyn Subscription>,
+    _token: Box<dyn Token>,
+    counters: Arc<SubscriptionCounters>,
+    topic: String,
+}
+
+impl RosSubscription {
+    pub fn counters(&self) -> &SubscriptionCounters {
+        &self.counters
+    }
+
+    /// The fully qualified topic.
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+}
+
+/// Nanoseconds since the UNIX epoch (the attachment's source timestamp).
+pub fn now_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
