@@ -404,3 +404,27 @@ impl Agent {
         put_message(self.status_pub.as_ref(), &msg)
     }
 }
+
+/// Ticks every agent at `rate_hz` until `stop` is set (a tick that runs
+/// late is not caught up in a burst).
+pub fn run_real_time(
+    agents: &mut [Agent],
+    rate_hz: f64,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<(), AgentError> {
+    let period = std::time::Duration::from_secs_f64(1.0 / rate_hz.max(0.1));
+    let mut next = std::time::Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        for agent in agents.iter_mut() {
+            agent.tick()?;
+        }
+        next += period;
+        let now = std::time::Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+    Ok(())
+}

@@ -18,7 +18,7 @@ mod frame;
 mod inbox;
 mod process;
 
-pub use agent::{Agent, AgentCounters, BoundaryAnswer};
+pub use agent::{run_real_time, Agent, AgentCounters, BoundaryAnswer};
 pub use backend::{Drive, NavState, Reading, RobotBackend};
 pub use config::AgentConfig;
 pub use error::AgentError;

@@ -14,6 +14,9 @@ pub struct AgentProcessConfig {
     /// This robot's id (1-64 characters of [A-Za-z0-9_-]).
     pub robot: String,
     pub transport: aim_transport::TransportConfig,
+    /// Where the robot's own frame (the one its backend reports poses in)
+    /// sits in the fleet frame; the identity by default.
+    pub fleet_from_robot: crate::FrameTransform,
     pub backend: BackendSpec,
 }
 
@@ -23,6 +26,7 @@ impl Default for AgentProcessConfig {
             fleet: "fleet".into(),
             robot: "robot0".into(),
             transport: aim_transport::TransportConfig::default(),
+            fleet_from_robot: crate::FrameTransform::default(),
             backend: BackendSpec::default(),
         }
     }

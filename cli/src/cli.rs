@@ -22,6 +22,10 @@ pub enum Command {
     Router(crate::services::ConfigArg),
     /// The sim-bridge: simulated robots, each a real agent, over the transport.
     Sim(crate::services::ConfigArg),
+    /// Simulated ROS 2 robots over rmw_zenoh (scan, tf, odom in; cmd_vel or a
+    /// Nav2 goal out), for `aim agent` with `[backend] kind = "ros2"`.
+    #[command(name = "ros2-sim")]
+    Ros2Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
     Eval(crate::eval::EvalArgs),
     /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
@@ -65,6 +69,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(arg) => {
             limit_malloc_arenas();
             crate::services::sim(arg)
+        }
+        Command::Ros2Sim(arg) => {
+            limit_malloc_arenas();
+            crate::services::ros2_sim(arg)
         }
         Command::Router(arg) => {
             limit_malloc_arenas();

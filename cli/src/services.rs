@@ -146,28 +146,83 @@ pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
     let cfg: aim_agent::AgentProcessConfig = read_config(&arg.config)?;
     let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     let robot = RobotId::new(cfg.robot.clone())?;
+    let file = arg.config.display();
+    cfg.fleet_from_robot
+        .validate()
+        .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
     // The backends this build has, by `[backend] kind`.
-    let aim_sim_bridge::SimBackendConfig { world, sim } = match cfg.backend.kind.as_str() {
-        "sim" => cfg
-            .backend
-            .settings()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", arg.config.display()))?,
+    match cfg.backend.kind.as_str() {
+        "sim" => {
+            let aim_sim_bridge::SimBackendConfig { world, sim } = cfg
+                .backend
+                .settings()
+                .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+            if !cfg.fleet_from_robot.is_identity() {
+                anyhow::bail!(
+                    "{file}: fleet_from_robot is for robots that report poses in a frame of their own; a simulated robot reports in the fleet frame"
+                );
+            }
+            if sim.mode != aim_sim_bridge::SimMode::RealTime {
+                anyhow::bail!(
+                    "aim agent runs in real time only; lockstep mode is for aim sim (it steps every robot)"
+                );
+            }
+            let transport = aim_transport::open(&cfg.transport)?;
+            let stop = stop_on_signal()?;
+            let world = Arc::new(world.load()?);
+            let agents = aim_sim_bridge::run_robots(transport, &keys, world, &[robot], &sim, &stop)?;
+            report_agents(&agents, &arg.report, serde_json::Value::Null)
+        }
+        "ros2" => {
+            let ros: aim_ros2_bridge::Ros2BackendConfig = cfg
+                .backend
+                .settings()
+                .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+            // Every setting is checked before anything goes on the wire.
+            ros.resolve(robot.as_str())
+                .map_err(|e| anyhow::anyhow!("{file}: {e}"))?;
+            let transport = aim_transport::open(&cfg.transport)?;
+            let stop = stop_on_signal()?;
+            let backend =
+                aim_ros2_bridge::Ros2Backend::connect(transport.as_ref(), robot.as_str(), &ros)
+                    .map_err(|e| anyhow::anyhow!("robot {robot}: {e}"))?;
+            let geometry = backend.geometry();
+            let backend = aim_agent::Framed::new(backend, cfg.fleet_from_robot);
+            let agent = aim_agent::Agent::new(
+                transport.as_ref(),
+                &keys,
+                robot,
+                geometry,
+                Box::new(backend),
+                ros.agent,
+            )?;
+            let mut agents = vec![agent];
+            aim_agent::run_real_time(&mut agents, ros.rate_hz, &stop)?;
+            report_agents(&agents, &arg.report, serde_json::Value::Null)
+        }
         other => anyhow::bail!(
-            "{}: [backend] kind = {other:?} is not a backend of this build (it has: \"sim\")",
-            arg.config.display()
+            "{file}: [backend] kind = {other:?} is not a backend of this build (it has: \"sim\", \"ros2\")"
         ),
-    };
-    let sim = &sim;
+    }
+}
+
+/// `aim ros2-sim`: simulated ROS 2 robots until SIGINT or SIGTERM.
+pub fn ros2_sim(arg: ConfigArg) -> anyhow::Result<()> {
+    let cfg: aim_ros2_bridge::Ros2SimConfig = read_config(&arg.config)?;
+    let world = Arc::new(cfg.world.load()?);
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let world = Arc::new(world.load()?);
-    if sim.mode != aim_sim_bridge::SimMode::RealTime {
-        anyhow::bail!(
-            "aim agent runs in real time only; lockstep mode is for aim sim (it steps every robot)"
+    let robots = aim_ros2_bridge::sim_robot::run(transport, &cfg, world, &stop)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", arg.config.display()))?;
+    for r in &robots {
+        tracing::info!(
+            namespace = r.namespace,
+            distance_m = r.distance_m,
+            collisions = r.collisions,
+            "ROS 2 sim robot stopped"
         );
     }
-    let agents = aim_sim_bridge::run_robots(transport, &keys, world, &[robot], sim, &stop)?;
-    report_agents(&agents, &arg.report, serde_json::Value::Null)
+    write_report(&arg.report, serde_json::json!({ "robots": robots }))
 }
 
 /// `aim router --config F`: the whole file.

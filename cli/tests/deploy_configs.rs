@@ -126,3 +126,81 @@ fn user_password_configs_parse() {
         .and_then(|u| u.dictionary_file)
         .is_some_and(|d| d.ends_with("passwords.txt")));
 }
+
+#[test]
+fn agent_ros2_toml_parses_and_shows_the_defaults() {
+    let cfg: aim_agent::AgentProcessConfig =
+        toml::from_str(&read("agent-ros2.toml")).expect("agent-ros2.toml");
+    assert_eq!(cfg.backend.kind, "ros2");
+    assert!(!cfg.fleet_from_robot.is_identity());
+    let ros: aim_ros2_bridge::Ros2BackendConfig = cfg.backend.settings().expect("[backend]");
+    assert_eq!(ros, aim_ros2_bridge::Ros2BackendConfig::default());
+    let r = ros.resolve(&cfg.robot).expect("valid");
+    assert_eq!(r.node.namespace, "/robot1");
+    assert_eq!((r.geometry.width, r.geometry.height), (500, 500));
+}
+
+#[test]
+fn robot_ids_that_are_not_ros_names_are_config_errors() {
+    let ros = aim_ros2_bridge::Ros2BackendConfig::default();
+    for bad in ["robot-1", "1robot", "a__b"] {
+        let err = ros.resolve(bad).expect_err(bad);
+        assert!(
+            err.contains("not a valid ROS name") && err.contains("namespace"),
+            "{err}"
+        );
+    }
+    // With a namespace of its own, any fleet robot id is fine.
+    let named = aim_ros2_bridge::Ros2BackendConfig {
+        namespace: "/robot_1".into(),
+        ..ros.clone()
+    };
+    assert_eq!(
+        named.resolve("robot-1").expect("ok").node.namespace,
+        "/robot_1"
+    );
+    for (key, cfg) in [
+        (
+            "distro",
+            aim_ros2_bridge::Ros2BackendConfig {
+                distro: "iron".into(),
+                ..ros.clone()
+            },
+        ),
+        (
+            "scan_topic",
+            aim_ros2_bridge::Ros2BackendConfig {
+                scan_topic: "my-scan".into(),
+                ..ros.clone()
+            },
+        ),
+        (
+            "max_linear_mps",
+            aim_ros2_bridge::Ros2BackendConfig {
+                max_linear_mps: f64::NAN,
+                ..ros.clone()
+            },
+        ),
+        (
+            "[backend.map]",
+            aim_ros2_bridge::Ros2BackendConfig {
+                map: aim_ros2_bridge::MapExtent {
+                    resolution_m: 0.0,
+                    ..Default::default()
+                },
+                ..ros.clone()
+            },
+        ),
+    ] {
+        let err = cfg.resolve("robot1").expect_err(key);
+        assert!(err.contains(key), "{key}: {err}");
+    }
+}
+
+#[test]
+fn ros2_sim_toml_parses() {
+    let cfg: aim_ros2_bridge::Ros2SimConfig =
+        toml::from_str(&read("ros2-sim.toml")).expect("ros2-sim.toml");
+    assert_eq!(cfg.robots, 2);
+    assert!(cfg.world.load().is_ok());
+}

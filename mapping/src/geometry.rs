@@ -69,6 +69,22 @@ impl Pose2 {
     pub fn world_from_robot(self) -> nalgebra::Isometry2<f64> {
         nalgebra::Isometry2::new(nalgebra::Vector2::new(self.x_m, self.y_m), self.yaw_rad)
     }
+
+    /// A rigid transform as a pose (yaw in (-pi, pi]).
+    pub fn from_isometry(iso: nalgebra::Isometry2<f64>) -> Self {
+        Self::new(iso.translation.x, iso.translation.y, iso.rotation.angle())
+    }
+
+    /// `local` (a pose in this pose's frame) in this pose's parent frame:
+    /// `world_from_robot * robot_from_local`.
+    pub fn then(self, local: Pose2) -> Pose2 {
+        Self::from_isometry(self.world_from_robot() * local.world_from_robot())
+    }
+
+    /// The parent frame seen from this pose (`robot_from_world`).
+    pub fn inverse(self) -> Pose2 {
+        Self::from_isometry(self.world_from_robot().inverse())
+    }
 }
 
 /// Size, resolution and placement of a grid in the world frame.

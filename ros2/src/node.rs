@@ -21,6 +21,10 @@ pub enum NodeError {
     Transport(#[from] TransportError),
 }
 
+/// Called on the transport's thread with each payload that came with a
+/// valid rmw_zenoh attachment.
+pub type RosHandler = Box<dyn FnMut(&[u8], Attachment) + Send + 'static>;
+
 /// Who the node is on the ROS side.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NodeSettings {
@@ -120,7 +124,7 @@ impl RosNode {
         topic: &str,
         type_name: &str,
         qos: Qos,
-        mut handler: Box<dyn FnMut(&[u8], Attachment) + Send + 'static>,
+        mut handler: RosHandler,
     ) -> Result<RosSubscription, NodeError> {
         let (fq, token) = self.entity(EntityKind::Subscription, topic, type_name, qos)?;
         let pattern = rmw::data_pattern(self.settings.domain_id, &fq, type_name)?;

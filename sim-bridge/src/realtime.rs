@@ -1,9 +1,8 @@
 //! Real-time mode: every agent ticks at a fixed rate; the planner plans on
 //! its own timer.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
 
 use aim_agent::{Agent, AgentError};
 use aim_proto::keys::FleetKeys;
@@ -74,20 +73,6 @@ pub fn run_robots(
     stop: &AtomicBool,
 ) -> Result<Vec<Agent>, AgentError> {
     let (mut agents, _) = start_agents(transport.as_ref(), keys, &world, ids, cfg)?;
-    let period = Duration::from_secs_f64(1.0 / cfg.rate_hz.max(0.1));
-    let mut next = Instant::now();
-    while !stop.load(Ordering::Relaxed) {
-        for agent in &mut agents {
-            agent.tick()?;
-        }
-        next += period;
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-        } else {
-            // Running behind: do not try to catch up in a burst.
-            next = now;
-        }
-    }
+    aim_agent::run_real_time(&mut agents, cfg.rate_hz, stop)?;
     Ok(agents)
 }

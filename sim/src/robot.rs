@@ -70,6 +70,41 @@ pub fn apply_action(
     }
 }
 
+/// Moves at `linear_mps` along the heading and turns at `angular_radps`
+/// for `dt_s` (a velocity-controlled base, e.g. a simulated ROS robot's
+/// `cmd_vel`): the turn first, then the straight move, which is refused
+/// whole if it would collide. Returns whether the robot moved.
+pub fn apply_velocity(
+    state: &mut RobotState,
+    linear_mps: f64,
+    angular_radps: f64,
+    dt_s: f64,
+    truth: &OccupancyGrid,
+) -> bool {
+    if !(linear_mps.is_finite() && angular_radps.is_finite() && dt_s.is_finite()) {
+        return false;
+    }
+    state.pose.yaw_rad = wrap_angle(state.pose.yaw_rad + angular_radps * dt_s);
+    let step_m = linear_mps * dt_s;
+    if step_m == 0.0 {
+        return false;
+    }
+    let (s, c) = state.pose.yaw_rad.sin_cos();
+    let sub = aim_mapping::navigate::MOVE_CHECKS;
+    for k in 1..=sub {
+        let t = step_m * k as f64 / sub as f64;
+        let p = WorldPoint::new(state.pose.x_m + t * c, state.pose.y_m + t * s);
+        if disc_collides(truth, p, ROBOT_RADIUS_M) {
+            state.collisions += 1;
+            return false;
+        }
+    }
+    state.pose.x_m += step_m * c;
+    state.pose.y_m += step_m * s;
+    state.distance_m += step_m.abs();
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,259 @@
+//! ROS 2 robots as fleet members, with real processes: `aim ros2-sim`
+//! simulates two robots that speak only ROS 2 over rmw_zenoh (scan, tf,
+//! odom in; cmd_vel and goal_pose out), and each is joined to the fleet by an
+//! `aim agent` with `[backend] kind = "ros2"`. Robot 0 takes its pose from
+//! the `/tf` chain map -> odom -> base_link and is driven by `cmd_vel` from
+//! the agent's follower; robot 1 takes it from `Odometry` in its own `odom`
+//! frame (which starts at its start pose, as a real robot's does), so its
+//! agent carries that start pose as `fleet_from_robot`, and it is driven by
+//! Nav2-style goals in `odom`.
+//!
+//! What must hold: the exploration completes with the planner's ground-truth
+//! coverage >= 0.95; both robots moved; each agent's fleet-frame pose agrees
+//! with the robot's true pose once they hold still; the agents are nodes in
+//! the ROS graph (`@ros2_lv` tokens for the node and its topics).
+
+use std::process::Command;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use aim_proto::pb;
+use aim_tests::{Proc, TestNet};
+use aim_transport::{TransportConfig, TransportKind};
+use prost::Message;
+
+const FLEET: &str = "rosfleet";
+
+#[derive(Default)]
+struct Heard {
+    complete: bool,
+    coverage: f64,
+    assigned: std::collections::BTreeSet<String>,
+    /// The last fleet-frame pose each agent put on the wire.
+    poses: std::collections::BTreeMap<String, (f64, f64)>,
+    tokens: Vec<String>,
+}
+
+fn world() -> aim_sim::WorldSpec {
+    aim_sim::WorldSpec {
+        size_class: aim_mapping::generator::SizeClass::Small,
+        world_seed: 3,
+        map: None,
+    }
+}
+
+#[test]
+fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let net = TestNet::new(TransportKind::Zenoh);
+    let robot_port = TransportConfig::free_loopback_port().expect("a port");
+    let spec = world();
+    let truth = spec.load().expect("world");
+    let g = *truth.truth.geometry();
+    let starts = truth.sample_starts(2, 7).expect("starts");
+    let world_toml = "[world]\nsize_class = \"small\"\nworld_seed = 3\n";
+    let write = |name: &str, text: String| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    };
+    let aim = |name: &str, args: &[&str], path: &std::path::Path| {
+        Proc::spawn(
+            name,
+            Command::new(env!("CARGO_BIN_EXE_aim"))
+                .args(args)
+                .arg(path)
+                .env("AIM_LOG", "warn"),
+        )
+        .expect(name)
+    };
+    // The planner (listening on the fleet's port) knows the ground truth,
+    // so its status carries the coverage.
+    let planner = write(
+        "planner.toml",
+        format!(
+            "fleet = \"{FLEET}\"\n{}[planner]\nplanner = \"hungarian\"\ncycle_ms = 300\n[planner.ground_truth]\nsize_class = \"small\"\nworld_seed = 3\n",
+            net.transport_section(true)
+        ),
+    );
+    let _planner = aim("planner", &["planner", "--config"], &planner);
+    // The robots' own Zenoh network: the simulated robots listen on their
+    // port, as a robot's rmw_zenoh router would.
+    let sim = write(
+        "ros2-sim.toml",
+        format!(
+            "robots = 2\nseed = 7\n[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n{world_toml}"
+        ),
+    );
+    let mut sim_proc = Proc::spawn(
+        "ros2-sim",
+        Command::new(env!("CARGO_BIN_EXE_aim"))
+            .args(["ros2-sim", "--config"])
+            .arg(&sim)
+            .arg("--report")
+            .arg(dir.path().join("ros2-sim.json"))
+            .env("AIM_LOG", "warn"),
+    )
+    .expect("ros2-sim");
+    // Each agent joins both networks.
+    let map = format!(
+        "[backend.map]\norigin_x_m = {}\norigin_y_m = {}\nwidth_m = {}\nheight_m = {}\nresolution_m = {}\n",
+        g.origin.x_m,
+        g.origin.y_m,
+        f64::from(g.width) * g.resolution_m,
+        f64::from(g.height) * g.resolution_m,
+        g.resolution_m
+    );
+    let transport = format!(
+        "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n",
+        net.port
+    );
+    let s1 = starts[1];
+    let agents = [
+        format!(
+            "fleet = \"{FLEET}\"\nrobot = \"robot0\"\n{transport}[backend]\nkind = \"ros2\"\npose_source = \"tf\"\npose_frame = \"map\"\noutput = \"cmd_vel\"\nmax_linear_mps = 0.5\nmax_angular_radps = 1.5\n{map}"
+        ),
+        format!(
+            "fleet = \"{FLEET}\"\nrobot = \"robot1\"\n{transport}[fleet_from_robot]\nx_m = {}\ny_m = {}\nyaw_rad = {}\n[backend]\nkind = \"ros2\"\npose_source = \"odometry\"\npose_frame = \"odom\"\noutput = \"goal_pose\"\n{map}",
+            s1.x_m, s1.y_m, s1.yaw_rad
+        ),
+    ];
+    let _agents: Vec<Proc> = agents
+        .into_iter()
+        .enumerate()
+        .map(|(i, text)| {
+            let p = write(&format!("agent{i}.toml"), text);
+            aim(&format!("agent{i}"), &["agent", "--config"], &p)
+        })
+        .collect();
+
+    // Watch the fleet's wire and the ROS graph.
+    let cfg: TransportConfig = toml::from_str(&format!(
+        "kind = \"zenoh\"\n[zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n",
+        net.port
+    ))
+    .expect("watcher config");
+    let session = aim_transport::open(&cfg).expect("watcher session");
+    let heard = Arc::new(Mutex::new(Heard::default()));
+    let h = Arc::clone(&heard);
+    let _goals = session
+        .subscribe(
+            &format!("aim/{FLEET}/planner/goals"),
+            Box::new(move |s| {
+                if let Ok(g) = pb::GoalAssignment::decode(s.payload) {
+                    let mut h = h.lock().expect("lock");
+                    h.complete |= g.complete;
+                    h.assigned
+                        .extend(g.goals.iter().map(|g| g.robot_id.clone()));
+                }
+            }),
+        )
+        .expect("goals");
+    let h = Arc::clone(&heard);
+    let _status = session
+        .subscribe(
+            &format!("aim/{FLEET}/planner/status"),
+            Box::new(move |s| {
+                if let Ok(st) = pb::PlannerStatus::decode(s.payload) {
+                    h.lock().expect("lock").coverage = st.coverage;
+                }
+            }),
+        )
+        .expect("status");
+    let h = Arc::clone(&heard);
+    let _poses = session
+        .subscribe(
+            &format!("aim/{FLEET}/agent/*/pose"),
+            Box::new(move |s| {
+                if let Ok(p) = pb::RobotPose::decode(s.payload) {
+                    if let Some(pose) = p.pose {
+                        h.lock()
+                            .expect("lock")
+                            .poses
+                            .insert(p.robot_id, (pose.x_m, pose.y_m));
+                    }
+                }
+            }),
+        )
+        .expect("poses");
+    let h = Arc::clone(&heard);
+    let _graph = session
+        .watch_liveliness(
+            "@ros2_lv/0/**",
+            Box::new(move |e| {
+                if e.alive {
+                    h.lock().expect("lock").tokens.push(e.key);
+                }
+            }),
+        )
+        .expect("graph");
+
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        {
+            let h = heard.lock().expect("lock");
+            if h.complete && h.coverage > 0.0 {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no completion in 300 s: coverage {}, robots assigned {:?}",
+                h.coverage,
+                h.assigned
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Let the robots come to rest, and the last status and poses arrive.
+    std::thread::sleep(Duration::from_secs(3));
+    sim_proc
+        .terminate(Duration::from_secs(10))
+        .expect("ros2-sim stops on SIGTERM");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("ros2-sim.json")).expect("ros2-sim report"),
+    )
+    .expect("json");
+    let h = heard.lock().expect("lock");
+    eprintln!(
+        "coverage {:.3}, assigned {:?}, final poses on the wire {:?}, robots {}",
+        h.coverage, h.assigned, h.poses, report["robots"]
+    );
+    assert!(h.coverage >= 0.95, "coverage {}", h.coverage);
+    assert!(
+        h.assigned.contains("robot0") && h.assigned.contains("robot1"),
+        "{:?}",
+        h.assigned
+    );
+    for (i, r) in report["robots"]
+        .as_array()
+        .expect("robots")
+        .iter()
+        .enumerate()
+    {
+        let moved = r["distance_m"].as_f64().expect("distance");
+        assert!(moved > 2.0, "robot{i} moved {moved} m");
+        let (x, y) = (
+            r["pose"][0].as_f64().unwrap_or(f64::NAN),
+            r["pose"][1].as_f64().unwrap_or(f64::NAN),
+        );
+        let (fx, fy) = h.poses[&format!("robot{i}")];
+        let off = (fx - x).hypot(fy - y);
+        assert!(
+            off < 0.1,
+            "robot{i}: the agent put ({fx:.3}, {fy:.3}) on the wire, the robot is at ({x:.3}, {y:.3})"
+        );
+    }
+    for want in [
+        "/NN/%/%robot0/aim_agent",
+        "/MS/%/%robot0/aim_agent/%robot0%scan/sensor_msgs::msg::dds_::LaserScan_/",
+        "/MP/%/%robot0/aim_agent/%robot0%cmd_vel/geometry_msgs::msg::dds_::Twist_/",
+        "/MS/%/%robot1/aim_agent/%robot1%odom/nav_msgs::msg::dds_::Odometry_/",
+        "/MP/%/%robot1/aim_agent/%robot1%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/",
+    ] {
+        assert!(
+            h.tokens.iter().any(|t| t.contains(want)),
+            "no graph token with {want} in {:#?}",
+            h.tokens
+        );
+    }
+}

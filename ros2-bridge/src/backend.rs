@@ -1,0 +1,471 @@
+//! A ROS 2 robot as an agent's [`RobotBackend`], over the agent's own Zenoh
+//! session in rmw_zenoh's wire format: no ROS install, no ROS code on the
+//! robot.
+//!
+//! In: `sensor_msgs/LaserScan` and the pose (`/tf` chain or
+//! `nav_msgs/Odometry`), each decoded on the transport's thread into the
+//! latest-value slot; a scan is stored with the pose at its arrival, so the
+//! map is built where the scan was taken. Out: `geometry_msgs/Twist` from
+//! the agent's path follower (its discrete actions held for one tick, within
+//! the speed limits), or a `geometry_msgs/PoseStamped` goal for Nav2 with a
+//! progress watch. A stale scan or pose stops the robot at once and ends the
+//! agent if it stays stale; dropping the backend sends a last zero velocity.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use aim_agent::{Drive, NavState, Reading, RobotBackend};
+use aim_mapping::navigate::Action;
+use aim_mapping::raycast::RangeScan;
+use aim_mapping::{GridGeometry, Pose2, WorldPoint};
+use aim_ros2::msg::{
+    Header, LaserScan, Odometry, Point, Pose, PoseStamped, Quaternion, TfMessage, Time, Twist,
+    Vector3,
+};
+use aim_ros2::node::{RosNode, RosPublisher, RosSubscription};
+use aim_ros2::rmw::Qos;
+use aim_ros2::{decode, encode, Message};
+use aim_transport::Transport;
+
+use crate::config::{frame, Output, PoseSource, Resolved, Ros2BackendConfig};
+use crate::scan::range_scan;
+use crate::tf::TfBuffer;
+
+/// A goal that comes this much closer counts as progress, metres.
+const PROGRESS_M: f64 = 0.1;
+
+/// What the subscriptions have heard: the latest of each input.
+#[derive(Default)]
+struct Inputs {
+    /// The latest scan, when it arrived, and the pose then (if known).
+    scan: Option<(RangeScan, Instant, Option<Pose2>)>,
+    tf: TfBuffer,
+    odom: Option<(Pose2, Instant)>,
+    /// Samples that did not decode or did not make sense, with the last
+    /// reason.
+    rejected: u64,
+    last_rejection: String,
+}
+
+impl Inputs {
+    fn reject(&mut self, why: String) {
+        self.rejected += 1;
+        if self.rejected.is_power_of_two() {
+            tracing::warn!(rejected = self.rejected, "ROS 2 input refused: {why}");
+        }
+        self.last_rejection = why;
+    }
+
+    fn pose(&self, cfg: &Ros2BackendConfig) -> Option<(Pose2, Instant)> {
+        match cfg.pose_source {
+            PoseSource::Tf => self.tf.lookup(&cfg.pose_frame, &cfg.base_frame),
+            PoseSource::Odometry => self.odom,
+        }
+    }
+}
+
+fn lock(inputs: &Mutex<Inputs>) -> MutexGuard<'_, Inputs> {
+    // A panic on the transport's thread while holding the lock leaves
+    // plain data behind; keep using it.
+    inputs
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// `goal_pose`: the goal handed to Nav2 and the progress made on it.
+struct GoalWatch {
+    publisher: RosPublisher,
+    /// The goal sent, the best distance to it and when that improved.
+    active: Option<(WorldPoint, f64, Instant)>,
+    resent: u64,
+}
+
+enum Motion {
+    CmdVel(RosPublisher),
+    Goal(GoalWatch),
+}
+
+pub struct Ros2Backend {
+    cfg: Ros2BackendConfig,
+    resolved: Resolved,
+    inputs: Arc<Mutex<Inputs>>,
+    motion: Motion,
+    _subs: Vec<RosSubscription>,
+    _node: RosNode,
+    /// The last reading returned (what `navigate` measures progress from).
+    last: Option<Pose2>,
+}
+
+impl Ros2Backend {
+    /// Joins the ROS graph as node `node_name` in the robot's namespace,
+    /// subscribes to the scan and the pose, declares the output, and waits
+    /// (up to `startup_timeout_s`) until a scan and a pose have arrived.
+    pub fn connect(
+        transport: &dyn Transport,
+        robot: &str,
+        cfg: &Ros2BackendConfig,
+    ) -> Result<Self, String> {
+        let resolved = cfg.resolve(robot)?;
+        let err = |e: aim_ros2::node::NodeError| format!("ROS 2 node: {e}");
+        let mut node = RosNode::new(transport, resolved.node.clone()).map_err(err)?;
+        let distro = resolved.node.distro;
+        let inputs = Arc::new(Mutex::new(Inputs::default()));
+        let mut subs = Vec::new();
+        {
+            let (inputs, own, max_range) = (Arc::clone(&inputs), cfg.clone(), cfg.max_range_m);
+            subs.push(
+                node.subscribe(
+                    transport,
+                    &cfg.scan_topic,
+                    LaserScan::TYPE_NAME,
+                    resolved.scan_qos,
+                    Box::new(move |payload, _| {
+                        let now = Instant::now();
+                        let scan = decode::<LaserScan>(payload)
+                            .map_err(|e| format!("LaserScan: {e}"))
+                            .and_then(|s| range_scan(&s, max_range));
+                        let mut i = lock(&inputs);
+                        match scan {
+                            Ok(s) => {
+                                let pose = i.pose(&own).map(|p| p.0);
+                                i.scan = Some((s, now, pose));
+                            }
+                            Err(e) => i.reject(e),
+                        }
+                    }),
+                )
+                .map_err(err)?,
+            );
+        }
+        match cfg.pose_source {
+            PoseSource::Tf => {
+                let inputs = Arc::clone(&inputs);
+                subs.push(
+                    node.subscribe(
+                        transport,
+                        &cfg.tf_topic,
+                        TfMessage::TYPE_NAME,
+                        Qos::DEFAULT,
+                        Box::new(move |payload, _| {
+                            let now = Instant::now();
+                            let mut i = lock(&inputs);
+                            match decode::<TfMessage>(payload) {
+                                Ok(m) => {
+                                    for t in &m.transforms {
+                                        i.tf.insert(t, now);
+                                    }
+                                }
+                                Err(e) => i.reject(format!("TFMessage: {e}")),
+                            }
+                        }),
+                    )
+                    .map_err(err)?,
+                );
+            }
+            PoseSource::Odometry => {
+                let (inputs, want) = (Arc::clone(&inputs), cfg.pose_frame.clone());
+                subs.push(
+                    node.subscribe(
+                        transport,
+                        &cfg.odom_topic,
+                        Odometry::TYPE_NAME,
+                        Qos::DEFAULT,
+                        Box::new(move |payload, _| {
+                            let now = Instant::now();
+                            let mut i = lock(&inputs);
+                            match decode::<Odometry>(payload) {
+                                Ok(m) if frame(&m.header.frame_id) != frame(&want) => {
+                                    i.reject(format!(
+                                        "Odometry in frame {:?}, not pose_frame {want:?}",
+                                        m.header.frame_id
+                                    ))
+                                }
+                                Ok(m) => {
+                                    let p = m.pose;
+                                    let pose =
+                                        Pose2::new(p.position.x, p.position.y, p.orientation.yaw());
+                                    if pose.is_finite() {
+                                        i.odom = Some((pose, now));
+                                    } else {
+                                        i.reject(format!(
+                                            "Odometry with a non-finite pose {pose:?}"
+                                        ));
+                                    }
+                                }
+                                Err(e) => i.reject(format!("Odometry: {e}")),
+                            }
+                        }),
+                    )
+                    .map_err(err)?,
+                );
+            }
+        }
+        let motion = match cfg.output {
+            Output::CmdVel => Motion::CmdVel(
+                node.publisher(
+                    transport,
+                    &cfg.cmd_vel_topic,
+                    Twist::TYPE_NAME,
+                    Qos::DEFAULT,
+                )
+                .map_err(err)?,
+            ),
+            Output::GoalPose => Motion::Goal(GoalWatch {
+                publisher: node
+                    .publisher(
+                        transport,
+                        &cfg.goal_topic,
+                        PoseStamped::TYPE_NAME,
+                        Qos::DEFAULT,
+                    )
+                    .map_err(err)?,
+                active: None,
+                resent: 0,
+            }),
+        };
+        let backend = Self {
+            cfg: cfg.clone(),
+            resolved,
+            inputs,
+            motion,
+            _subs: subs,
+            _node: node,
+            last: None,
+        };
+        backend.wait_for_data(distro)?;
+        tracing::info!(
+            robot,
+            namespace = backend.resolved.node.namespace,
+            scan = backend.topic(&backend.cfg.scan_topic),
+            output = ?backend.cfg.output,
+            "ROS 2 robot connected (rmw_zenoh)"
+        );
+        Ok(backend)
+    }
+
+    /// The fleet map geometry of `[backend.map]`.
+    pub fn geometry(&self) -> GridGeometry {
+        self.resolved.geometry
+    }
+
+    fn topic(&self, t: &str) -> String {
+        aim_ros2::rmw::qualified(&self.resolved.node.namespace, t).unwrap_or_else(|_| t.into())
+    }
+
+    fn wait_for_data(&self, distro: aim_ros2::Distro) -> Result<(), String> {
+        let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.startup_timeout_s);
+        loop {
+            {
+                let i = lock(&self.inputs);
+                if i.scan.as_ref().is_some_and(|s| s.2.is_some()) && i.pose(&self.cfg).is_some() {
+                    return Ok(());
+                }
+                if Instant::now() >= deadline {
+                    return Err(self.missing(&i, distro));
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// What is missing, and what to check.
+    fn missing(&self, i: &Inputs, distro: aim_ros2::Distro) -> String {
+        let c = &self.cfg;
+        let mut what = Vec::new();
+        if i.scan.is_none() {
+            what.push(format!("no LaserScan on {}", self.topic(&c.scan_topic)));
+        }
+        if i.pose(c).is_none() {
+            what.push(match c.pose_source {
+                PoseSource::Tf => format!(
+                    "no transform {} -> {} on {} (edges heard: {:?})",
+                    c.pose_frame,
+                    c.base_frame,
+                    self.topic(&c.tf_topic),
+                    i.tf.edges()
+                ),
+                PoseSource::Odometry => {
+                    format!(
+                        "no Odometry in {} on {}",
+                        c.pose_frame,
+                        self.topic(&c.odom_topic)
+                    )
+                }
+            });
+        }
+        if i.rejected > 0 {
+            what.push(format!(
+                "{} samples refused, the last: {}",
+                i.rejected, i.last_rejection
+            ));
+        }
+        format!(
+            "the ROS 2 robot sent nothing usable in {} s: {}. Check domain_id ({}), distro ({distro:?}), namespace ({}), the frame names, and that this agent's Zenoh session reaches the robot's rmw_zenoh router",
+            c.startup_timeout_s,
+            what.join("; "),
+            c.domain_id,
+            self.resolved.node.namespace
+        )
+    }
+
+    fn twist(&mut self, linear_mps: f64, angular_radps: f64) -> Result<(), String> {
+        if let Motion::CmdVel(p) = &mut self.motion {
+            let t = Twist {
+                linear: Vector3 {
+                    x: linear_mps,
+                    ..Vector3::default()
+                },
+                angular: Vector3 {
+                    z: angular_radps,
+                    ..Vector3::default()
+                },
+            };
+            p.put(&encode(&t)).map_err(|e| format!("cmd_vel: {e}"))?;
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), String> {
+        self.twist(0.0, 0.0)
+    }
+
+    /// The latest scan and pose, if both are fresh.
+    fn fresh(&self) -> Option<Reading> {
+        let i = lock(&self.inputs);
+        let max_age = Duration::from_secs_f64(self.cfg.sensor_timeout_s);
+        let (scan, scan_at, scan_pose) = i.scan.as_ref()?;
+        let (pose_now, pose_at) = i.pose(&self.cfg)?;
+        if scan_at.elapsed() > max_age || pose_at.elapsed() > max_age {
+            return None;
+        }
+        Some(Reading {
+            pose: scan_pose.unwrap_or(pose_now),
+            sensor_in_robot: self.resolved.laser,
+            scan: scan.clone(),
+        })
+    }
+}
+
+impl RobotBackend for Ros2Backend {
+    fn read(&mut self) -> Result<Reading, String> {
+        if let Some(r) = self.fresh() {
+            self.last = Some(r.pose);
+            return Ok(r);
+        }
+        // Stale: stop now, and give the robot as long again to come back.
+        self.stop()?;
+        let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.sensor_timeout_s);
+        while Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+            if let Some(r) = self.fresh() {
+                self.last = Some(r.pose);
+                return Ok(r);
+            }
+        }
+        Err(format!(
+            "the scan on {} or the pose has been older than {} s for {} s; the robot was stopped",
+            self.topic(&self.cfg.scan_topic),
+            self.cfg.sensor_timeout_s,
+            self.cfg.sensor_timeout_s
+        ))
+    }
+
+    fn drive(&self) -> Drive {
+        match self.cfg.output {
+            Output::CmdVel => Drive::Actions,
+            Output::GoalPose => Drive::Goals,
+        }
+    }
+
+    fn act(&mut self, action: Action) -> Result<bool, String> {
+        let (v, w) = (self.cfg.max_linear_mps, self.cfg.max_angular_radps);
+        match action {
+            Action::Forward => self.twist(v, 0.0)?,
+            Action::TurnLeft => self.twist(0.0, w)?,
+            Action::TurnRight => self.twist(0.0, -w)?,
+        }
+        Ok(action == Action::Forward)
+    }
+
+    fn hold(&mut self) -> Result<(), String> {
+        self.stop()
+    }
+
+    fn navigate(&mut self, goal: Option<WorldPoint>) -> Result<NavState, String> {
+        let Motion::Goal(watch) = &mut self.motion else {
+            return Err("output = \"cmd_vel\" is driven by actions".into());
+        };
+        let Some(pose) = self.last else {
+            return Ok(NavState::Idle);
+        };
+        let header = Header {
+            stamp: Time::from_ns(aim_ros2::node::now_ns().max(0) as u64),
+            frame_id: self.cfg.pose_frame.clone(),
+        };
+        let send = |watch: &mut GoalWatch, at: WorldPoint, yaw: f64| {
+            let msg = PoseStamped {
+                header: header.clone(),
+                pose: Pose {
+                    position: Point {
+                        x: at.x_m,
+                        y: at.y_m,
+                        z: 0.0,
+                    },
+                    orientation: Quaternion::from_yaw(yaw),
+                },
+            };
+            watch
+                .publisher
+                .put(&encode(&msg))
+                .map_err(|e| format!("goal_pose: {e}"))
+        };
+        let here = pose.position();
+        let Some(goal) = goal else {
+            // Hold: a goal where the robot stands ends Nav2's current one.
+            if watch.active.take().is_some() {
+                send(watch, here, pose.yaw_rad)?;
+            }
+            return Ok(NavState::Idle);
+        };
+        let d = here.distance_m(goal);
+        let now = Instant::now();
+        let heading = (goal.y_m - here.y_m).atan2(goal.x_m - here.x_m);
+        let same = watch
+            .active
+            .is_some_and(|(sent, _, _)| sent.distance_m(goal) < 1e-6);
+        if !same {
+            watch.active = Some((goal, d, now));
+            watch.resent = 0;
+            send(watch, goal, heading)?;
+            return Ok(NavState::Navigating);
+        }
+        let Some((_, best, since)) = watch.active.as_mut() else {
+            return Ok(NavState::Idle);
+        };
+        if d < *best - PROGRESS_M {
+            *best = d;
+            *since = now;
+            watch.resent = 0;
+            Ok(NavState::Navigating)
+        } else if since.elapsed().as_secs_f64() > self.cfg.progress_timeout_s {
+            // Nav2 may have given up (aborted): ask again, and report the
+            // robot stuck until it makes progress.
+            *since = now;
+            watch.resent += 1;
+            send(watch, goal, heading)?;
+            Ok(NavState::Stuck)
+        } else if watch.resent > 0 {
+            Ok(NavState::Stuck)
+        } else {
+            Ok(NavState::Navigating)
+        }
+    }
+}
+
+impl Drop for Ros2Backend {
+    fn drop(&mut self) {
+        if let Err(e) = self.stop() {
+            tracing::warn!("could not stop the robot: {e}");
+        }
+    }
+}

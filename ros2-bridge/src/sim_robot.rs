@@ -1,0 +1,406 @@
+//! `aim ros2-sim`: simulated robots that speak ROS 2 over rmw_zenoh, as a
+//! real robot with a lidar, odometry and Nav2 would: each publishes
+//! `LaserScan` on `<ns>/scan`, `/tf`-style `TFMessage`s on `<ns>/tf`
+//! (`map` -> `odom` -> `base_link`) and `Odometry` on `<ns>/odom`, and
+//! obeys `Twist` on `<ns>/cmd_vel` (stopping when it goes quiet) and a
+//! `PoseStamped` goal on `<ns>/goal_pose` (it drives there on the ground
+//! truth, as Nav2 would on a good map). Each robot's `odom` frame starts at
+//! its start pose, as a real robot's does at boot; `map` is the world's
+//! frame. A stand-in to try the ROS 2 backend, and to test it, without ROS.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use aim_mapping::follow::GoalFollower;
+use aim_mapping::inflate::costmap;
+use aim_mapping::navigate::{Action, MotionConfig};
+use aim_mapping::{FastMarching, Pose2, WorldPoint};
+use aim_ros2::msg::{
+    Header, Odometry, Point, Pose, PoseStamped, Quaternion, TfMessage, Time, TransformStamped,
+    Twist, Vector3,
+};
+use aim_ros2::node::{NodeSettings, RosNode, RosPublisher, RosSubscription};
+use aim_ros2::rmw::{AttachmentFormat, Qos};
+use aim_ros2::{decode, encode, Distro, Message};
+use aim_sim::robot::{apply_velocity, RobotState};
+use aim_sim::{SensorConfig, World, WorldSpec, NAV_INFLATION_M, ROBOT_RADIUS_M};
+use aim_transport::Transport;
+use serde::{Deserialize, Serialize};
+
+use crate::config::frame;
+use crate::scan::laser_scan;
+
+/// The whole `aim ros2-sim` config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ros2SimConfig {
+    pub transport: aim_transport::TransportConfig,
+    pub world: WorldSpec,
+    pub robots: usize,
+    /// Seed of the start poses (as `aim sim`'s `[sim] seed`).
+    pub seed: u64,
+    /// Robot `i` lives in namespace `<namespace_prefix><i>`.
+    pub namespace_prefix: String,
+    pub domain_id: u32,
+    /// `jazzy` or `humble`.
+    pub distro: String,
+    /// `binary` or `keyed`.
+    pub attachment: String,
+    /// Simulation steps per second.
+    pub rate_hz: f64,
+    /// Scans per second.
+    pub scan_hz: f64,
+    pub sensor: SensorConfig,
+    /// A robot stops when `cmd_vel` has been quiet this long.
+    pub cmd_vel_timeout_s: f64,
+    /// How fast the stand-in for Nav2 drives to a goal.
+    pub nav_linear_mps: f64,
+    pub nav_angular_radps: f64,
+}
+
+impl Default for Ros2SimConfig {
+    fn default() -> Self {
+        Self {
+            transport: aim_transport::TransportConfig::default(),
+            world: WorldSpec::default(),
+            robots: 1,
+            seed: 0,
+            namespace_prefix: "/robot".into(),
+            domain_id: 0,
+            distro: "jazzy".into(),
+            attachment: "binary".into(),
+            rate_hz: 20.0,
+            scan_hz: 10.0,
+            sensor: SensorConfig {
+                range_m: 4.0,
+                ..SensorConfig::lidar()
+            },
+            cmd_vel_timeout_s: 0.5,
+            nav_linear_mps: 0.5,
+            nav_angular_radps: 1.5,
+        }
+    }
+}
+
+/// The last command a robot got.
+#[derive(Debug, Clone, Copy, Default)]
+struct Commands {
+    twist: Option<(Twist, Instant)>,
+    /// A goal in the world frame, and when it came.
+    goal: Option<(WorldPoint, Instant)>,
+    rejected: u64,
+}
+
+struct SimRobot {
+    state: RobotState,
+    start: Pose2,
+    commands: Arc<Mutex<Commands>>,
+    scan: RosPublisher,
+    tf: RosPublisher,
+    odom: RosPublisher,
+    _subs: Vec<RosSubscription>,
+    _node: RosNode,
+    /// The Nav2 stand-in's path to the current goal.
+    path: Option<(WorldPoint, GoalFollower)>,
+}
+
+/// What a run did, per robot.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimRobotReport {
+    pub namespace: String,
+    pub start: [f64; 3],
+    pub pose: [f64; 3],
+    pub distance_m: f64,
+    pub collisions: u64,
+    pub commands_rejected: u64,
+}
+
+/// Runs the robots until `stop` is set.
+pub fn run(
+    transport: Arc<dyn Transport>,
+    cfg: &Ros2SimConfig,
+    world: Arc<World>,
+    stop: &AtomicBool,
+) -> Result<Vec<SimRobotReport>, String> {
+    let distro = match cfg.distro.as_str() {
+        "jazzy" => Distro::Jazzy,
+        "humble" => Distro::Humble,
+        d => return Err(format!("distro = {d:?}: \"jazzy\" or \"humble\"")),
+    };
+    let attachment = match cfg.attachment.as_str() {
+        "binary" => AttachmentFormat::Binary,
+        "keyed" => AttachmentFormat::Keyed,
+        a => return Err(format!("attachment = {a:?}: \"binary\" or \"keyed\"")),
+    };
+    if !(cfg.rate_hz.is_finite() && cfg.rate_hz >= 1.0 && cfg.scan_hz > 0.0) {
+        return Err(format!(
+            "rate_hz = {}, scan_hz = {}: rate_hz >= 1 and scan_hz > 0",
+            cfg.rate_hz, cfg.scan_hz
+        ));
+    }
+    let starts = world
+        .sample_starts(cfg.robots, cfg.seed)
+        .map_err(|e| e.to_string())?;
+    let err = |e: aim_ros2::node::NodeError| e.to_string();
+    let t = transport.as_ref();
+    let mut robots = Vec::new();
+    for (i, start) in starts.iter().enumerate() {
+        let mut node = RosNode::new(
+            t,
+            NodeSettings {
+                domain_id: cfg.domain_id,
+                distro,
+                attachment,
+                namespace: format!("{}{i}", cfg.namespace_prefix),
+                name: "sim_robot".into(),
+            },
+        )
+        .map_err(err)?;
+        let commands = Arc::new(Mutex::new(Commands::default()));
+        let mut subs = Vec::new();
+        {
+            let c = Arc::clone(&commands);
+            subs.push(
+                node.subscribe(
+                    t,
+                    "cmd_vel",
+                    Twist::TYPE_NAME,
+                    Qos::DEFAULT,
+                    Box::new(move |payload, _| {
+                        let mut c = c.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                        match decode::<Twist>(payload) {
+                            Ok(t) if t.linear.x.is_finite() && t.angular.z.is_finite() => {
+                                c.twist = Some((t, Instant::now()));
+                                c.goal = None;
+                            }
+                            _ => c.rejected += 1,
+                        }
+                    }),
+                )
+                .map_err(err)?,
+            );
+        }
+        {
+            let (c, start) = (Arc::clone(&commands), *start);
+            subs.push(
+                node.subscribe(
+                    t,
+                    "goal_pose",
+                    PoseStamped::TYPE_NAME,
+                    Qos::DEFAULT,
+                    Box::new(move |payload, _| {
+                        let mut c = c.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                        let goal = decode::<PoseStamped>(payload).ok().and_then(|g| {
+                            let p = WorldPoint::new(g.pose.position.x, g.pose.position.y);
+                            // Goals come in `map` (the world) or `odom`
+                            // (the start pose's frame).
+                            match frame(&g.header.frame_id) {
+                                _ if !p.is_finite() => None,
+                                "map" => Some(p),
+                                "odom" => {
+                                    Some(start.then(Pose2::new(p.x_m, p.y_m, 0.0)).position())
+                                }
+                                _ => None,
+                            }
+                        });
+                        match goal {
+                            Some(g) => c.goal = Some((g, Instant::now())),
+                            None => c.rejected += 1,
+                        }
+                    }),
+                )
+                .map_err(err)?,
+            );
+        }
+        robots.push(SimRobot {
+            state: RobotState::new(*start),
+            start: *start,
+            commands,
+            scan: node
+                .publisher(
+                    t,
+                    "scan",
+                    aim_ros2::msg::LaserScan::TYPE_NAME,
+                    Qos::SENSOR_DATA,
+                )
+                .map_err(err)?,
+            tf: node
+                .publisher(t, "tf", TfMessage::TYPE_NAME, Qos::DEFAULT)
+                .map_err(err)?,
+            odom: node
+                .publisher(t, "odom", Odometry::TYPE_NAME, Qos::DEFAULT)
+                .map_err(err)?,
+            _subs: subs,
+            _node: node,
+            path: None,
+        });
+    }
+    tracing::info!(
+        robots = robots.len(),
+        world = world.name,
+        starts = ?starts,
+        "ROS 2 sim robots up (rmw_zenoh)"
+    );
+    let passable_cost = costmap(&world.truth, ROBOT_RADIUS_M, NAV_INFLATION_M);
+    let mut fmm = FastMarching::new();
+    let dt = 1.0 / cfg.rate_hz;
+    let period = Duration::from_secs_f64(dt);
+    let scan_every = (cfg.rate_hz / cfg.scan_hz).round().max(1.0) as u64;
+    let mut rng = rand_seed(cfg.seed);
+    let mut next = Instant::now();
+    let mut step: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        for r in &mut robots {
+            let cmd = *r
+                .commands
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            let (v, w) = match (cmd.goal, cmd.twist) {
+                (Some((goal, _)), _) => {
+                    let replan = r.path.as_ref().is_none_or(|(g, _)| *g != goal);
+                    if replan {
+                        let follower = GoalFollower::plan(
+                            &mut fmm,
+                            world.truth.geometry(),
+                            &passable_cost.0,
+                            &passable_cost.1,
+                            r.state.pose.position(),
+                            goal,
+                            0.2,
+                        );
+                        r.path = Some((goal, follower));
+                    }
+                    nav_velocity(r, &world, cfg)
+                }
+                (None, Some((t, at))) if at.elapsed().as_secs_f64() <= cfg.cmd_vel_timeout_s => {
+                    (t.linear.x, t.angular.z)
+                }
+                _ => (0.0, 0.0),
+            };
+            apply_velocity(&mut r.state, v, w, dt, &world.truth);
+            publish_pose(r, v, w).map_err(err)?;
+            if step.is_multiple_of(scan_every) {
+                let s = aim_sim::sensor::scan(&world.truth, r.state.pose, &cfg.sensor, &mut rng);
+                let mut msg = laser_scan(&s, 0.05);
+                msg.header = header("base_link");
+                r.scan.put(&encode(&msg)).map_err(err)?;
+            }
+        }
+        step += 1;
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+    Ok(robots
+        .iter()
+        .map(|r| {
+            let p = r.state.pose;
+            SimRobotReport {
+                namespace: r._node.settings().namespace.clone(),
+                start: [r.start.x_m, r.start.y_m, r.start.yaw_rad],
+                pose: [p.x_m, p.y_m, p.yaw_rad],
+                distance_m: r.state.distance_m,
+                collisions: r.state.collisions,
+                commands_rejected: r
+                    .commands
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .rejected,
+            }
+        })
+        .collect())
+}
+
+fn rand_seed(seed: u64) -> impl rand::Rng {
+    use rand::SeedableRng;
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x0205_5eed)
+}
+
+/// The Nav2 stand-in: the follower's action as a velocity, nothing once
+/// there.
+fn nav_velocity(r: &SimRobot, world: &World, cfg: &Ros2SimConfig) -> (f64, f64) {
+    let Some((_, follower)) = &r.path else {
+        return (0.0, 0.0);
+    };
+    if !follower.has_path() || follower.at_goal(r.state.pose.position()) {
+        return (0.0, 0.0);
+    }
+    let motion = MotionConfig::default();
+    match follower.action(
+        r.state.pose,
+        &world.truth,
+        &world.truth,
+        ROBOT_RADIUS_M,
+        &motion,
+    ) {
+        Action::Forward => (cfg.nav_linear_mps, 0.0),
+        Action::TurnLeft => (0.0, cfg.nav_angular_radps),
+        Action::TurnRight => (0.0, -cfg.nav_angular_radps),
+    }
+}
+
+fn header(frame_id: &str) -> Header {
+    Header {
+        stamp: Time::from_ns(aim_ros2::node::now_ns().max(0) as u64),
+        frame_id: frame_id.into(),
+    }
+}
+
+fn pose_msg(p: Pose2) -> Pose {
+    Pose {
+        position: Point {
+            x: p.x_m,
+            y: p.y_m,
+            z: 0.0,
+        },
+        orientation: Quaternion::from_yaw(p.yaw_rad),
+    }
+}
+
+fn transform(parent: &str, child: &str, p: Pose2) -> TransformStamped {
+    TransformStamped {
+        header: header(parent),
+        child_frame_id: child.into(),
+        translation: Vector3 {
+            x: p.x_m,
+            y: p.y_m,
+            z: 0.0,
+        },
+        rotation: Quaternion::from_yaw(p.yaw_rad),
+    }
+}
+
+/// `map` -> `odom` (the start pose) and `odom` -> `base_link`, and the
+/// odometry in `odom`.
+fn publish_pose(r: &mut SimRobot, v: f64, w: f64) -> Result<(), aim_ros2::node::NodeError> {
+    let in_odom = r.start.inverse().then(r.state.pose);
+    let tf = TfMessage {
+        transforms: vec![
+            transform("map", "odom", r.start),
+            transform("odom", "base_link", in_odom),
+        ],
+    };
+    r.tf.put(&encode(&tf))?;
+    let odom = Odometry {
+        header: header("odom"),
+        child_frame_id: "base_link".into(),
+        pose: pose_msg(in_odom),
+        twist: Twist {
+            linear: Vector3 {
+                x: v,
+                ..Vector3::default()
+            },
+            angular: Vector3 {
+                z: w,
+                ..Vector3::default()
+            },
+        },
+        ..Odometry::default()
+    };
+    r.odom.put(&encode(&odom))
+}

@@ -1,0 +1,131 @@
+//! The latest planar transform of every `/tf` edge, and chains of them.
+//!
+//! ROS robots publish a tree (`map` -> `odom` from SLAM or AMCL, `odom` ->
+//! `base_link` from odometry); the agent needs `pose_frame` -> `base_frame`,
+//! which may be one edge or several. Only the newest transform of each edge
+//! is kept (the agent wants the robot's pose now, not at a past time), and
+//! each transform is flattened to the plane (x, y, yaw). Freshness is the
+//! local arrival time: a robot's clock (or its simulated time) need not be
+//! ours.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use aim_mapping::Pose2;
+use aim_ros2::msg::TransformStamped;
+
+use crate::config::frame;
+
+/// Longest chain followed (a tree deeper than this is a loop or a mistake).
+const MAX_DEPTH: usize = 16;
+/// Edges kept (a hostile or broken publisher cannot grow the buffer).
+const MAX_EDGES: usize = 256;
+
+#[derive(Debug, Default)]
+pub struct TfBuffer {
+    /// child -> (parent, parent_from_child, when it arrived).
+    edges: HashMap<String, (String, Pose2, Instant)>,
+    /// Transforms refused (non-finite, empty frames, a full buffer).
+    pub rejected: u64,
+}
+
+impl TfBuffer {
+    pub fn insert(&mut self, t: &TransformStamped, arrived: Instant) {
+        let parent = frame(&t.header.frame_id);
+        let child = frame(&t.child_frame_id);
+        let pose = Pose2::new(t.translation.x, t.translation.y, t.rotation.yaw());
+        let full = self.edges.len() >= MAX_EDGES && !self.edges.contains_key(child);
+        if parent.is_empty() || child.is_empty() || parent == child || !pose.is_finite() || full {
+            self.rejected += 1;
+            return;
+        }
+        self.edges
+            .insert(child.to_owned(), (parent.to_owned(), pose, arrived));
+    }
+
+    /// `parent_from_child` along the chain of edges from `child` up to
+    /// `parent`, and when its newest edge arrived (the fast one, odometry,
+    /// says whether the pose is live); `None` while a link is missing.
+    pub fn lookup(&self, parent: &str, child: &str) -> Option<(Pose2, Instant)> {
+        let (parent, mut at) = (frame(parent), frame(child));
+        let mut pose = Pose2::default();
+        let mut newest: Option<Instant> = None;
+        for _ in 0..MAX_DEPTH {
+            if at == parent {
+                return newest.map(|t| (pose, t));
+            }
+            let (up, edge, t) = self.edges.get(at)?;
+            pose = edge.then(pose);
+            newest = Some(newest.map_or(*t, |n| n.max(*t)));
+            at = up;
+        }
+        None
+    }
+
+    /// The frames known, for error messages.
+    pub fn edges(&self) -> Vec<String> {
+        let mut out: Vec<String> = self
+            .edges
+            .iter()
+            .map(|(child, (parent, _, _))| format!("{parent} -> {child}"))
+            .collect();
+        out.sort();
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_ros2::msg::{Header, Quaternion, Vector3};
+
+    fn edge(parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> TransformStamped {
+        TransformStamped {
+            header: Header {
+                frame_id: parent.into(),
+                ..Header::default()
+            },
+            child_frame_id: child.into(),
+            translation: Vector3 { x, y, z: 0.3 },
+            rotation: Quaternion::from_yaw(yaw),
+        }
+    }
+
+    #[test]
+    fn chains_compose_and_missing_links_are_none() {
+        let mut tf = TfBuffer::default();
+        let t0 = Instant::now();
+        tf.insert(&edge("odom", "base_link", 1.0, 0.0, 0.0), t0);
+        assert!(tf.lookup("map", "base_link").is_none());
+        // map -> odom: a quarter turn at (2, 0).
+        let t1 = t0 + std::time::Duration::from_millis(5);
+        tf.insert(
+            &edge("/map", "odom", 2.0, 0.0, std::f64::consts::FRAC_PI_2),
+            t1,
+        );
+        let (p, arrived) = tf.lookup("map", "/base_link").expect("chain");
+        assert!(
+            (p.x_m - 2.0).abs() < 1e-9 && (p.y_m - 1.0).abs() < 1e-9,
+            "{p:?}"
+        );
+        assert!((p.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert_eq!(arrived, t1, "the newest edge");
+        assert_eq!(
+            tf.lookup("odom", "base_link").map(|x| x.0),
+            Some(Pose2::new(1.0, 0.0, 0.0))
+        );
+        // Bad transforms are refused and counted, not stored.
+        tf.insert(&edge("odom", "base_link", f64::NAN, 0.0, 0.0), t0);
+        tf.insert(&edge("", "base_link", 0.0, 0.0, 0.0), t0);
+        tf.insert(&edge("a", "a", 0.0, 0.0, 0.0), t0);
+        assert_eq!(tf.rejected, 3);
+        assert_eq!(
+            tf.lookup("odom", "base_link").map(|x| x.0),
+            Some(Pose2::new(1.0, 0.0, 0.0))
+        );
+        // A loop ends.
+        tf.insert(&edge("b", "c", 0.0, 0.0, 0.0), t0);
+        tf.insert(&edge("c", "b", 0.0, 0.0, 0.0), t0);
+        assert!(tf.lookup("map", "b").is_none());
+    }
+}
