@@ -321,8 +321,12 @@ impl Agent {
             ));
         }
         self.pose = reading.pose;
-        if let Some(region) = integrate_scan(&mut self.local, reading.sensor_pose(), &reading.scan)
-        {
+        let changed = if self.backend.maps_itself() {
+            self.backend.own_map(&mut self.local, Pose2::default())
+        } else {
+            integrate_scan(&mut self.local, reading.sensor_pose(), &reading.scan)
+        };
+        if let Some(region) = changed {
             self.pending = Some(self.pending.map_or(region, |p| p.union(region)));
         }
         self.seq += 1;

@@ -1,6 +1,6 @@
 use aim_mapping::navigate::Action;
 use aim_mapping::raycast::RangeScan;
-use aim_mapping::{Pose2, WorldPoint};
+use aim_mapping::{CellRegion, OccupancyGrid, Pose2, WorldPoint};
 
 /// A scan and the pose it was taken at.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,6 +66,25 @@ pub trait RobotBackend: Send {
     /// exploration is complete). A real base is told to stop.
     fn hold(&mut self) -> Result<(), String> {
         Ok(())
+    }
+
+    /// Whether the robot maps itself (SLAM): the agent then publishes the
+    /// robot's own map ([`RobotBackend::own_map`]) instead of fusing scans.
+    fn maps_itself(&self) -> bool {
+        false
+    }
+
+    /// The robot's newest own map written into `local` (the agent's local
+    /// map, in the fleet frame), where `fleet_from_robot` places the frame
+    /// the backend reports poses in; the region that changed, `None` when
+    /// nothing is new.
+    fn own_map(
+        &mut self,
+        local: &mut OccupancyGrid,
+        fleet_from_robot: Pose2,
+    ) -> Option<CellRegion> {
+        let _ = (local, fleet_from_robot);
+        None
     }
 
     /// [`Drive::Goals`]: called every tick with the current goal (in the

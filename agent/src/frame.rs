@@ -7,7 +7,7 @@
 //! need no transform.
 
 use aim_mapping::navigate::Action;
-use aim_mapping::{Pose2, WorldPoint};
+use aim_mapping::{CellRegion, OccupancyGrid, Pose2, WorldPoint};
 use nalgebra::{Isometry2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -126,6 +126,22 @@ impl<B: RobotBackend> RobotBackend for Framed<B> {
     fn navigate(&mut self, goal: Option<WorldPoint>) -> Result<NavState, String> {
         self.inner
             .navigate(goal.map(|g| self.frame.point_to_robot(g)))
+    }
+
+    fn maps_itself(&self) -> bool {
+        self.inner.maps_itself()
+    }
+
+    fn own_map(
+        &mut self,
+        local: &mut OccupancyGrid,
+        fleet_from_robot: Pose2,
+    ) -> Option<CellRegion> {
+        let f = self.frame;
+        self.inner.own_map(
+            local,
+            fleet_from_robot.then(Pose2::new(f.x_m, f.y_m, f.yaw_rad)),
+        )
     }
 }
 

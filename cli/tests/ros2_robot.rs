@@ -6,12 +6,16 @@
 //! the agent's follower; robot 1 takes it from `Odometry` in its own `odom`
 //! frame (which starts at its start pose, as a real robot's does), so its
 //! agent carries that start pose as `fleet_from_robot`, and it is driven by
-//! Nav2-style goals in `odom`.
+//! Nav2-style goals in `odom`. Robot 2 maps itself: its agent publishes the
+//! robot's SLAM map (`<ns>/map`, frame `map`), resampled into the fleet frame
+//! through `odom` <- `map` from `/tf` and its `fleet_from_robot`, instead of
+//! fusing scans.
 //!
 //! What must hold: the exploration completes with the planner's ground-truth
-//! coverage >= 0.95; both robots moved; each agent's fleet-frame pose agrees
-//! with the robot's true pose once they hold still; the agents are nodes in
-//! the ROS graph (`@ros2_lv` tokens for the node and its topics).
+//! coverage >= 0.95; every robot moved; each agent's fleet-frame pose agrees
+//! with the robot's true pose once they hold still; robot 2's map on the
+//! wire agrees with the ground truth where it is known; the agents are nodes
+//! in the ROS graph (`@ros2_lv` tokens for the node and its topics).
 
 use std::process::Command;
 use std::sync::{Arc, Mutex};
@@ -32,6 +36,8 @@ struct Heard {
     /// The last fleet-frame pose each agent put on the wire.
     poses: std::collections::BTreeMap<String, (f64, f64)>,
     tokens: Vec<String>,
+    /// Robot 2's local map as the fleet hears it.
+    slam_robot_map: Option<aim_mapping::OccupancyGrid>,
 }
 
 fn world() -> aim_sim::WorldSpec {
@@ -50,7 +56,7 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     let spec = world();
     let truth = spec.load().expect("world");
     let g = *truth.truth.geometry();
-    let starts = truth.sample_starts(2, 7).expect("starts");
+    let starts = truth.sample_starts(3, 7).expect("starts");
     let world_toml = "[world]\nsize_class = \"small\"\nworld_seed = 3\n";
     let write = |name: &str, text: String| {
         let p = dir.path().join(name);
@@ -82,7 +88,7 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     let sim = write(
         "ros2-sim.toml",
         format!(
-            "robots = 2\nseed = 7\n[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n{world_toml}"
+            "robots = 3\nseed = 7\nmap_hz = 1.0\n[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n{world_toml}"
         ),
     );
     let mut sim_proc = Proc::spawn(
@@ -108,7 +114,7 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nconnect = [\"tcp/127.0.0.1:{}\", \"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n",
         net.port
     );
-    let s1 = starts[1];
+    let (s1, s2) = (starts[1], starts[2]);
     let agents = [
         format!(
             "fleet = \"{FLEET}\"\nrobot = \"robot0\"\n{transport}[backend]\nkind = \"ros2\"\npose_source = \"tf\"\npose_frame = \"map\"\noutput = \"cmd_vel\"\nmax_linear_mps = 0.5\nmax_angular_radps = 1.5\n{map}"
@@ -116,6 +122,10 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         format!(
             "fleet = \"{FLEET}\"\nrobot = \"robot1\"\n{transport}[fleet_from_robot]\nx_m = {}\ny_m = {}\nyaw_rad = {}\n[backend]\nkind = \"ros2\"\npose_source = \"odometry\"\npose_frame = \"odom\"\noutput = \"goal_pose\"\n{map}",
             s1.x_m, s1.y_m, s1.yaw_rad
+        ),
+        format!(
+            "fleet = \"{FLEET}\"\nrobot = \"robot2\"\n{transport}[fleet_from_robot]\nx_m = {}\ny_m = {}\nyaw_rad = {}\n[backend]\nkind = \"ros2\"\npose_source = \"tf\"\npose_frame = \"odom\"\nmap_source = \"slam\"\noutput = \"cmd_vel\"\nmax_linear_mps = 0.5\nmax_angular_radps = 1.5\n{map}",
+            s2.x_m, s2.y_m, s2.yaw_rad
         ),
     ];
     let _agents: Vec<Proc> = agents
@@ -177,6 +187,24 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         )
         .expect("poses");
     let h = Arc::clone(&heard);
+    let _slam_map = session
+        .subscribe(
+            &format!("aim/{FLEET}/agent/robot2/map"),
+            Box::new(move |s| {
+                let limits = aim_proto::validate::WireLimits::default();
+                if let Ok(d) = aim_proto::validate::map_update(s.payload, &limits) {
+                    let mut h = h.lock().expect("lock");
+                    let map = h
+                        .slam_robot_map
+                        .get_or_insert_with(|| aim_mapping::OccupancyGrid::unknown(d.geometry));
+                    if *map.geometry() == d.geometry {
+                        let _ = map.write_patch(&d.patch);
+                    }
+                }
+            }),
+        )
+        .expect("robot2 map");
+    let h = Arc::clone(&heard);
     let _graph = session
         .watch_liveliness(
             "@ros2_lv/0/**",
@@ -220,9 +248,27 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     );
     assert!(h.coverage >= 0.95, "coverage {}", h.coverage);
     assert!(
-        h.assigned.contains("robot0") && h.assigned.contains("robot1"),
+        ["robot0", "robot1", "robot2"]
+            .iter()
+            .all(|r| h.assigned.contains(*r)),
         "{:?}",
         h.assigned
+    );
+    // Robot 2's map (its SLAM map placed in the fleet frame) is the ground
+    // truth where it knows anything: a wrong frame would put walls on free
+    // floor.
+    let m = h.slam_robot_map.as_ref().expect("robot2 published its map");
+    let (mut known, mut agree) = (0usize, 0usize);
+    for (a, t) in m.cells().iter().zip(truth.truth.cells()) {
+        if a.is_known() {
+            known += 1;
+            agree += usize::from(a == t);
+        }
+    }
+    assert!(known > 500, "robot2's map knows {known} cells");
+    assert!(
+        agree as f64 >= 0.97 * known as f64,
+        "robot2's map agrees with the truth on {agree} of {known} known cells"
     );
     for (i, r) in report["robots"]
         .as_array()

@@ -17,19 +17,19 @@ use std::time::{Duration, Instant};
 use aim_agent::{Drive, NavState, Reading, RobotBackend};
 use aim_mapping::navigate::Action;
 use aim_mapping::raycast::RangeScan;
-use aim_mapping::{GridGeometry, Pose2, WorldPoint};
+use aim_mapping::{CellRegion, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
 use aim_ros2::msg::{
-    Header, LaserScan, Odometry, Point, Pose, PoseStamped, Quaternion, TfMessage, Time, Twist,
-    Vector3,
+    Header, LaserScan, OccupancyGrid as RosGrid, Odometry, Point, Pose, PoseStamped, Quaternion,
+    TfMessage, Time, Twist, Vector3,
 };
 use aim_ros2::node::{RosNode, RosPublisher, RosSubscription};
 use aim_ros2::rmw::Qos;
 use aim_ros2::{decode, encode, Message};
 use aim_transport::Transport;
 
-use crate::config::{frame, Output, PoseSource, Resolved, Ros2BackendConfig};
-use crate::scan::range_scan;
+use crate::config::{frame, MapSource, Output, PoseSource, Resolved, Ros2BackendConfig};
 use crate::tf::TfBuffer;
+use aim_ros2::convert::range_scan;
 
 /// A goal that comes this much closer counts as progress, metres.
 const PROGRESS_M: f64 = 0.1;
@@ -41,6 +41,9 @@ struct Inputs {
     scan: Option<(RangeScan, Instant, Option<Pose2>)>,
     tf: TfBuffer,
     odom: Option<(Pose2, Instant)>,
+    /// The robot's newest SLAM map and how many have arrived.
+    slam: Option<Arc<RosGrid>>,
+    slam_maps: u64,
     /// Samples that did not decode or did not make sense, with the last
     /// reason.
     rejected: u64,
@@ -94,6 +97,10 @@ pub struct Ros2Backend {
     _node: RosNode,
     /// The last reading returned (what `navigate` measures progress from).
     last: Option<Pose2>,
+    /// SLAM maps written into the local map so far, and the last one
+    /// refused for want of a transform.
+    slam_applied: u64,
+    slam_refused: u64,
 }
 
 impl Ros2Backend {
@@ -200,6 +207,31 @@ impl Ros2Backend {
                 );
             }
         }
+        if cfg.map_source == MapSource::Slam {
+            let inputs = Arc::clone(&inputs);
+            subs.push(
+                node.subscribe(
+                    transport,
+                    &cfg.map_topic,
+                    <RosGrid as Message>::TYPE_NAME,
+                    Qos::LATCHED,
+                    Box::new(move |payload, _| {
+                        let grid = decode::<RosGrid>(payload)
+                            .map_err(|e| format!("OccupancyGrid: {e}"))
+                            .and_then(|g| aim_ros2::convert::check_grid(&g).map(|()| g));
+                        let mut i = lock(&inputs);
+                        match grid {
+                            Ok(g) => {
+                                i.slam = Some(Arc::new(g));
+                                i.slam_maps += 1;
+                            }
+                            Err(e) => i.reject(e),
+                        }
+                    }),
+                )
+                .map_err(err)?,
+            );
+        }
         let motion = match cfg.output {
             Output::CmdVel => Motion::CmdVel(
                 node.publisher(
@@ -231,6 +263,8 @@ impl Ros2Backend {
             _subs: subs,
             _node: node,
             last: None,
+            slam_applied: 0,
+            slam_refused: 0,
         };
         backend.wait_for_data(distro)?;
         tracing::info!(
@@ -389,6 +423,48 @@ impl RobotBackend for Ros2Backend {
 
     fn hold(&mut self) -> Result<(), String> {
         self.stop()
+    }
+
+    fn maps_itself(&self) -> bool {
+        self.cfg.map_source == MapSource::Slam
+    }
+
+    fn own_map(
+        &mut self,
+        local: &mut OccupancyGrid,
+        fleet_from_robot: Pose2,
+    ) -> Option<CellRegion> {
+        let (grid, n, pose_from_map) = {
+            let mut i = lock(&self.inputs);
+            if i.slam_maps == self.slam_applied {
+                return None;
+            }
+            let grid = Arc::clone(i.slam.as_ref()?);
+            // The map's frame, seen from the frame poses are reported in.
+            let map_frame = frame(&grid.header.frame_id);
+            let pose_from_map = if map_frame.is_empty() || map_frame == frame(&self.cfg.pose_frame)
+            {
+                Some(Pose2::default())
+            } else {
+                i.tf.lookup(&self.cfg.pose_frame, map_frame).map(|t| t.0)
+            };
+            let Some(pose_from_map) = pose_from_map else {
+                let why = format!(
+                    "a SLAM map in frame {map_frame:?} with no transform from pose_frame {:?}",
+                    self.cfg.pose_frame
+                );
+                // Counted once per map; tried again every tick (the
+                // transform may come later).
+                if self.slam_refused != i.slam_maps {
+                    self.slam_refused = i.slam_maps;
+                    i.reject(why);
+                }
+                return None;
+            };
+            (grid, i.slam_maps, pose_from_map)
+        };
+        self.slam_applied = n;
+        aim_ros2::convert::resample_into(&grid, fleet_from_robot.then(pose_from_map), local)
     }
 
     fn navigate(&mut self, goal: Option<WorldPoint>) -> Result<NavState, String> {

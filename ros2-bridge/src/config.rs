@@ -19,6 +19,18 @@ pub enum PoseSource {
     Odometry,
 }
 
+/// Where the robot's local map comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapSource {
+    /// The agent fuses the scans itself.
+    Scans,
+    /// The robot's own SLAM map (`nav_msgs/OccupancyGrid` on `map_topic`,
+    /// e.g. slam_toolbox's `/map`), resampled into the fleet frame; its
+    /// frame is `pose_frame` or reached from it over `/tf`.
+    Slam,
+}
+
 /// How the agent moves the robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -128,6 +140,8 @@ pub struct Ros2BackendConfig {
     /// `odom` with odometry only); `fleet_from_robot` places it in the fleet.
     pub pose_frame: String,
     pub base_frame: String,
+    pub map_source: MapSource,
+    pub map_topic: String,
     pub output: Output,
     pub cmd_vel_topic: String,
     pub goal_topic: String,
@@ -167,6 +181,8 @@ impl Default for Ros2BackendConfig {
             odom_topic: "odom".into(),
             pose_frame: "odom".into(),
             base_frame: "base_link".into(),
+            map_source: MapSource::Scans,
+            map_topic: "map".into(),
             output: Output::CmdVel,
             cmd_vel_topic: "cmd_vel".into(),
             goal_topic: "goal_pose".into(),
@@ -237,6 +253,7 @@ impl Ros2BackendConfig {
             ("scan_topic", &self.scan_topic),
             ("tf_topic", &self.tf_topic),
             ("odom_topic", &self.odom_topic),
+            ("map_topic", &self.map_topic),
             ("cmd_vel_topic", &self.cmd_vel_topic),
             ("goal_topic", &self.goal_topic),
         ] {

@@ -4,7 +4,8 @@
 //! (`map` -> `odom` -> `base_link`) and `Odometry` on `<ns>/odom`, and
 //! obeys `Twist` on `<ns>/cmd_vel` (stopping when it goes quiet) and a
 //! `PoseStamped` goal on `<ns>/goal_pose` (it drives there on the ground
-//! truth, as Nav2 would on a good map). Each robot's `odom` frame starts at
+//! truth, as Nav2 would on a good map); it also maps what it has seen and
+//! publishes that on `<ns>/map`, as a SLAM node would. Each robot's `odom` frame starts at
 //! its start pose, as a real robot's does at boot; `map` is the world's
 //! frame. A stand-in to try the ROS 2 backend, and to test it, without ROS.
 
@@ -15,7 +16,8 @@ use std::time::{Duration, Instant};
 use aim_mapping::follow::GoalFollower;
 use aim_mapping::inflate::costmap;
 use aim_mapping::navigate::{Action, MotionConfig};
-use aim_mapping::{FastMarching, Pose2, WorldPoint};
+use aim_mapping::raycast::integrate_scan;
+use aim_mapping::{FastMarching, OccupancyGrid, Pose2, WorldPoint};
 use aim_ros2::msg::{
     Header, Odometry, Point, Pose, PoseStamped, Quaternion, TfMessage, Time, TransformStamped,
     Twist, Vector3,
@@ -29,7 +31,7 @@ use aim_transport::Transport;
 use serde::{Deserialize, Serialize};
 
 use crate::config::frame;
-use crate::scan::laser_scan;
+use aim_ros2::convert::laser_scan;
 
 /// The whole `aim ros2-sim` config file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,6 +59,9 @@ pub struct Ros2SimConfig {
     /// How fast the stand-in for Nav2 drives to a goal.
     pub nav_linear_mps: f64,
     pub nav_angular_radps: f64,
+    /// Each robot also maps what it has seen and publishes it, as a SLAM
+    /// node would, on `<ns>/map` (frame `map`) at this rate; 0 = no map.
+    pub map_hz: f64,
 }
 
 impl Default for Ros2SimConfig {
@@ -79,6 +84,7 @@ impl Default for Ros2SimConfig {
             cmd_vel_timeout_s: 0.5,
             nav_linear_mps: 0.5,
             nav_angular_radps: 1.5,
+            map_hz: 0.5,
         }
     }
 }
@@ -99,6 +105,8 @@ struct SimRobot {
     scan: RosPublisher,
     tf: RosPublisher,
     odom: RosPublisher,
+    /// The SLAM stand-in: what this robot has seen, in `map`.
+    slam: Option<(OccupancyGrid, RosPublisher)>,
     _subs: Vec<RosSubscription>,
     _node: RosNode,
     /// The Nav2 stand-in's path to the current goal.
@@ -231,6 +239,20 @@ pub fn run(
             odom: node
                 .publisher(t, "odom", Odometry::TYPE_NAME, Qos::DEFAULT)
                 .map_err(err)?,
+            slam: if cfg.map_hz > 0.0 {
+                Some((
+                    OccupancyGrid::unknown(*world.truth.geometry()),
+                    node.publisher(
+                        t,
+                        "map",
+                        <aim_ros2::msg::OccupancyGrid as Message>::TYPE_NAME,
+                        Qos::LATCHED,
+                    )
+                    .map_err(err)?,
+                ))
+            } else {
+                None
+            },
             _subs: subs,
             _node: node,
             path: None,
@@ -247,6 +269,11 @@ pub fn run(
     let dt = 1.0 / cfg.rate_hz;
     let period = Duration::from_secs_f64(dt);
     let scan_every = (cfg.rate_hz / cfg.scan_hz).round().max(1.0) as u64;
+    let map_every = if cfg.map_hz > 0.0 {
+        (cfg.rate_hz / cfg.map_hz).round().max(1.0) as u64
+    } else {
+        u64::MAX
+    };
     let mut rng = rand_seed(cfg.seed);
     let mut next = Instant::now();
     let mut step: u64 = 0;
@@ -285,6 +312,15 @@ pub fn run(
                 let mut msg = laser_scan(&s, 0.05);
                 msg.header = header("base_link");
                 r.scan.put(&encode(&msg)).map_err(err)?;
+                if let Some((map, _)) = &mut r.slam {
+                    integrate_scan(map, r.state.pose, &s);
+                }
+            }
+            if step.is_multiple_of(map_every) {
+                if let Some((map, publisher)) = &mut r.slam {
+                    let msg = aim_ros2::convert::grid_to_ros(map, header("map"));
+                    publisher.put(&encode(&msg)).map_err(err)?;
+                }
             }
         }
         step += 1;

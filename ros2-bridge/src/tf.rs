@@ -43,23 +43,48 @@ impl TfBuffer {
             .insert(child.to_owned(), (parent.to_owned(), pose, arrived));
     }
 
-    /// `parent_from_child` along the chain of edges from `child` up to
-    /// `parent`, and when its newest edge arrived (the fast one, odometry,
-    /// says whether the pose is live); `None` while a link is missing.
+    /// `parent_from_child`: the pose of `child` in `parent`, through their
+    /// nearest common ancestor (either may be above the other, as `odom`
+    /// is below `map`), and when the newest edge used arrived (the fast one,
+    /// odometry, says whether the pose is live); `None` while a link is
+    /// missing.
     pub fn lookup(&self, parent: &str, child: &str) -> Option<(Pose2, Instant)> {
-        let (parent, mut at) = (frame(parent), frame(child));
+        let up = self.ancestors(frame(child));
+        let down = self.ancestors(frame(parent));
+        // The first ancestor of `child` that is also one of `parent`'s.
+        for (frame_c, common_from_child, t_c) in &up {
+            if let Some((_, common_from_parent, t_p)) = down.iter().find(|a| a.0 == *frame_c) {
+                let newest = match (t_c, t_p) {
+                    (Some(a), Some(b)) => Some((*a).max(*b)),
+                    (a, b) => a.or(*b),
+                };
+                let pose = common_from_parent.inverse().then(*common_from_child);
+                // A frame is its own pose, live whenever asked.
+                return Some((pose, newest.unwrap_or_else(Instant::now)));
+            }
+        }
+        None
+    }
+
+    /// `frame` and each frame above it, with `ancestor_from_frame` and the
+    /// newest arrival on the way.
+    fn ancestors<'a>(&'a self, mut at: &'a str) -> Vec<(&'a str, Pose2, Option<Instant>)> {
+        let mut out = vec![(at, Pose2::default(), None)];
         let mut pose = Pose2::default();
         let mut newest: Option<Instant> = None;
         for _ in 0..MAX_DEPTH {
-            if at == parent {
-                return newest.map(|t| (pose, t));
-            }
-            let (up, edge, t) = self.edges.get(at)?;
+            let Some((up, edge, t)) = self.edges.get(at) else {
+                break;
+            };
             pose = edge.then(pose);
             newest = Some(newest.map_or(*t, |n| n.max(*t)));
             at = up;
+            if out.iter().any(|a| a.0 == at) {
+                break; // a loop
+            }
+            out.push((at, pose, newest));
         }
-        None
+        out
     }
 
     /// The frames known, for error messages.
@@ -122,6 +147,17 @@ mod tests {
         assert_eq!(
             tf.lookup("odom", "base_link").map(|x| x.0),
             Some(Pose2::new(1.0, 0.0, 0.0))
+        );
+        // Down the tree: the map frame seen from odom.
+        let (m, _) = tf.lookup("odom", "map").expect("map in odom");
+        let round = m.then(tf.lookup("map", "odom").expect("odom in map").0);
+        assert!(round.x_m.abs() < 1e-9 && round.y_m.abs() < 1e-9 && round.yaw_rad.abs() < 1e-9);
+        // Siblings meet at their common parent.
+        tf.insert(&edge("odom", "laser", 0.0, 1.0, 0.0), t0);
+        let (l, _) = tf.lookup("base_link", "laser").expect("sibling");
+        assert!(
+            (l.x_m + 1.0).abs() < 1e-9 && (l.y_m - 1.0).abs() < 1e-9,
+            "{l:?}"
         );
         // A loop ends.
         tf.insert(&edge("b", "c", 0.0, 0.0, 0.0), t0);

@@ -12,8 +12,11 @@
 //! [`rmw`] is rmw_zenoh's side of the wire: data keys, per-sample
 //! attachments and the graph's liveliness tokens. [`node`] puts them
 //! together over an aim transport session: a ROS 2 node without ROS.
+//! [`convert`] turns scans and occupancy grids into the mapping crate's
+//! types and back.
 
 pub mod cdr;
+pub mod convert;
 pub mod msg;
 pub mod node;
 pub mod rmw;

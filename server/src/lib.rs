@@ -23,5 +23,5 @@ mod service;
 pub use config::{FleetLimits, PlannerProcessConfig, ServiceConfig};
 pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
-pub use ros2::{ros_grid, Ros2Output};
+pub use ros2::Ros2Output;
 pub use service::{run, ServiceReport, LATENCY_WINDOW};

@@ -14,10 +14,11 @@
 
 use std::time::{Duration, Instant};
 
-use aim_mapping::{CellState, OccupancyGrid, Pose2, WorldPoint};
+use aim_mapping::{OccupancyGrid, Pose2, WorldPoint};
+use aim_ros2::convert::grid_to_ros;
 use aim_ros2::msg::{
-    ColorRgba, Header, MapMetaData, Marker, MarkerArray, OccupancyGrid as RosGrid, Point, Pose,
-    Quaternion, Time, Vector3,
+    ColorRgba, Header, Marker, MarkerArray, OccupancyGrid as RosGrid, Point, Pose, Quaternion,
+    Time, Vector3,
 };
 use aim_ros2::node::{NodeError, NodeSettings, RosNode, RosPublisher};
 use aim_ros2::rmw::{AttachmentFormat, Qos};
@@ -180,37 +181,10 @@ impl Ros2Publisher {
         };
         let err = |e: NodeError| ServiceError::Ros2(e.to_string());
         self.map
-            .put(&encode(&ros_grid(joint, header.clone())))
+            .put(&encode(&grid_to_ros(joint, header.clone())))
             .map_err(err)?;
         let markers = markers(overlay, &header);
         self.markers.put(&markers.encode(self.distro)).map_err(err)
-    }
-}
-
-/// The joint map as a `nav_msgs/OccupancyGrid` (same cells, same origin).
-pub fn ros_grid(joint: &OccupancyGrid, header: Header) -> RosGrid {
-    let g = joint.geometry();
-    RosGrid {
-        header,
-        info: MapMetaData {
-            map_load_time: Time::default(),
-            resolution: g.resolution_m as f32,
-            width: g.width,
-            height: g.height,
-            origin: Pose {
-                position: Point {
-                    x: g.origin.x_m,
-                    y: g.origin.y_m,
-                    z: 0.0,
-                },
-                orientation: Quaternion::default(),
-            },
-        },
-        data: joint
-            .cells()
-            .iter()
-            .map(|c: &CellState| c.to_ros())
-            .collect(),
     }
 }
 
