@@ -23,6 +23,38 @@ pub struct LivelinessEvent {
 /// Called on the transport's receive thread for every sample; keep it short
 /// (decode, validate, hand over to a bounded channel).
 pub type SampleHandler = Box<dyn FnMut(Sample<'_>) + Send + 'static>;
+/// A query received by a queryable: the key it asked on, its parameters
+/// (Zenoh selector parameters, `a=1;b=2`) and payload, and a way to answer.
+pub struct Query<'a> {
+    pub key: &'a str,
+    pub parameters: &'a str,
+    pub payload: Option<&'a [u8]>,
+    pub(crate) reply: &'a mut dyn FnMut(&str, &[u8], Option<&[u8]>) -> Result<(), TransportError>,
+}
+
+impl Query<'_> {
+    /// Answers with `payload` on `key` (a key the query's selector matches),
+    /// with an optional attachment. A query may get several replies.
+    pub fn reply(
+        &mut self,
+        key: &str,
+        payload: &[u8],
+        attachment: Option<&[u8]>,
+    ) -> Result<(), TransportError> {
+        (self.reply)(key, payload, attachment)
+    }
+}
+
+/// One reply to a [`Transport::get`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Reply {
+    pub key: String,
+    pub payload: Vec<u8>,
+    pub attachment: Option<Vec<u8>>,
+}
+
+/// Called on the transport's thread for every query; answer there.
+pub type QueryHandler = Box<dyn FnMut(Query<'_>) + Send + 'static>;
 /// Called on the transport's thread for every liveliness change.
 pub type LivelinessHandler = Box<dyn FnMut(LivelinessEvent) + Send + 'static>;
 
@@ -91,4 +123,29 @@ pub trait Transport: Send + Sync {
         pattern: &str,
         handler: LivelinessHandler,
     ) -> Result<Box<dyn Subscription>, TransportError>;
+
+    /// Answers queries on keys matching `pattern` (request/reply: operator
+    /// commands, a latched topic's history). Backends without queries
+    /// refuse.
+    fn declare_queryable(
+        &self,
+        pattern: &str,
+        handler: QueryHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        let _ = (pattern, handler);
+        Err(TransportError::Unsupported("queries"))
+    }
+
+    /// Asks every queryable matching `selector` (`key` or `key?params`) with
+    /// an optional payload and collects the replies until all have answered
+    /// or `timeout` has passed.
+    fn get(
+        &self,
+        selector: &str,
+        payload: Option<&[u8]>,
+        timeout: std::time::Duration,
+    ) -> Result<Vec<Reply>, TransportError> {
+        let _ = (selector, payload, timeout);
+        Err(TransportError::Unsupported("queries"))
+    }
 }

@@ -1,7 +1,8 @@
 //! Swappable transports behind one small API.
 //!
 //! A [`Transport`] publishes bytes on a key, subscribes to a key pattern (`*` is
-//! one chunk, `**` any number), declares liveliness tokens and watches them.
+//! one chunk, `**` any number), declares liveliness tokens and watches them,
+//! and (Zenoh only) answers and sends queries.
 //! Three backends, chosen by [`TransportConfig`]:
 //!
 //! * `zenoh`: Zenoh in peer or client mode over tcp/udp/quic/tls;
@@ -26,8 +27,8 @@ mod writebuf;
 mod zenoh_backend;
 
 pub use api::{
-    LivelinessEvent, LivelinessHandler, Publisher, Sample, SampleHandler, Subscription, Token,
-    Transport,
+    LivelinessEvent, LivelinessHandler, Publisher, Query, QueryHandler, Reply, Sample,
+    SampleHandler, Subscription, Token, Transport,
 };
 pub use config::{
     Iceoryx2Config, TlsFiles, TransportConfig, TransportKind, UserPassword, ZenohConfig, ZenohMode,

@@ -14,7 +14,7 @@ use crate::api::{
     Transport,
 };
 use crate::keyexpr::{check_zenoh_key as check_key, check_zenoh_pattern as check_pattern};
-use crate::{TransportError, WriteBuf, ZenohConfig, ZenohMode};
+use crate::{Query, QueryHandler, Reply, TransportError, WriteBuf, ZenohConfig, ZenohMode};
 
 fn zerr(e: impl std::fmt::Display) -> TransportError {
     TransportError::Zenoh(e.to_string())
@@ -367,6 +367,70 @@ impl Transport for ZenohTransport {
             .wait()
             .map_err(zerr)?;
         Ok(Box::new(Held(sub)))
+    }
+
+    fn declare_queryable(
+        &self,
+        pattern: &str,
+        handler: QueryHandler,
+    ) -> Result<Box<dyn Subscription>, TransportError> {
+        check_pattern(pattern)?;
+        let handler = Mutex::new(handler);
+        let q = self
+            .session
+            .declare_queryable(pattern.to_owned())
+            .callback(move |query| {
+                let payload = query.payload().map(|p| p.to_bytes());
+                let params = query.parameters().as_str().to_owned();
+                let key = query.key_expr().as_str().to_owned();
+                let mut reply = |k: &str, p: &[u8], a: Option<&[u8]>| {
+                    let mut r = query.reply(k.to_owned(), p.to_vec());
+                    if let Some(a) = a {
+                        r = r.attachment(a.to_vec());
+                    }
+                    r.wait().map_err(zerr)
+                };
+                let Ok(mut h) = handler.lock() else { return };
+                h(Query {
+                    key: &key,
+                    parameters: &params,
+                    payload: payload.as_deref(),
+                    reply: &mut reply,
+                });
+            })
+            .wait()
+            .map_err(zerr)?;
+        Ok(Box::new(Held(q)))
+    }
+
+    fn get(
+        &self,
+        selector: &str,
+        payload: Option<&[u8]>,
+        timeout: std::time::Duration,
+    ) -> Result<Vec<Reply>, TransportError> {
+        let key = selector.split_once('?').map_or(selector, |(k, _)| k);
+        check_pattern(key)?;
+        let mut get = self.session.get(selector.to_owned()).timeout(timeout);
+        if let Some(p) = payload {
+            get = get.payload(p.to_vec());
+        }
+        let replies = get.wait().map_err(zerr)?;
+        let mut out = Vec::new();
+        while let Ok(reply) = replies.recv() {
+            match reply.result() {
+                Ok(sample) => out.push(Reply {
+                    key: sample.key_expr().as_str().to_owned(),
+                    payload: sample.payload().to_bytes().into_owned(),
+                    attachment: sample.attachment().map(|a| a.to_bytes().into_owned()),
+                }),
+                Err(e) => tracing::debug!(
+                    "error reply to {selector}: {}",
+                    String::from_utf8_lossy(&e.payload().to_bytes())
+                ),
+            }
+        }
+        Ok(out)
     }
 }
 
