@@ -69,6 +69,9 @@ pub struct Agent {
     answered: Option<(u64, u64, bool)>,
     /// The planner's last goal set said the exploration is complete: hold.
     complete: bool,
+    /// The planner's last goal set told this robot to hold (paused, stopped
+    /// or excluded by an operator).
+    holding: bool,
     /// A goal-driven backend's last report.
     nav: NavState,
 }
@@ -153,6 +156,7 @@ impl Agent {
             joint_seq: 0,
             answered: None,
             complete: false,
+            holding: false,
             nav: NavState::Idle,
         };
         agent.sense()?;
@@ -187,7 +191,7 @@ impl Agent {
     pub fn tick(&mut self) -> Result<(), AgentError> {
         self.drain_inbox();
         match self.backend.drive() {
-            Drive::Actions if self.complete => {
+            Drive::Actions if self.complete || self.holding => {
                 self.backend.hold().map_err(AgentError::Backend)?;
             }
             Drive::Actions => {
@@ -199,7 +203,7 @@ impl Agent {
                 }
             }
             Drive::Goals => {
-                let goal = if self.complete {
+                let goal = if self.complete || self.holding {
                     None
                 } else {
                     self.goal.map(|g| g.0)
@@ -239,7 +243,8 @@ impl Agent {
                         self.answered = Some((set.boundary, set.joint_map_seq, set.complete));
                     }
                     self.complete = set.complete;
-                    if set.complete {
+                    self.holding = set.hold.contains(&self.id);
+                    if set.complete || self.holding {
                         self.goal = None;
                         self.follower = None;
                         continue;
@@ -384,6 +389,7 @@ impl Agent {
     fn publish_status(&self) -> Result<(), AgentError> {
         let c = self.counters();
         let state = match (self.backend.drive(), self.goal, self.has_path()) {
+            _ if self.complete || self.holding => pb::AgentState::Holding,
             (Drive::Goals, _, _) => match self.nav {
                 NavState::Idle => pb::AgentState::Idle,
                 NavState::Navigating => pb::AgentState::Navigating,

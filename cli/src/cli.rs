@@ -16,7 +16,7 @@ pub enum Command {
     Demo(crate::demo::DemoArgs),
     /// The planner service.
     Planner(crate::services::ConfigArg),
-    /// One robot's agent (backend chosen in the config; today a simulated robot).
+    /// One robot's agent (backend chosen in the config: a simulated or a ROS 2 robot).
     Agent(crate::services::ConfigArg),
     /// A Zenoh router in this process (planner and robots connect as clients).
     Router(crate::services::ConfigArg),
@@ -31,6 +31,9 @@ pub enum Command {
     /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
     #[cfg(feature = "learned")]
     Train(crate::train::TrainArgs),
+    /// Operator commands to a running planner: status, start, pause, resume,
+    /// home, stop, exclude / include a robot, set-planner.
+    Ctl(crate::ctl::CtlArgs),
     /// Fleet security: a CA, per-identity certificates and the Zenoh access control.
     Certs(crate::certs::CertsArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
@@ -55,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench { which } => crate::bench::run(which),
         Command::Eval(args) => crate::eval::run(args),
         Command::Certs(args) => crate::certs::run(args),
+        Command::Ctl(args) => crate::ctl::run(args),
         #[cfg(feature = "learned")]
         Command::Train(args) => crate::train::run(args),
         Command::Demo(args) => crate::demo::run(args),

@@ -5,6 +5,7 @@ mod bench;
 mod certs;
 mod children;
 mod cli;
+mod ctl;
 mod demo;
 mod eval;
 mod fleet;

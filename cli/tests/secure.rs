@@ -58,6 +58,7 @@ fn forged(decision_id: u64) -> Vec<u8> {
         complete: decision_id.is_multiple_of(2),
         boundary: 0,
         joint_map_seq: 0,
+        hold: Vec::new(),
     };
     prost::Message::encode_to_vec(&aim_proto::encode::goal_assignment(&set))
 }

@@ -94,6 +94,7 @@ pub fn goal_assignment(set: &GoalSet) -> pb::GoalAssignment {
         complete: set.complete,
         boundary: set.boundary,
         joint_map_seq: set.joint_map_seq,
+        hold: set.hold.iter().map(ToString::to_string).collect(),
     }
 }
 

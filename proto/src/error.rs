@@ -46,6 +46,8 @@ pub enum WireError {
     TooManyGoals { got: usize, limit: usize },
     #[error("unknown enum value {value} for `{field}`")]
     UnknownEnum { field: &'static str, value: i32 },
+    #[error("invalid planner name {0:?} (1-64 characters of [a-z0-9_-])")]
+    PlannerName(String),
 }
 
 impl WireError {
@@ -66,6 +68,7 @@ impl WireError {
             WireError::RobotId(_) => "robot_id",
             WireError::TooManyGoals { .. } => "too_many_goals",
             WireError::UnknownEnum { .. } => "unknown_enum",
+            WireError::PlannerName(_) => "planner_name",
         }
     }
 }

@@ -19,7 +19,7 @@ use crate::validate::{self, WireLimits};
 use crate::{pb, WireError};
 
 /// Every decoder of the contract, by the message it reads.
-pub const TARGETS: [&str; 7] = [
+pub const TARGETS: [&str; 8] = [
     "RobotPose",
     "MapUpdate",
     "JointMapUpdate",
@@ -27,6 +27,7 @@ pub const TARGETS: [&str; 7] = [
     "LockstepBarrier",
     "AgentStatus",
     "PlannerStatus",
+    "PlannerCommand",
 ];
 
 /// What one target did with its inputs.
@@ -49,6 +50,7 @@ fn decode(target: &str, bytes: &[u8], limits: &WireLimits) -> Result<(), WireErr
         "GoalAssignment" => validate::goal_assignment(bytes, limits).map(drop),
         "LockstepBarrier" => validate::lockstep_barrier(bytes, limits).map(drop),
         "AgentStatus" => validate::agent_status(bytes).map(drop),
+        "PlannerCommand" => validate::planner_command(bytes).map(drop),
         _ => validate::planner_status(bytes).map(drop),
     }
 }
@@ -334,6 +336,13 @@ fn structured(target: &str, rng: &mut ChaCha8Rng) -> Vec<u8> {
             complete: rng.random(),
             boundary: uint(rng),
             joint_map_seq: uint(rng),
+            hold: (0..rng.random_range(0..5)).map(|_| id(rng)).collect(),
+        }
+        .encode_to_vec(),
+        "PlannerCommand" => pb::PlannerCommand {
+            kind: rng.random_range(-2..12),
+            robot_id: id(rng),
+            planner: id(rng),
         }
         .encode_to_vec(),
         "LockstepBarrier" => pb::LockstepBarrier {
@@ -383,6 +392,9 @@ fn structured(target: &str, rng: &mut ChaCha8Rng) -> Vec<u8> {
             goal_overrides: uint(rng),
             given_up_cells: uint(rng),
             mission: uint(rng),
+            state: rng.random_range(-2..7),
+            excluded: (0..rng.random_range(0..5)).map(|_| id(rng)).collect(),
+            exploration_done_ns: uint(rng),
         }
         .encode_to_vec(),
     }

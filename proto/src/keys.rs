@@ -53,6 +53,11 @@ impl FleetKeys {
         format!("aim/{}/planner/status", self.fleet)
     }
 
+    /// The planner's control queryable: `aim/<fleet>/planner/control`
+    pub fn planner_control(&self) -> String {
+        format!("aim/{}/planner/control", self.fleet)
+    }
+
     /// Liveliness token of the planner: `aim/<fleet>/alive/planner`
     pub fn alive_planner(&self) -> String {
         format!("aim/{}/alive/planner", self.fleet)

@@ -70,6 +70,8 @@ pub struct GoalSet {
     pub boundary: u64,
     /// Lockstep: the joint-map update this decision was made on.
     pub joint_map_seq: u64,
+    /// Robots told to hold where they are.
+    pub hold: Vec<RobotId>,
 }
 
 /// A validated `LockstepBarrier`.
@@ -197,9 +199,9 @@ pub fn joint_map_update(bytes: &[u8], limits: &WireLimits) -> Result<MapDelta, W
 
 pub fn goal_assignment(bytes: &[u8], limits: &WireLimits) -> Result<GoalSet, WireError> {
     let msg = pb::GoalAssignment::decode(bytes)?;
-    if msg.goals.len() > limits.max_goals {
+    if msg.goals.len().max(msg.hold.len()) > limits.max_goals {
         return Err(WireError::TooManyGoals {
-            got: msg.goals.len(),
+            got: msg.goals.len().max(msg.hold.len()),
             limit: limits.max_goals,
         });
     }
@@ -230,6 +232,11 @@ pub fn goal_assignment(bytes: &[u8], limits: &WireLimits) -> Result<GoalSet, Wir
         planner: msg.planner,
         goals,
         complete: msg.complete,
+        hold: msg
+            .hold
+            .into_iter()
+            .map(RobotId::new)
+            .collect::<Result<_, _>>()?,
         boundary: msg.boundary,
         joint_map_seq: msg.joint_map_seq,
     })
@@ -282,8 +289,66 @@ pub fn planner_status(bytes: &[u8]) -> Result<pb::PlannerStatus, WireError> {
     ] {
         finite(field, v)?;
     }
-    for r in &msg.robots {
+    for r in msg.robots.iter().chain(&msg.excluded) {
         RobotId::new(r.clone())?;
     }
+    pb::PlannerState::try_from(msg.state).map_err(|_| WireError::UnknownEnum {
+        field: "state",
+        value: msg.state,
+    })?;
     Ok(msg)
+}
+
+/// A validated operator command (`PlannerCommand`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ControlCommand {
+    Status,
+    Start,
+    Pause,
+    Resume,
+    ReturnHome,
+    Stop,
+    Exclude(RobotId),
+    Include(RobotId),
+    SetPlanner(String),
+}
+
+/// Decodes and checks a `PlannerCommand`: a known kind, a robot id where one
+/// is needed, a planner name of 1-64 characters of `[a-z0-9_-]` for
+/// `SET_PLANNER`.
+pub fn planner_command(bytes: &[u8]) -> Result<ControlCommand, WireError> {
+    use pb::planner_command::Kind;
+    let msg = pb::PlannerCommand::decode(bytes)?;
+    let kind = Kind::try_from(msg.kind).map_err(|_| WireError::UnknownEnum {
+        field: "kind",
+        value: msg.kind,
+    })?;
+    Ok(match kind {
+        Kind::Unspecified => {
+            return Err(WireError::UnknownEnum {
+                field: "kind",
+                value: msg.kind,
+            })
+        }
+        Kind::Status => ControlCommand::Status,
+        Kind::Start => ControlCommand::Start,
+        Kind::Pause => ControlCommand::Pause,
+        Kind::Resume => ControlCommand::Resume,
+        Kind::ReturnHome => ControlCommand::ReturnHome,
+        Kind::Stop => ControlCommand::Stop,
+        Kind::Exclude => ControlCommand::Exclude(RobotId::new(msg.robot_id)?),
+        Kind::Include => ControlCommand::Include(RobotId::new(msg.robot_id)?),
+        Kind::SetPlanner => {
+            let ok = !msg.planner.is_empty()
+                && msg.planner.len() <= 64
+                && msg
+                    .planner
+                    .chars()
+                    .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '-');
+            if !ok {
+                return Err(WireError::PlannerName(msg.planner));
+            }
+            ControlCommand::SetPlanner(msg.planner)
+        }
+    })
 }

@@ -104,6 +104,7 @@ fn goal_assignment_round_trip() {
         complete: false,
         boundary: 3,
         joint_map_seq: 9,
+        hold: Vec::new(),
     };
     let bytes = encode::goal_assignment(&set).encode_to_vec();
     assert_eq!(
@@ -171,11 +172,77 @@ fn status_round_trips() {
         goal_overrides: 4,
         given_up_cells: 17,
         mission: 2,
+        state: pb::PlannerState::Paused as i32,
+        excluded: vec!["r2".into()],
+        exploration_done_ns: 0,
     };
     assert_eq!(
         validate::planner_status(&planner.encode_to_vec()),
-        Ok(planner)
+        Ok(planner.clone())
     );
+    for bad in [
+        pb::PlannerStatus {
+            state: 99,
+            ..planner.clone()
+        },
+        pb::PlannerStatus {
+            excluded: vec!["no such robot!".into()],
+            ..planner
+        },
+    ] {
+        assert!(validate::planner_status(&bad.encode_to_vec()).is_err());
+    }
+}
+
+#[test]
+fn operator_commands_are_checked() {
+    use aim_proto::validate::ControlCommand;
+    use pb::planner_command::Kind;
+    let cmd = |kind: Kind, robot: &str, planner: &str| {
+        pb::PlannerCommand {
+            kind: kind as i32,
+            robot_id: robot.into(),
+            planner: planner.into(),
+        }
+        .encode_to_vec()
+    };
+    assert_eq!(
+        validate::planner_command(&cmd(Kind::Pause, "", "")),
+        Ok(ControlCommand::Pause)
+    );
+    assert_eq!(
+        validate::planner_command(&cmd(Kind::Exclude, "robot1", "")),
+        Ok(ControlCommand::Exclude(RobotId::new("robot1").expect("id")))
+    );
+    assert_eq!(
+        validate::planner_command(&cmd(Kind::SetPlanner, "", "coscan")),
+        Ok(ControlCommand::SetPlanner("coscan".into()))
+    );
+    assert_eq!(
+        kind_of(validate::planner_command(&cmd(Kind::Unspecified, "", ""))),
+        "unknown_enum"
+    );
+    assert_eq!(
+        kind_of(validate::planner_command(&cmd(Kind::Exclude, "", ""))),
+        "robot_id"
+    );
+    assert_eq!(
+        kind_of(validate::planner_command(&cmd(
+            Kind::SetPlanner,
+            "",
+            "Warp Drive"
+        ))),
+        "planner_name"
+    );
+    let unknown = pb::PlannerCommand {
+        kind: 77,
+        ..pb::PlannerCommand::default()
+    };
+    assert_eq!(
+        kind_of(validate::planner_command(&unknown.encode_to_vec())),
+        "unknown_enum"
+    );
+    assert_eq!(kind_of(validate::planner_command(&[0xff, 0xff])), "decode");
 }
 
 fn kind_of(r: Result<impl std::fmt::Debug, WireError>) -> &'static str {

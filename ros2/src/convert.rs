@@ -130,7 +130,7 @@ pub fn check_grid(g: &RosGrid) -> Result<(), String> {
     let finite = [o.position.x, o.position.y, o.orientation.z, o.orientation.w]
         .iter()
         .all(|v| v.is_finite());
-    if !(i.resolution.is_finite() && i.resolution > 0.0) || !finite {
+    if !(i.resolution.is_finite() && i.resolution > 0.0 && finite) {
         return Err(format!(
             "OccupancyGrid with resolution {} and origin {:?}",
             i.resolution, o

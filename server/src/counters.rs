@@ -9,6 +9,7 @@ pub enum Topic {
     PlannerGoals,
     PlannerMap,
     PlannerStatus,
+    PlannerControl,
 }
 
 impl Topic {
@@ -21,6 +22,7 @@ impl Topic {
             Topic::PlannerGoals => "planner.goals",
             Topic::PlannerMap => "planner.map",
             Topic::PlannerStatus => "planner.status",
+            Topic::PlannerControl => "planner.control",
         }
     }
 }

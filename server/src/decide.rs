@@ -59,6 +59,14 @@ impl DecisionCycle {
         self.active_set.clear();
     }
 
+    /// Plans with `planner` from the next decision on (its robots start
+    /// afresh, the supervisor's given-up frontiers stay).
+    pub(crate) fn set_planner(&mut self, planner: Box<dyn Planner>) {
+        self.planner = planner;
+        self.goal_history.clear();
+        self.active_set.clear();
+    }
+
     pub(crate) fn supervisor(&self) -> &Supervisor {
         &self.supervisor
     }

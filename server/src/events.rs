@@ -33,6 +33,8 @@ pub enum Event {
         kind: &'static str,
         bytes: usize,
     },
+    /// An operator's command (`aim/<fleet>/planner/control`).
+    Command(crate::control::Request),
 }
 
 /// Subscribes to `key`; every sample becomes `decode`'s event, or a counted

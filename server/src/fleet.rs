@@ -238,13 +238,14 @@ impl Fleet {
             (0.0, 0.0)
         };
         match event {
-            // Taken by the service before (lockstep state).
-            Event::Barrier { .. } => {}
+            // Taken by the service before (lockstep state, operator control).
+            Event::Barrier { .. } | Event::Command(_) => {}
             Event::Rejected { topic, kind, bytes } => {
                 counters.received(
                     match topic {
                         "pose" => Topic::AgentPose,
                         "barrier" => Topic::SimBarrier,
+                        "control" => Topic::PlannerControl,
                         _ => Topic::AgentMap,
                     },
                     bytes,

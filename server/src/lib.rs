@@ -9,6 +9,7 @@
 //! the next cycle.
 
 mod config;
+mod control;
 mod counters;
 mod coverage;
 mod decide;
@@ -21,6 +22,7 @@ mod ros2;
 mod service;
 
 pub use config::{FleetLimits, PlannerProcessConfig, ServiceConfig};
+pub use control::HOME_TOLERANCE_M;
 pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
 pub use ros2::Ros2Output;

@@ -9,10 +9,12 @@ use std::time::{Duration, Instant};
 use aim_mapping::CellState;
 use aim_planners::PlannerFactory;
 use aim_proto::keys::FleetKeys;
+use aim_proto::validate::ControlCommand;
 use aim_proto::validate::WireLimits;
-use aim_proto::{now_ns, pb, GoalSet, RobotId};
+use aim_proto::{now_ns, pb, GoalSet, RobotGoal, RobotId};
 use aim_transport::Transport;
 
+use crate::control::{self, Control};
 use crate::counters::Topic;
 use crate::coverage::GroundTruth;
 use crate::decide::DecisionCycle;
@@ -63,6 +65,11 @@ impl ServiceReport {
 /// The service's state between events.
 struct Service<'a> {
     cfg: &'a ServiceConfig,
+    factory: &'a dyn PlannerFactory,
+    /// The planner deciding now (`SET_PLANNER` changes it).
+    planner_name: String,
+    /// Operator control: run state, exclusions, homes.
+    control: Control,
     report: ServiceReport,
     fleet: Fleet,
     cycle: DecisionCycle,
@@ -102,12 +109,26 @@ pub fn run(
     };
     let pubs = Publishers::new(transport.as_ref(), keys)?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(cfg.limits.event_queue.max(1));
-    let _subs = events::subscribe(transport.as_ref(), keys, tx, WireLimits::default())?;
+    let _subs = events::subscribe(transport.as_ref(), keys, tx.clone(), WireLimits::default())?;
+    let _control = match control::queryable(transport.as_ref(), keys, tx) {
+        Ok(q) => Some(q),
+        Err(aim_transport::TransportError::Unsupported(_)) => {
+            tracing::info!(
+                transport = transport.kind(),
+                "no operator control on this transport (it has no queries)"
+            );
+            None
+        }
+        Err(e) => return Err(e.into()),
+    };
     let _token = transport.declare_token(&keys.alive_planner())?;
     tracing::info!(planner = cfg.planner, transport = transport.kind(), fleet = %keys.fleet(), lockstep = cfg.lockstep, "planner service up");
 
     let mut svc = Service {
         cfg,
+        factory,
+        planner_name: cfg.planner.clone(),
+        control: Control::default(),
         report: ServiceReport::default(),
         fleet: Fleet::new(cfg.max_robots, cfg.limits.clone(), cfg.lockstep),
         cycle: DecisionCycle::new(planner, cfg.supervisor),
@@ -169,7 +190,7 @@ pub fn run(
             // The supervisor's give-up timers are in robot steps.
             svc.realtime_step = svc.realtime_step.max(svc.fleet.newest_pose_seq(&active));
             let step = svc.realtime_step;
-            svc.decide(&active, step, 0, &pubs)?;
+            svc.cycle_real_time(&active, step, &pubs)?;
         }
     }
     Ok(svc.report)
@@ -177,11 +198,19 @@ pub fn run(
 
 impl Service<'_> {
     fn handle(&mut self, event: Event) {
-        if let Event::Barrier { barrier, bytes } = event {
-            self.report.counters.received(Topic::SimBarrier, bytes);
-            self.lockstep.offer(barrier);
-            return;
-        }
+        let event = match event {
+            Event::Barrier { barrier, bytes } => {
+                self.report.counters.received(Topic::SimBarrier, bytes);
+                self.lockstep.offer(barrier);
+                return;
+            }
+            Event::Command(request) => {
+                let reply = self.command(&request.command);
+                let _ = request.answer.send(reply);
+                return;
+            }
+            other => other,
+        };
         // Real time: once exploration is complete and the whole fleet has
         // left, the next robot to arrive starts a new mission. (A lockstep
         // simulation starts its runs itself.)
@@ -244,6 +273,125 @@ impl Service<'_> {
         self.cycle.reset();
         self.joint_map.new_mission();
         self.realtime_step = 0;
+        self.control.new_mission();
+    }
+
+    /// Applies an operator command; the reply carries the resulting state.
+    fn command(&mut self, cmd: &ControlCommand) -> pb::PlannerCommandReply {
+        self.report.counters.received(Topic::PlannerControl, 0);
+        let result = if self.cfg.lockstep && *cmd != ControlCommand::Status {
+            Err(
+                "a lockstep run is driven by its simulator; operator control is for real time"
+                    .to_owned(),
+            )
+        } else if let ControlCommand::SetPlanner(name) = cmd {
+            self.factory
+                .create(name, self.cfg.classical)
+                .map(|planner| {
+                    self.cycle.set_planner(planner);
+                    self.planner_name = name.clone();
+                })
+                .map_err(|e| e.to_string())
+        } else {
+            self.control.apply(cmd)
+        };
+        tracing::info!(command = ?cmd, state = ?self.control.state, error = result.as_ref().err(), "operator command");
+        pb::PlannerCommandReply {
+            accepted: result.is_ok(),
+            error: result.err().unwrap_or_default(),
+            state: self.control.state as i32,
+            excluded: self
+                .control
+                .excluded
+                .iter()
+                .map(ToString::to_string)
+                .collect(),
+            planner: self.planner_name.clone(),
+            status: Some(self.status_message()),
+        }
+    }
+
+    /// One real-time cycle in the current run state: a decision while
+    /// running (excluded robots hold), home goals while returning, holds
+    /// otherwise.
+    fn cycle_real_time(
+        &mut self,
+        active: &[RobotId],
+        step: u64,
+        pubs: &Publishers,
+    ) -> Result<(), ServiceError> {
+        let poses = self.fleet.poses(active).unwrap_or_default();
+        let at: Vec<(RobotId, aim_mapping::WorldPoint)> = active
+            .iter()
+            .cloned()
+            .zip(poses.iter().map(|p| p.position()))
+            .collect();
+        for (r, p) in &at {
+            self.control.homes.entry(r.clone()).or_insert(*p);
+        }
+        let (moving, held): (Vec<RobotId>, Vec<RobotId>) = active
+            .iter()
+            .cloned()
+            .partition(|r| !self.control.excluded.contains(r));
+        match self.control.state {
+            pb::PlannerState::Running if !moving.is_empty() => {
+                self.decide_holding(&moving, step, 0, held, pubs)
+            }
+            pb::PlannerState::Returning => {
+                let moving_at: Vec<_> =
+                    at.into_iter().filter(|(r, _)| moving.contains(r)).collect();
+                self.control.check_home(&moving_at);
+                if self.control.state != pb::PlannerState::Returning {
+                    return self.hold(active.to_vec(), pubs);
+                }
+                let goals = moving_at
+                    .iter()
+                    .map(|(r, p)| RobotGoal {
+                        robot: r.clone(),
+                        target: self.control.homes.get(r).copied().unwrap_or(*p),
+                        cluster_id: None,
+                    })
+                    .collect();
+                self.publish_goals(goals, held, 0, pubs).map(drop)
+            }
+            _ => self.hold(active.to_vec(), pubs),
+        }
+    }
+
+    /// Every robot of `robots` holds (no goals).
+    fn hold(&mut self, robots: Vec<RobotId>, pubs: &Publishers) -> Result<(), ServiceError> {
+        self.publish_goals(Vec::new(), robots, 0, pubs).map(drop)
+    }
+
+    /// Publishes a goal set (a decision's, or the run state's) with the next
+    /// decision id.
+    fn publish_goals(
+        &mut self,
+        goals: Vec<RobotGoal>,
+        hold: Vec<RobotId>,
+        boundary: u64,
+        pubs: &Publishers,
+    ) -> Result<GoalSet, ServiceError> {
+        self.report.decisions += 1;
+        let set = GoalSet {
+            decision_id: self.report.decisions,
+            stamp_ns: now_ns(),
+            planner: self.planner_name.clone(),
+            goals,
+            // Robots on their way home follow their goals, complete or not.
+            complete: self.report.complete && self.control.state != pb::PlannerState::Returning,
+            boundary,
+            joint_map_seq: self.joint_map.seq,
+            hold,
+        };
+        pubs.goals(&set, &mut self.report.counters)?;
+        self.last_goals = set
+            .goals
+            .iter()
+            .map(|g| (g.robot.to_string(), g.target))
+            .collect();
+        self.publish_ros2(true)?;
+        Ok(set)
     }
 
     fn publish_status(&mut self, pubs: &Publishers) -> Result<(), ServiceError> {
@@ -253,6 +401,11 @@ impl Service<'_> {
                 .reject("robot", "expired_without_liveliness");
         }
         self.status_seq += 1;
+        let msg = self.status_message();
+        pubs.status(&msg, &mut self.report.counters)
+    }
+
+    fn status_message(&mut self) -> pb::PlannerStatus {
         let known_free_m2 = self.fleet.joint.as_ref().map_or(0.0, |j| {
             j.count(CellState::Free) as f64 * j.geometry().cell_area_m2()
         });
@@ -269,10 +422,10 @@ impl Service<'_> {
             _ => -1.0,
         };
         let [p50, p99] = self.report.decision_ms_percentiles([0.5, 0.99]);
-        let msg = pb::PlannerStatus {
+        pb::PlannerStatus {
             seq: self.status_seq,
             stamp_ns: now_ns(),
-            planner: self.cfg.planner.clone(),
+            planner: self.planner_name.clone(),
             robots: self.fleet.alive(),
             known_free_m2,
             coverage,
@@ -285,8 +438,15 @@ impl Service<'_> {
             goal_overrides: self.cycle.supervisor().overrides(),
             given_up_cells: self.cycle.supervisor().given_up_cells(),
             mission: self.report.missions + 1,
-        };
-        pubs.status(&msg, &mut self.report.counters)
+            state: self.control.state as i32,
+            excluded: self
+                .control
+                .excluded
+                .iter()
+                .map(ToString::to_string)
+                .collect(),
+            exploration_done_ns: self.control.exploration_done_ns,
+        }
     }
 
     /// One decision for `active` (in this order), then the joint map and the
@@ -298,6 +458,18 @@ impl Service<'_> {
         boundary: u64,
         pubs: &Publishers,
     ) -> Result<(), ServiceError> {
+        self.decide_holding(active, step, boundary, Vec::new(), pubs)
+    }
+
+    /// [`Self::decide`] for `active`, with `hold` told to hold.
+    fn decide_holding(
+        &mut self,
+        active: &[RobotId],
+        step: u64,
+        boundary: u64,
+        hold: Vec<RobotId>,
+        pubs: &Publishers,
+    ) -> Result<(), ServiceError> {
         let Some(decided) = self
             .cycle
             .decide(&self.fleet, active, step, &self.cfg.analysis)
@@ -305,8 +477,10 @@ impl Service<'_> {
             return Ok(());
         };
         self.report.record_decision_ms(decided.ms);
-        self.report.decisions += 1;
         self.report.complete = decided.complete;
+        if decided.complete && self.control.exploration_done_ns == 0 {
+            self.control.exploration_done_ns = now_ns();
+        }
         if let Some(map) = self.fleet.joint.as_ref() {
             // Full frames on a period, when a robot arrives, and once
             // exploration is complete: whoever sees `complete` then has the
@@ -320,25 +494,11 @@ impl Service<'_> {
                 &mut self.report.counters,
             )?;
         }
-        let set = GoalSet {
-            decision_id: self.report.decisions,
-            stamp_ns: now_ns(),
-            planner: self.cfg.planner.clone(),
-            goals: decided.goals,
-            complete: self.report.complete,
-            boundary,
-            joint_map_seq: self.joint_map.seq,
-        };
-        pubs.goals(&set, &mut self.report.counters)?;
-        self.last_goals = set
-            .goals
-            .iter()
-            .map(|g| (g.robot.to_string(), g.target))
-            .collect();
+        let set = self.publish_goals(decided.goals, hold, boundary, pubs)?;
         if boundary > 0 {
             self.lockstep.answered(set);
         }
-        self.publish_ros2(true)
+        Ok(())
     }
 }
 

@@ -23,13 +23,17 @@ pub struct LivelinessEvent {
 /// Called on the transport's receive thread for every sample; keep it short
 /// (decode, validate, hand over to a bounded channel).
 pub type SampleHandler = Box<dyn FnMut(Sample<'_>) + Send + 'static>;
+/// How a [`Query`] is answered: key, payload, attachment.
+pub(crate) type ReplyFn<'a> =
+    &'a mut dyn FnMut(&str, &[u8], Option<&[u8]>) -> Result<(), TransportError>;
+
 /// A query received by a queryable: the key it asked on, its parameters
 /// (Zenoh selector parameters, `a=1;b=2`) and payload, and a way to answer.
 pub struct Query<'a> {
     pub key: &'a str,
     pub parameters: &'a str,
     pub payload: Option<&'a [u8]>,
-    pub(crate) reply: &'a mut dyn FnMut(&str, &[u8], Option<&[u8]>) -> Result<(), TransportError>,
+    pub(crate) reply: ReplyFn<'a>,
 }
 
 impl Query<'_> {
