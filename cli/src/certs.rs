@@ -11,7 +11,9 @@
 //! - robot `r` (the certificate that speaks for it) alone publish
 //!   `aim/<fleet>/agent/r/**` and the token `aim/<fleet>/alive/agent/r`;
 //! - simulators publish `aim/<fleet>/sim/**`, operators
-//!   `aim/<fleet>/control/**`;
+//!   `aim/<fleet>/control/**`, and operators alone may query the planner's
+//!   control queryable `aim/<fleet>/planner/control` (which the planner
+//!   alone may declare);
 //! - every member subscribe to the fleet's keys;
 //! - routers forward anything on the fleet's keys: a process behind a
 //!   router sees the router's identity on everything it routes, so the
@@ -104,8 +106,30 @@ impl FleetDescription {
             }),
             serde_json::json!({
                 "id": "send-to-members",
-                "messages": ["put", "delete", "liveliness_token", "reply"],
+                "messages": ["put", "delete", "liveliness_token", "reply", "declare_queryable", "query"],
                 "flows": ["egress"],
+                "permission": "allow",
+                "key_exprs": [keys.fleet_all()],
+            }),
+            // The planner's control queryable, and operators' queries to it.
+            serde_json::json!({
+                "id": "planner-answers-control",
+                "messages": ["declare_queryable"],
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": [keys.planner_control()],
+            }),
+            serde_json::json!({
+                "id": "operators-command",
+                "messages": ["query"],
+                "flows": ["ingress"],
+                "permission": "allow",
+                "key_exprs": [keys.planner_control()],
+            }),
+            serde_json::json!({
+                "id": "routers-forward-queries",
+                "messages": ["query", "declare_queryable"],
+                "flows": ["ingress"],
                 "permission": "allow",
                 "key_exprs": [keys.fleet_all()],
             }),
@@ -122,7 +146,7 @@ impl FleetDescription {
                 "rules": ["members-subscribe", "send-to-members"],
                 "subjects": subjects(&mut self.members().iter()),
             }),
-            serde_json::json!({"rules": ["planner-publishes"], "subjects": subjects(&mut std::iter::once(&self.planner))}),
+            serde_json::json!({"rules": ["planner-publishes", "planner-answers-control"], "subjects": subjects(&mut std::iter::once(&self.planner))}),
         ];
         if !self.simulators.is_empty() {
             policies.push(serde_json::json!({
@@ -130,13 +154,19 @@ impl FleetDescription {
                 "subjects": subjects(&mut self.simulators.iter()),
             }));
         }
-        for (rule, names) in [
-            ("operators-publish", &self.operators),
-            ("routers-forward", &self.routers),
+        for (rules, names) in [
+            (
+                &["operators-publish", "operators-command"][..],
+                &self.operators,
+            ),
+            (
+                &["routers-forward", "routers-forward-queries"][..],
+                &self.routers,
+            ),
         ] {
             if !names.is_empty() {
                 policies.push(serde_json::json!({
-                    "rules": [rule],
+                    "rules": rules,
                     "subjects": subjects(&mut names.iter()),
                 }));
             }

@@ -8,6 +8,7 @@
 //! goals sent the robots to an attacker's point and the planner declared
 //! exploration complete at 70.7 % coverage.
 
+use aim_proto::pb;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -141,6 +142,51 @@ fn forged_goals_from_a_certified_intruder_are_not_obeyed() {
         )
         .expect("subscribe")
     });
+    // Only an operator may steer the planner. The fleet's operator asks for
+    // the status and is answered (so the planner's control is up); the
+    // intruder's PAUSE is denied and gets no answer (a pause it got through
+    // would stall the run and fail the demo).
+    let control = |kind: pb::planner_command::Kind| {
+        prost::Message::encode_to_vec(&pb::PlannerCommand {
+            kind: kind as i32,
+            ..pb::PlannerCommand::default()
+        })
+    };
+    let mut op = cfg.clone();
+    op.zenoh.listen = Vec::new();
+    op.zenoh.tls = Some(TlsFiles {
+        ca: certs.join("ca.pem"),
+        cert: certs.join("operator.pem"),
+        key: certs.join("operator-key.pem"),
+        verify_name_on_connect: true,
+    });
+    let operator = aim_transport::open(&op).expect("the operator's session");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let answer = loop {
+        let r = operator
+            .get(
+                "aim/demo/planner/control",
+                Some(&control(pb::planner_command::Kind::Status)),
+                Duration::from_secs(1),
+            )
+            .expect("get");
+        if let Some(r) = r.first() {
+            break <pb::PlannerCommandReply as prost::Message>::decode(r.payload.as_slice())
+                .expect("reply");
+        }
+        assert!(Instant::now() < deadline, "the operator got no answer");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(answer.accepted, "{answer:?}");
+    assert_eq!(answer.state, pb::PlannerState::Running as i32);
+    let denied = intruder
+        .get(
+            "aim/demo/planner/control",
+            Some(&control(pb::planner_command::Kind::Pause)),
+            Duration::from_secs(2),
+        )
+        .expect("get");
+    assert!(denied.is_empty(), "the intruder was answered: {denied:?}");
     let (exit, sent) = flood_until_done(&mut demo, intruder.as_ref());
     assert!(exit.success(), "aim demo --secure failed");
     assert!(sent > 50, "the intruder sent {sent} forged assignments");
