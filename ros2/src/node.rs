@@ -4,9 +4,20 @@
 //! tokens that make the node and its topics show up in `ros2 node list` and
 //! `ros2 topic list`. The planner's RViz output and the agent's ROS 2
 //! backend are both built on it.
+//!
+//! Transient local (latched) topics follow rmw_zenoh's advanced
+//! publisher and subscriber (Jazzy >= 0.2.2, Humble >= 0.1.2): a latched
+//! publisher keeps its last sample and answers history queries on
+//! `<data key>/@adv/pub/<zid>/uhlc/_` (with a liveliness token there, which
+//! late subscribers watch for) with that sample on the data key, attachment
+//! included; a latched subscription asks `<data key>/@adv/**?_max=1` once
+//! when it starts, so a map published before it existed arrives at once.
+//! (Older rmw_zenoh releases used a publication cache on `<zid>/<data key>`,
+//! not served here: their subscribers get the next publication.)
 
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use aim_transport::{Publisher, Subscription, Token, Transport, TransportError};
 
@@ -105,6 +116,33 @@ impl RosNode {
             type_name,
             self.settings.distro,
         )?;
+        let latched = if qos.transient_local {
+            let last: LastSample = Arc::default();
+            let history = format!("{key}/@adv/pub/{}/uhlc/_", transport.session_id());
+            let (held, reply_key) = (Arc::clone(&last), key.clone());
+            let queryable = transport.declare_queryable(
+                &history,
+                Box::new(move |mut q| {
+                    let sample = held
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner)
+                        .clone();
+                    if let Some((payload, attachment)) = sample {
+                        if let Err(e) = q.reply(&reply_key, &payload, Some(&attachment)) {
+                            tracing::debug!("history reply on {reply_key}: {e}");
+                        }
+                    }
+                }),
+            )?;
+            let token = transport.declare_token(&history)?;
+            Some(Latched {
+                last,
+                _queryable: queryable,
+                _token: token,
+            })
+        } else {
+            None
+        };
         Ok(RosPublisher {
             publisher: transport.publisher(&key)?,
             gid: rmw::gid(&token),
@@ -112,6 +150,7 @@ impl RosNode {
             seq: 0,
             format: self.settings.attachment,
             topic: fq,
+            latched,
         })
     }
 
@@ -129,22 +168,51 @@ impl RosNode {
         let (fq, token) = self.entity(EntityKind::Subscription, topic, type_name, qos)?;
         let pattern = rmw::data_pattern(self.settings.domain_id, &fq, type_name)?;
         let counters = Arc::new(SubscriptionCounters::default());
-        let c = Arc::clone(&counters);
+        // Live samples and history replies go through the same checks.
+        let deliver = {
+            let c = Arc::clone(&counters);
+            Arc::new(Mutex::new(
+                move |payload: &[u8], attachment: Option<&[u8]>| match attachment
+                    .map(Attachment::decode)
+                {
+                    Some(Ok(a)) => {
+                        c.received.fetch_add(1, Ordering::Relaxed);
+                        handler(payload, a);
+                    }
+                    Some(Err(_)) => {
+                        c.bad_attachment.fetch_add(1, Ordering::Relaxed);
+                    }
+                    None => {
+                        c.no_attachment.fetch_add(1, Ordering::Relaxed);
+                    }
+                },
+            ))
+        };
+        let live = Arc::clone(&deliver);
         let sub = transport.subscribe(
             &pattern,
-            Box::new(move |s| match s.attachment.map(Attachment::decode) {
-                Some(Ok(a)) => {
-                    c.received.fetch_add(1, Ordering::Relaxed);
-                    handler(s.payload, a);
-                }
-                Some(Err(_)) => {
-                    c.bad_attachment.fetch_add(1, Ordering::Relaxed);
-                }
-                None => {
-                    c.no_attachment.fetch_add(1, Ordering::Relaxed);
-                }
+            Box::new(move |s| {
+                let mut d = live
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                d(s.payload, s.attachment);
             }),
         )?;
+        if qos.transient_local {
+            // The latched sample published before this subscription.
+            let history = format!("{pattern}/@adv/**?_max=1;_anyke");
+            match transport.get(&history, None, HISTORY_TIMEOUT) {
+                Ok(replies) => {
+                    let mut d = deliver
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner);
+                    for r in &replies {
+                        d(&r.payload, r.attachment.as_deref());
+                    }
+                }
+                Err(e) => tracing::debug!("no history for {fq}: {e}"),
+            }
+        }
         Ok(RosSubscription {
             _sub: sub,
             _token: transport.declare_token(&token)?,
@@ -154,8 +222,21 @@ impl RosNode {
     }
 }
 
+/// How long a latched subscription waits for history when it starts.
+const HISTORY_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// A latched publisher's last payload and attachment.
+type LastSample = Arc<Mutex<Option<(Vec<u8>, Vec<u8>)>>>;
+
+/// A latched publisher's last sample and what serves it.
+struct Latched {
+    last: LastSample,
+    _queryable: Box<dyn Subscription>,
+    _token: Box<dyn Token>,
+}
+
 /// One ROS topic this node publishes: its data publisher, graph token, GID
-/// and sequence counter.
+/// and sequence counter (and, latched, its last sample).
 pub struct RosPublisher {
     publisher: Box<dyn Publisher>,
     _token: Box<dyn Token>,
@@ -163,6 +244,7 @@ pub struct RosPublisher {
     seq: i64,
     format: AttachmentFormat,
     topic: String,
+    latched: Option<Latched>,
 }
 
 impl RosPublisher {
@@ -174,8 +256,14 @@ impl RosPublisher {
             source_timestamp_ns: now_ns(),
             gid: self.gid,
         };
-        self.publisher
-            .put_attached(payload, &attachment.encode(self.format))?;
+        let attachment = attachment.encode(self.format);
+        self.publisher.put_attached(payload, &attachment)?;
+        if let Some(l) = &self.latched {
+            *l.last
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner) =
+                Some((payload.to_vec(), attachment));
+        }
         Ok(())
     }
 

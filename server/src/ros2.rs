@@ -7,10 +7,9 @@
 //! per-sample attachment, and declares the graph tokens that make the node
 //! and its topics show up in `ros2 node list` / `ros2 topic list`.
 //!
-//! The map is latched in ROS terms (transient local, depth 1) and announced
-//! so; late subscribers get it with the next publication, which comes at
-//! least every `period_ms` (the planner does not answer rmw_zenoh's
-//! history queries).
+//! The map is latched in ROS terms (transient local, depth 1): a late
+//! subscriber gets the last one from the node's history queryable at once
+//! (`aim_ros2::node`), and a fresh one at least every `period_ms`.
 
 use std::time::{Duration, Instant};
 

@@ -411,7 +411,14 @@ impl Transport for ZenohTransport {
     ) -> Result<Vec<Reply>, TransportError> {
         let key = selector.split_once('?').map_or(selector, |(k, _)| k);
         check_pattern(key)?;
-        let mut get = self.session.get(selector.to_owned()).timeout(timeout);
+        // Every matching queryable answers, every reply is kept (a latched
+        // topic's history comes from each of its publishers).
+        let mut get = self
+            .session
+            .get(selector.to_owned())
+            .target(zenoh::query::QueryTarget::All)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(timeout);
         if let Some(p) = payload {
             get = get.payload(p.to_vec());
         }
