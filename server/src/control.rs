@@ -59,6 +59,10 @@ impl Control {
         self.exploration_done_ns = 0;
     }
 
+    pub(crate) fn excluded_names(&self) -> Vec<String> {
+        self.excluded.iter().map(ToString::to_string).collect()
+    }
+
     /// Applies a state command; `Err` with the reason when it does not
     /// apply. `SetPlanner` is the service's (it needs the factory).
     pub(crate) fn apply(&mut self, cmd: &ControlCommand) -> Result<(), String> {

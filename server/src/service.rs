@@ -300,12 +300,7 @@ impl Service<'_> {
             accepted: result.is_ok(),
             error: result.err().unwrap_or_default(),
             state: self.control.state as i32,
-            excluded: self
-                .control
-                .excluded
-                .iter()
-                .map(ToString::to_string)
-                .collect(),
+            excluded: self.control.excluded_names(),
             planner: self.planner_name.clone(),
             status: Some(self.status_message()),
         }
@@ -439,12 +434,7 @@ impl Service<'_> {
             given_up_cells: self.cycle.supervisor().given_up_cells(),
             mission: self.report.missions + 1,
             state: self.control.state as i32,
-            excluded: self
-                .control
-                .excluded
-                .iter()
-                .map(ToString::to_string)
-                .collect(),
+            excluded: self.control.excluded_names(),
             exploration_done_ns: self.control.exploration_done_ns,
         }
     }
