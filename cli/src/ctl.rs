@@ -22,7 +22,8 @@ pub struct CtlArgs {
     /// Without `--config`: the Zenoh endpoint of the planner (or router).
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     pub connect: String,
-    /// How long to wait for the planner's answer, seconds.
+    /// How long to wait for the planner's answer, seconds (the planner
+    /// itself answers within 3 s or says it did not apply the command).
     #[arg(long, default_value_t = 5.0)]
     pub timeout_s: f64,
     /// Print the reply as JSON.
@@ -142,11 +143,14 @@ pub fn run(args: CtlArgs) -> anyhow::Result<()> {
     let deadline = std::time::Instant::now() + Duration::from_secs_f64(args.timeout_s.max(0.1));
     let reply = loop {
         let left = deadline.saturating_duration_since(std::time::Instant::now());
+        // A get nobody answers returns at once, so the loop retries only
+        // while the planner's queryable is not known yet; a planner that
+        // is slow to answer gets the whole remaining time (a command is
+        // never sent twice to a planner that heard it).
         let replies = session.get(
             &keys.planner_control(),
             Some(&payload),
-            left.min(Duration::from_secs(1))
-                .max(Duration::from_millis(100)),
+            left.max(Duration::from_millis(100)),
         )?;
         if let Some(r) = replies.first() {
             break pb::PlannerCommandReply::decode(r.payload.as_slice())

@@ -10,10 +10,12 @@ use aim_proto::fuzz::FuzzReport;
 use rand::{Rng, SeedableRng};
 
 /// Config parsers, each with the documented file it mutates.
-const CONFIGS: [(&str, &str); 7] = [
+const CONFIGS: [(&str, &str); 9] = [
     ("planner.toml", include_str!("../../deploy/planner.toml")),
     ("sim.toml", include_str!("../../deploy/sim.toml")),
     ("agent.toml", include_str!("../../deploy/agent.toml")),
+    ("agent-ros2.toml", include_str!("../../deploy/agent-ros2.toml")),
+    ("ros2-sim.toml", include_str!("../../deploy/ros2-sim.toml")),
     ("secure/planner.toml", include_str!("../../deploy/secure/planner.toml")),
     ("transport/zenoh-peer.toml", include_str!("../../deploy/transport/zenoh-peer.toml")),
     ("secure/usrpwd/router.toml", include_str!("../../deploy/secure/usrpwd/router.toml")),
@@ -40,6 +42,16 @@ fn parse(name: &str, text: &str) -> Result<(), String> {
                 .map(drop)
                 .map_err(|x| e(&x))
         }
+        "agent-ros2.toml" => {
+            let cfg: aim_agent::AgentProcessConfig = toml::from_str(text).map_err(|x| e(&x))?;
+            cfg.fleet_from_robot.validate()?;
+            cfg.backend
+                .settings::<aim_ros2_bridge::Ros2BackendConfig>()
+                .and_then(|r| r.resolve(&cfg.robot).map(drop))
+        }
+        "ros2-sim.toml" => toml::from_str::<aim_ros2_bridge::Ros2SimConfig>(text)
+            .map_err(|x| e(&x))
+            .and_then(|c| c.world.load().map(drop).map_err(|x| e(&x))),
         "transport/zenoh-peer.toml" | "secure/usrpwd/router.toml" => {
             let t: toml::Table = toml::from_str(text).map_err(|x| e(&x))?;
             let section = t.get("transport").cloned().ok_or("no [transport]")?;

@@ -8,8 +8,9 @@
 //! map is built where the scan was taken. Out: `geometry_msgs/Twist` from
 //! the agent's path follower (its discrete actions held for one tick, within
 //! the speed limits), or a `geometry_msgs/PoseStamped` goal for Nav2 with a
-//! progress watch. A stale scan or pose stops the robot at once and ends the
-//! agent if it stays stale; dropping the backend sends a last zero velocity.
+//! progress watch. A stale scan or pose stops the robot at once (a zero
+//! velocity, or a Nav2 goal where it stands) and ends the agent if it stays
+//! stale; dropping the backend stops the robot the same way.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -83,6 +84,28 @@ struct GoalWatch {
     resent: u64,
 }
 
+impl GoalWatch {
+    fn send(&mut self, frame_id: &str, at: WorldPoint, yaw: f64) -> Result<(), String> {
+        let msg = PoseStamped {
+            header: Header {
+                stamp: Time::from_ns(aim_ros2::node::now_ns().max(0) as u64),
+                frame_id: frame_id.to_owned(),
+            },
+            pose: Pose {
+                position: Point {
+                    x: at.x_m,
+                    y: at.y_m,
+                    z: 0.0,
+                },
+                orientation: Quaternion::from_yaw(yaw),
+            },
+        };
+        self.publisher
+            .put(&encode(&msg))
+            .map_err(|e| format!("goal_pose: {e}"))
+    }
+}
+
 enum Motion {
     CmdVel(RosPublisher),
     Goal(GoalWatch),
@@ -144,22 +167,31 @@ impl Ros2Backend {
                 .map_err(err)?,
             );
         }
-        match cfg.pose_source {
-            PoseSource::Tf => {
+        // The frame tree: for a tf pose, and to place a SLAM map whose frame
+        // is not pose_frame; static links from tf_static (latched).
+        if cfg.pose_source == PoseSource::Tf || cfg.map_source == MapSource::Slam {
+            for (topic, qos, is_static) in [
+                (&cfg.tf_topic, Qos::DEFAULT, false),
+                (&cfg.tf_static_topic, Qos::LATCHED, true),
+            ] {
                 let inputs = Arc::clone(&inputs);
                 subs.push(
                     node.subscribe(
                         transport,
-                        &cfg.tf_topic,
+                        topic,
                         TfMessage::TYPE_NAME,
-                        Qos::DEFAULT,
+                        qos,
                         Box::new(move |payload, _| {
                             let now = Instant::now();
                             let mut i = lock(&inputs);
                             match decode::<TfMessage>(payload) {
                                 Ok(m) => {
                                     for t in &m.transforms {
-                                        i.tf.insert(t, now);
+                                        if is_static {
+                                            i.tf.insert_static(t);
+                                        } else {
+                                            i.tf.insert(t, now);
+                                        }
                                     }
                                 }
                                 Err(e) => i.reject(format!("TFMessage: {e}")),
@@ -169,6 +201,9 @@ impl Ros2Backend {
                     .map_err(err)?,
                 );
             }
+        }
+        match cfg.pose_source {
+            PoseSource::Tf => {}
             PoseSource::Odometry => {
                 let (inputs, want) = (Arc::clone(&inputs), cfg.pose_frame.clone());
                 subs.push(
@@ -359,8 +394,18 @@ impl Ros2Backend {
         Ok(())
     }
 
+    /// Stops the robot now: a zero velocity, or a Nav2 goal where it
+    /// stands (which ends the goal it is driving to).
     fn stop(&mut self) -> Result<(), String> {
-        self.twist(0.0, 0.0)
+        let last = self.last;
+        let frame_id = self.cfg.pose_frame.clone();
+        match &mut self.motion {
+            Motion::CmdVel(_) => self.twist(0.0, 0.0),
+            Motion::Goal(watch) => match (watch.active.take(), last) {
+                (Some(_), Some(pose)) => watch.send(&frame_id, pose.position(), pose.yaw_rad),
+                _ => Ok(()),
+            },
+        }
     }
 
     /// The latest scan and pose, if both are fresh.
@@ -474,27 +519,8 @@ impl RobotBackend for Ros2Backend {
         let Some(pose) = self.last else {
             return Ok(NavState::Idle);
         };
-        let header = Header {
-            stamp: Time::from_ns(aim_ros2::node::now_ns().max(0) as u64),
-            frame_id: self.cfg.pose_frame.clone(),
-        };
-        let send = |watch: &mut GoalWatch, at: WorldPoint, yaw: f64| {
-            let msg = PoseStamped {
-                header: header.clone(),
-                pose: Pose {
-                    position: Point {
-                        x: at.x_m,
-                        y: at.y_m,
-                        z: 0.0,
-                    },
-                    orientation: Quaternion::from_yaw(yaw),
-                },
-            };
-            watch
-                .publisher
-                .put(&encode(&msg))
-                .map_err(|e| format!("goal_pose: {e}"))
-        };
+        let frame_id = self.cfg.pose_frame.clone();
+        let send = |watch: &mut GoalWatch, at: WorldPoint, yaw: f64| watch.send(&frame_id, at, yaw);
         let here = pose.position();
         let Some(goal) = goal else {
             // Hold: a goal where the robot stands ends Nav2's current one.
@@ -505,6 +531,15 @@ impl RobotBackend for Ros2Backend {
         };
         let d = here.distance_m(goal);
         let now = Instant::now();
+        if d <= self.cfg.agent.goal_tolerance_m {
+            // Arrived: waiting there for the next goal is not being stuck.
+            if let Some((_, best, since)) = watch.active.as_mut() {
+                *best = d;
+                *since = now;
+            }
+            watch.resent = 0;
+            return Ok(NavState::Idle);
+        }
         let heading = (goal.y_m - here.y_m).atan2(goal.x_m - here.x_m);
         let same = watch
             .active

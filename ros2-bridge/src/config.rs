@@ -135,6 +135,8 @@ pub struct Ros2BackendConfig {
     pub scan_qos: String,
     pub pose_source: PoseSource,
     pub tf_topic: String,
+    /// Static transforms (latched), e.g. base_footprint -> base_link.
+    pub tf_static_topic: String,
     pub odom_topic: String,
     /// The frame the robot's pose is taken in (`map` with SLAM or AMCL,
     /// `odom` with odometry only); `fleet_from_robot` places it in the fleet.
@@ -178,6 +180,7 @@ impl Default for Ros2BackendConfig {
             scan_qos: "sensor_data".into(),
             pose_source: PoseSource::Tf,
             tf_topic: "tf".into(),
+            tf_static_topic: "tf_static".into(),
             odom_topic: "odom".into(),
             pose_frame: "odom".into(),
             base_frame: "base_link".into(),
@@ -252,6 +255,7 @@ impl Ros2BackendConfig {
         for (key, topic) in [
             ("scan_topic", &self.scan_topic),
             ("tf_topic", &self.tf_topic),
+            ("tf_static_topic", &self.tf_static_topic),
             ("odom_topic", &self.odom_topic),
             ("map_topic", &self.map_topic),
             ("cmd_vel_topic", &self.cmd_vel_topic),

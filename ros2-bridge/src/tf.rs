@@ -23,14 +23,26 @@ const MAX_EDGES: usize = 256;
 
 #[derive(Debug, Default)]
 pub struct TfBuffer {
-    /// child -> (parent, parent_from_child, when it arrived).
-    edges: HashMap<String, (String, Pose2, Instant)>,
+    /// child -> (parent, parent_from_child, when it arrived; `None` for a
+    /// static transform, from `/tf_static`, which never goes stale).
+    edges: HashMap<String, (String, Pose2, Option<Instant>)>,
     /// Transforms refused (non-finite, empty frames, a full buffer).
     pub rejected: u64,
 }
 
 impl TfBuffer {
+    /// A transform from `/tf`, which stays fresh only while it is repeated.
     pub fn insert(&mut self, t: &TransformStamped, arrived: Instant) {
+        self.insert_edge(t, Some(arrived));
+    }
+
+    /// A transform from `/tf_static` (a sensor mount, base_footprint ->
+    /// base_link): valid until replaced.
+    pub fn insert_static(&mut self, t: &TransformStamped) {
+        self.insert_edge(t, None);
+    }
+
+    fn insert_edge(&mut self, t: &TransformStamped, arrived: Option<Instant>) {
         let parent = frame(&t.header.frame_id);
         let child = frame(&t.child_frame_id);
         let pose = Pose2::new(t.translation.x, t.translation.y, t.rotation.yaw());
@@ -45,44 +57,47 @@ impl TfBuffer {
 
     /// `parent_from_child`: the pose of `child` in `parent`, through their
     /// nearest common ancestor (either may be above the other, as `odom`
-    /// is below `map`), and when the newest edge used arrived (the fast one,
-    /// odometry, says whether the pose is live); `None` while a link is
-    /// missing.
+    /// is below `map`), and when the oldest changing edge used arrived (the
+    /// pose is only as live as its stalest link: odometry that stopped while
+    /// SLAM still publishes `map` -> `odom` is a stale pose); `None` while a
+    /// link is missing.
     pub fn lookup(&self, parent: &str, child: &str) -> Option<(Pose2, Instant)> {
         let up = self.ancestors(frame(child));
         let down = self.ancestors(frame(parent));
         // The first ancestor of `child` that is also one of `parent`'s.
         for (frame_c, common_from_child, t_c) in &up {
             if let Some((_, common_from_parent, t_p)) = down.iter().find(|a| a.0 == *frame_c) {
-                let newest = match (t_c, t_p) {
-                    (Some(a), Some(b)) => Some((*a).max(*b)),
+                let oldest = match (t_c, t_p) {
+                    (Some(a), Some(b)) => Some((*a).min(*b)),
                     (a, b) => a.or(*b),
                 };
                 let pose = common_from_parent.inverse().then(*common_from_child);
-                // A frame is its own pose, live whenever asked.
-                return Some((pose, newest.unwrap_or_else(Instant::now)));
+                // Static links (and a frame's own pose) are live whenever asked.
+                return Some((pose, oldest.unwrap_or_else(Instant::now)));
             }
         }
         None
     }
 
     /// `frame` and each frame above it, with `ancestor_from_frame` and the
-    /// newest arrival on the way.
+    /// oldest arrival of a changing edge on the way.
     fn ancestors<'a>(&'a self, mut at: &'a str) -> Vec<(&'a str, Pose2, Option<Instant>)> {
         let mut out = vec![(at, Pose2::default(), None)];
         let mut pose = Pose2::default();
-        let mut newest: Option<Instant> = None;
+        let mut oldest: Option<Instant> = None;
         for _ in 0..MAX_DEPTH {
             let Some((up, edge, t)) = self.edges.get(at) else {
                 break;
             };
             pose = edge.then(pose);
-            newest = Some(newest.map_or(*t, |n| n.max(*t)));
+            if let Some(t) = t {
+                oldest = Some(oldest.map_or(*t, |o| o.min(*t)));
+            }
             at = up;
             if out.iter().any(|a| a.0 == at) {
                 break; // a loop
             }
-            out.push((at, pose, newest));
+            out.push((at, pose, oldest));
         }
         out
     }
@@ -134,7 +149,13 @@ mod tests {
             "{p:?}"
         );
         assert!((p.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
-        assert_eq!(arrived, t1, "the newest edge");
+        assert_eq!(arrived, t0, "the oldest changing edge");
+        // A static link does not age the chain.
+        tf.insert_static(&edge("base_link", "laser_mount", 0.1, 0.0, 0.0));
+        let (_, arrived) = tf
+            .lookup("odom", "laser_mount")
+            .expect("through a static edge");
+        assert_eq!(arrived, t0);
         assert_eq!(
             tf.lookup("odom", "base_link").map(|x| x.0),
             Some(Pose2::new(1.0, 0.0, 0.0))

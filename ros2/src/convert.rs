@@ -127,9 +127,10 @@ pub fn check_grid(g: &RosGrid) -> Result<(), String> {
     let i = &g.info;
     let cells = i.width as usize * i.height as usize;
     let o = &i.origin;
-    let finite = [o.position.x, o.position.y, o.orientation.z, o.orientation.w]
+    let q = &o.orientation;
+    let finite = [o.position.x, o.position.y, q.x, q.y, q.z, q.w]
         .iter()
-        .all(|v| v.is_finite());
+        .all(|v| v.is_finite() && v.abs() < 1e7);
     if !(i.resolution.is_finite() && i.resolution > 0.0 && finite) {
         return Err(format!(
             "OccupancyGrid with resolution {} and origin {:?}",
@@ -188,7 +189,8 @@ pub fn resample_into(
                 0.0,
             ));
             let (gx, gy) = ((p.x_m / res).floor(), (p.y_m / res).floor());
-            if gx < 0.0 || gy < 0.0 || gx >= f64::from(i.width) || gy >= f64::from(i.height) {
+            if !(0.0..f64::from(i.width)).contains(&gx) || !(0.0..f64::from(i.height)).contains(&gy)
+            {
                 continue;
             }
             let v = grid.data[gy as usize * i.width as usize + gx as usize];

@@ -168,14 +168,24 @@ impl RosNode {
         let (fq, token) = self.entity(EntityKind::Subscription, topic, type_name, qos)?;
         let pattern = rmw::data_pattern(self.settings.domain_id, &fq, type_name)?;
         let counters = Arc::new(SubscriptionCounters::default());
-        // Live samples and history replies go through the same checks.
+        // Live samples and history replies go through the same checks, and
+        // each publisher's samples are taken in order, once: a history reply
+        // that arrives after a newer live sample is dropped.
         let deliver = {
             let c = Arc::clone(&counters);
+            let mut newest: std::collections::HashMap<[u8; 16], i64> = Default::default();
             Arc::new(Mutex::new(
                 move |payload: &[u8], attachment: Option<&[u8]>| match attachment
                     .map(Attachment::decode)
                 {
+                    Some(Ok(a)) if newest.get(&a.gid).is_some_and(|&n| a.sequence_number <= n) => {
+                        c.duplicates.fetch_add(1, Ordering::Relaxed);
+                    }
                     Some(Ok(a)) => {
+                        if newest.len() >= MAX_PUBLISHERS && !newest.contains_key(&a.gid) {
+                            newest.clear();
+                        }
+                        newest.insert(a.gid, a.sequence_number);
                         c.received.fetch_add(1, Ordering::Relaxed);
                         handler(payload, a);
                     }
@@ -221,6 +231,9 @@ impl RosNode {
         })
     }
 }
+
+/// Publishers per subscription whose newest sequence number is kept.
+const MAX_PUBLISHERS: usize = 1024;
 
 /// How long a latched subscription waits for history when it starts.
 const HISTORY_TIMEOUT: Duration = Duration::from_secs(2);
@@ -290,6 +303,9 @@ pub struct SubscriptionCounters {
     pub no_attachment: AtomicU64,
     /// Samples whose attachment is neither layout.
     pub bad_attachment: AtomicU64,
+    /// Samples not newer than one already taken from their publisher (a
+    /// history reply after the live sample, a repeat).
+    pub duplicates: AtomicU64,
 }
 
 /// Keeps a subscription and its graph token alive.

@@ -8,8 +8,8 @@
 //! everyone holds). Excluded robots get no goals and hold in any state.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::mpsc::{sync_channel, SyncSender};
-use std::time::Duration;
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
+use std::time::{Duration, Instant};
 
 use aim_mapping::WorldPoint;
 use aim_proto::keys::FleetKeys;
@@ -117,6 +117,9 @@ impl Control {
 pub(crate) struct Request {
     pub(crate) command: ControlCommand,
     pub(crate) answer: SyncSender<pb::PlannerCommandReply>,
+    /// The querier was told "no answer" after this: a request the loop takes
+    /// later is dropped, not applied behind the operator's back.
+    pub(crate) deadline: Instant,
 }
 
 fn refused(error: String) -> pb::PlannerCommandReply {
@@ -135,8 +138,10 @@ pub(crate) fn queryable(
     keys: &FleetKeys,
     tx: SyncSender<Event>,
 ) -> Result<Box<dyn Subscription>, TransportError> {
+    let key = keys.planner_control();
+    let reply_key = key.clone();
     transport.declare_queryable(
-        &keys.planner_control(),
+        &key,
         Box::new(move |mut q| {
             let bytes = q.payload.unwrap_or_default();
             let reply = match validate::planner_command(bytes) {
@@ -150,18 +155,32 @@ pub(crate) fn queryable(
                 }
                 Ok(command) => {
                     let (answer, rx) = sync_channel(1);
-                    let sent = tx.send(Event::Command(Request { command, answer }));
-                    match sent.map(|()| rx.recv_timeout(ANSWER_TIMEOUT)) {
-                        Ok(Ok(reply)) => reply,
-                        _ => refused(format!(
-                            "the planner did not answer within {} s",
-                            ANSWER_TIMEOUT.as_secs()
-                        )),
+                    let deadline = Instant::now() + ANSWER_TIMEOUT;
+                    // Never block Zenoh's thread on a full queue: a busy
+                    // planner says so.
+                    match tx.try_send(Event::Command(Request {
+                        command,
+                        answer,
+                        deadline,
+                    })) {
+                        Ok(()) => rx.recv_timeout(ANSWER_TIMEOUT).unwrap_or_else(|_| {
+                            refused(format!(
+                                "the planner did not answer within {} s; the command was not applied",
+                                ANSWER_TIMEOUT.as_secs()
+                            ))
+                        }),
+                        Err(TrySendError::Full(_)) => {
+                            refused("the planner is busy (its event queue is full); ask again".into())
+                        }
+                        Err(TrySendError::Disconnected(_)) => {
+                            refused("the planner is stopping".into())
+                        }
                     }
                 }
             };
-            let key = q.key.to_owned();
-            if let Err(e) = q.reply(&key, &reply.encode_to_vec(), None) {
+            // The reply goes on the control key itself (the query may have
+            // asked with a wildcard).
+            if let Err(e) = q.reply(&reply_key, &reply.encode_to_vec(), None) {
                 tracing::warn!("could not answer a control query: {e}");
             }
         }),

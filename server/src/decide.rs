@@ -67,6 +67,13 @@ impl DecisionCycle {
         self.active_set.clear();
     }
 
+    /// Robots were held (paused, returning, stopped): their attempts at
+    /// frontiers made no progress for a reason of the operator's, so none is
+    /// given up for it.
+    pub(crate) fn forget_attempts(&mut self) {
+        self.supervisor.forget_attempts();
+    }
+
     pub(crate) fn supervisor(&self) -> &Supervisor {
         &self.supervisor
     }

@@ -205,8 +205,12 @@ impl Service<'_> {
                 return;
             }
             Event::Command(request) => {
-                let reply = self.command(&request.command);
-                let _ = request.answer.send(reply);
+                if Instant::now() <= request.deadline {
+                    let reply = self.command(&request.command);
+                    let _ = request.answer.send(reply);
+                } else {
+                    tracing::warn!(command = ?request.command, "an operator command came too late and was dropped");
+                }
                 return;
             }
             other => other,
@@ -292,8 +296,21 @@ impl Service<'_> {
                     self.planner_name = name.clone();
                 })
                 .map_err(|e| e.to_string())
+        } else if let ControlCommand::Exclude(r) = cmd {
+            if self.fleet.robots.contains_key(r) {
+                self.control.apply(cmd)
+            } else {
+                Err(format!("no robot {r} in the fleet"))
+            }
         } else {
-            self.control.apply(cmd)
+            let before = self.control.state;
+            let applied = self.control.apply(cmd);
+            if before != pb::PlannerState::Running
+                && self.control.state == pb::PlannerState::Running
+            {
+                self.cycle.forget_attempts();
+            }
+            applied
         };
         tracing::info!(command = ?cmd, state = ?self.control.state, error = result.as_ref().err(), "operator command");
         pb::PlannerCommandReply {

@@ -159,6 +159,10 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
     Ok(zc)
 }
 
+/// The most replies (and reply bytes) one `get` collects.
+const MAX_REPLIES: usize = 256;
+const MAX_REPLY_BYTES: usize = 64 << 20;
+
 pub struct ZenohTransport {
     session: zenoh::Session,
     shm: Option<Arc<ShmProvider<PosixShmProviderBackend>>>,
@@ -390,7 +394,9 @@ impl Transport for ZenohTransport {
                     }
                     r.wait().map_err(zerr)
                 };
-                let Ok(mut h) = handler.lock() else { return };
+                let mut h = handler
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
                 h(Query {
                     key: &key,
                     parameters: &params,
@@ -424,12 +430,23 @@ impl Transport for ZenohTransport {
         }
         let replies = get.wait().map_err(zerr)?;
         let mut out = Vec::new();
+        let mut bytes = 0usize;
         while let Ok(reply) = replies.recv() {
             match reply.result() {
-                Ok(sample) => out.push(Reply {
-                    key: sample.key_expr().as_str().to_owned(),
-                    payload: sample.payload().to_bytes().into_owned(),
-                    attachment: sample.attachment().map(|a| a.to_bytes().into_owned()),
+                // Bounded: a flood of replies is cut, not collected.
+                Ok(sample) if out.len() >= MAX_REPLIES || bytes >= MAX_REPLY_BYTES => {
+                    tracing::debug!(
+                        "dropping a reply to {selector} on {} (over {MAX_REPLIES} replies or {MAX_REPLY_BYTES} bytes)",
+                        sample.key_expr()
+                    );
+                }
+                Ok(sample) => out.push({
+                    bytes += sample.payload().len();
+                    Reply {
+                        key: sample.key_expr().as_str().to_owned(),
+                        payload: sample.payload().to_bytes().into_owned(),
+                        attachment: sample.attachment().map(|a| a.to_bytes().into_owned()),
+                    }
                 }),
                 Err(e) => tracing::debug!(
                     "error reply to {selector}: {}",
