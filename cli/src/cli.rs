@@ -20,12 +20,9 @@ pub enum Command {
     Agent(crate::services::ConfigArg),
     /// A Zenoh router in this process (planner and robots connect as clients).
     Router(crate::services::ConfigArg),
-    /// The sim-bridge: simulated robots, each a real agent, over the transport.
+    /// The sim-bridge: simulated robots, each a real agent, over the transport
+    /// (or, `[sim] interface = "ros2"`, simulated ROS 2 robots over rmw_zenoh).
     Sim(crate::services::ConfigArg),
-    /// Simulated ROS 2 robots over rmw_zenoh (scan, tf, odom in; cmd_vel or a
-    /// Nav2 goal out), for `aim agent` with `[backend] kind = "ros2"`.
-    #[command(name = "ros2-sim")]
-    Ros2Sim(crate::services::ConfigArg),
     /// Evaluate planners on map sets (episodes.csv, summary.json, report.md, plots).
     Eval(crate::eval::EvalArgs),
     /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
@@ -73,10 +70,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(arg) => {
             limit_malloc_arenas();
             crate::services::sim(arg)
-        }
-        Command::Ros2Sim(arg) => {
-            limit_malloc_arenas();
-            crate::services::ros2_sim(arg)
         }
         Command::Router(arg) => {
             limit_malloc_arenas();

@@ -70,6 +70,85 @@ pub struct DemoArgs {
     /// host with rmw_zenoh connected to the planner shows the run.
     #[arg(long)]
     ros2: bool,
+    /// What the robots are: `agents` (the simulated robots' agents in the
+    /// sim process) or `ros2` (simulated ROS 2 robots over rmw_zenoh, each
+    /// joined to the fleet by its own `aim agent` with the ROS 2 backend, in
+    /// its own odometry frame).
+    #[arg(long, value_enum, default_value = "agents")]
+    robot_interface: RobotInterface,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RobotInterface {
+    Agents,
+    Ros2,
+}
+
+/// ROS 2 robots of the demo move this fast (the agents-in-the-sim demo
+/// steps 0.25 m at 40 ticks/s), metres and radians per second.
+const ROS2_DEMO_LINEAR_MPS: f64 = 2.0;
+const ROS2_DEMO_ANGULAR_RADPS: f64 = 4.0;
+
+/// One `aim agent` with the ROS 2 backend per simulated ROS 2 robot:
+/// robot `k` in namespace `/robot<k>`, its pose in its own `odom` frame
+/// (which starts at its start pose, so that is its `fleet_from_robot`),
+/// driven by `cmd_vel` (even `k`) or Nav2-style goals with odometry poses
+/// (odd `k`); connected to the planner and to the robots' network.
+fn ros2_agents(
+    fleet: &str,
+    connect: &TransportConfig,
+    robots_endpoint: &str,
+    geometry: &aim_mapping::GridGeometry,
+    starts: &[aim_mapping::Pose2],
+) -> anyhow::Result<Vec<aim_agent::AgentProcessConfig>> {
+    let mut out = Vec::new();
+    for (k, start) in starts.iter().enumerate() {
+        let mut transport = connect.clone();
+        transport.zenoh.connect.push(robots_endpoint.to_owned());
+        let cfg = aim_ros2_bridge::Ros2BackendConfig {
+            pose_source: if k % 2 == 0 {
+                aim_ros2_bridge::PoseSource::Tf
+            } else {
+                aim_ros2_bridge::PoseSource::Odometry
+            },
+            pose_frame: "odom".into(),
+            output: if k % 2 == 0 {
+                aim_ros2_bridge::Output::CmdVel
+            } else {
+                aim_ros2_bridge::Output::GoalPose
+            },
+            max_linear_mps: ROS2_DEMO_LINEAR_MPS,
+            max_angular_radps: ROS2_DEMO_ANGULAR_RADPS,
+            rate_hz: 20.0,
+            map: aim_ros2_bridge::MapExtent {
+                origin_x_m: geometry.origin.x_m,
+                origin_y_m: geometry.origin.y_m,
+                width_m: f64::from(geometry.width) * geometry.resolution_m,
+                height_m: f64::from(geometry.height) * geometry.resolution_m,
+                resolution_m: geometry.resolution_m,
+            },
+            ..Default::default()
+        };
+        let settings = match toml::Value::try_from(&cfg)? {
+            toml::Value::Table(t) => t,
+            _ => anyhow::bail!("the ROS 2 backend settings are not a table"),
+        };
+        out.push(aim_agent::AgentProcessConfig {
+            fleet: fleet.to_owned(),
+            robot: format!("robot{k}"),
+            transport,
+            fleet_from_robot: aim_agent::FrameTransform {
+                x_m: start.x_m,
+                y_m: start.y_m,
+                yaw_rad: start.yaw_rad,
+            },
+            backend: aim_agent::BackendSpec {
+                kind: "ros2".into(),
+                settings,
+            },
+        });
+    }
+    Ok(out)
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -209,12 +288,23 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let starts = world.sample_starts(args.robots, args.seed)?;
     let (explorable, explorable_cells) = world.explorable(&starts);
 
-    let bridge = BridgeConfig {
+    let ros2_robots = args.robot_interface == RobotInterface::Ros2;
+    if ros2_robots && (args.secure || args.transport == TransportKind::Iceoryx2) {
+        anyhow::bail!(
+            "--robot-interface ros2 runs over plain Zenoh (not with --secure or iceoryx2)"
+        );
+    }
+    let mut bridge = BridgeConfig {
         robots: args.robots,
         rate_hz: args.rate_hz,
         seed: args.seed,
         ..Default::default()
     };
+    if ros2_robots {
+        bridge.interface = aim_sim_bridge::SimInterface::Ros2;
+        bridge.ros2.nav_linear_mps = ROS2_DEMO_LINEAR_MPS;
+        bridge.ros2.nav_angular_radps = ROS2_DEMO_ANGULAR_RADPS;
+    }
     // The demo's own observer session.
     let mut observer = connect.clone();
     let mut router_cfg = None;
@@ -252,9 +342,19 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             ..Default::default()
         },
     };
+    // ROS 2 robots live on a network of their own (as a robot's rmw_zenoh
+    // router would), which their agents join besides the fleet's.
+    let mut sim_transport = connect.clone();
+    let mut agents = Vec::new();
+    if ros2_robots {
+        let endpoint = format!("tcp/127.0.0.1:{}", TransportConfig::free_loopback_port()?);
+        sim_transport.zenoh.connect.clear();
+        sim_transport.zenoh.listen = vec![endpoint.clone()];
+        agents = ros2_agents(&fleet, &connect, &endpoint, world.truth.geometry(), &starts)?;
+    }
     let sim_cfg = SimProcessConfig {
         fleet: fleet.clone(),
-        transport: connect.clone(),
+        transport: sim_transport,
         world: world_spec,
         sim: bridge,
     };
@@ -286,6 +386,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut sim_cmd = Command::new(&exe);
     sim_cmd.arg("sim").arg("--config").arg(&sim_path);
     let mut sim = ChildGuard::spawn(sim_cmd, "aim sim", &args.out.join("sim.log"))?;
+    let mut agent_procs = Vec::new();
+    for a in &agents {
+        let path = args.out.join(format!("agent-{}.toml", a.robot));
+        std::fs::write(&path, toml::to_string(a)?)?;
+        let mut cmd = Command::new(&exe);
+        cmd.arg("agent").arg("--config").arg(&path);
+        agent_procs.push(ChildGuard::spawn(
+            cmd,
+            &format!("aim agent ({})", a.robot),
+            &args.out.join(format!("agent-{}.log", a.robot)),
+        )?);
+    }
 
     // Watch as a third participant.
     let transport = aim_transport::open(&observer)?;
@@ -389,9 +501,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         // Neither child exits on its own before the planner reports
         // completion: one that did has failed, and waiting is pointless.
         let router_running = router.as_mut().map_or(Ok(()), ChildGuard::check_running);
+        let agents_running = agent_procs
+            .iter_mut()
+            .try_for_each(ChildGuard::check_running);
         if let Err(e) = router_running
             .and_then(|()| planner.check_running())
             .and_then(|()| sim.check_running())
+            .and(agents_running)
         {
             bar.finish_and_clear();
             return Err(e);

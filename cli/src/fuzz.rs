@@ -15,7 +15,7 @@ const CONFIGS: [(&str, &str); 9] = [
     ("sim.toml", include_str!("../../deploy/sim.toml")),
     ("agent.toml", include_str!("../../deploy/agent.toml")),
     ("agent-ros2.toml", include_str!("../../deploy/agent-ros2.toml")),
-    ("ros2-sim.toml", include_str!("../../deploy/ros2-sim.toml")),
+    ("sim-ros2.toml", include_str!("../../deploy/sim-ros2.toml")),
     ("secure/planner.toml", include_str!("../../deploy/secure/planner.toml")),
     ("transport/zenoh-peer.toml", include_str!("../../deploy/transport/zenoh-peer.toml")),
     ("secure/usrpwd/router.toml", include_str!("../../deploy/secure/usrpwd/router.toml")),
@@ -49,7 +49,7 @@ fn parse(name: &str, text: &str) -> Result<(), String> {
                 .settings::<aim_ros2_bridge::Ros2BackendConfig>()
                 .and_then(|r| r.resolve(&cfg.robot).map(drop))
         }
-        "ros2-sim.toml" => toml::from_str::<aim_ros2_bridge::Ros2SimConfig>(text)
+        "sim-ros2.toml" => toml::from_str::<aim_sim_bridge::SimProcessConfig>(text)
             .map_err(|x| e(&x))
             .and_then(|c| c.world.load().map(drop).map_err(|x| e(&x))),
         "transport/zenoh-peer.toml" | "secure/usrpwd/router.toml" => {

@@ -102,10 +102,30 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
 
 pub fn sim(arg: ConfigArg) -> anyhow::Result<()> {
     let cfg: aim_sim_bridge::SimProcessConfig = read_config(&arg.config)?;
-    let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     let world = Arc::new(cfg.world.load()?);
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
+    if cfg.sim.interface == aim_sim_bridge::SimInterface::Ros2 {
+        if cfg.sim.mode != aim_sim_bridge::SimMode::RealTime {
+            anyhow::bail!(
+                "{}: ROS 2 robots run in real time ([sim] mode = \"lockstep\" needs interface = \"agents\")",
+                arg.config.display()
+            );
+        }
+        let robots = aim_sim_bridge::ros2::run(transport, &cfg.sim, world, &stop)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", arg.config.display()))?;
+        for r in &robots {
+            tracing::info!(
+                namespace = r.namespace,
+                distance_m = r.distance_m,
+                collisions = r.collisions,
+                "ROS 2 sim robot stopped"
+            );
+        }
+        return write_report(&arg.report, serde_json::json!({ "ros2_robots": robots }));
+    }
+    // The fleet's own wire (ROS 2 robots speak ROS, not the fleet's keys).
+    let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     match cfg.sim.mode {
         aim_sim_bridge::SimMode::RealTime => {
             let agents = aim_sim_bridge::run(transport, &keys, world, &cfg.sim, &stop)?;
@@ -204,25 +224,6 @@ pub fn agent(arg: ConfigArg) -> anyhow::Result<()> {
             "{file}: [backend] kind = {other:?} is not a backend of this build (it has: \"sim\", \"ros2\")"
         ),
     }
-}
-
-/// `aim ros2-sim`: simulated ROS 2 robots until SIGINT or SIGTERM.
-pub fn ros2_sim(arg: ConfigArg) -> anyhow::Result<()> {
-    let cfg: aim_ros2_bridge::Ros2SimConfig = read_config(&arg.config)?;
-    let world = Arc::new(cfg.world.load()?);
-    let transport = aim_transport::open(&cfg.transport)?;
-    let stop = stop_on_signal()?;
-    let robots = aim_ros2_bridge::sim_robot::run(transport, &cfg, world, &stop)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", arg.config.display()))?;
-    for r in &robots {
-        tracing::info!(
-            namespace = r.namespace,
-            distance_m = r.distance_m,
-            collisions = r.collisions,
-            "ROS 2 sim robot stopped"
-        );
-    }
-    write_report(&arg.report, serde_json::json!({ "robots": robots }))
 }
 
 /// `aim router --config F`: the whole file.

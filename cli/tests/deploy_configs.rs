@@ -198,9 +198,10 @@ fn robot_ids_that_are_not_ros_names_are_config_errors() {
 }
 
 #[test]
-fn ros2_sim_toml_parses() {
-    let cfg: aim_ros2_bridge::Ros2SimConfig =
-        toml::from_str(&read("ros2-sim.toml")).expect("ros2-sim.toml");
-    assert_eq!(cfg.robots, 2);
+fn sim_ros2_toml_parses() {
+    let cfg: aim_sim_bridge::SimProcessConfig =
+        toml::from_str(&read("sim-ros2.toml")).expect("sim-ros2.toml");
+    assert_eq!(cfg.sim.interface, aim_sim_bridge::SimInterface::Ros2);
+    assert_eq!(cfg.sim.ros2, aim_sim_bridge::ros2::Ros2Interface::default());
     assert!(cfg.world.load().is_ok());
 }

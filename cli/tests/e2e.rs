@@ -9,6 +9,10 @@ fn demo(transport: &str, seed: u64) -> serde_json::Value {
 }
 
 fn demo_with(transport: &str, seed: u64, planner: &str) -> serde_json::Value {
+    demo_args(transport, seed, planner, &[])
+}
+
+fn demo_args(transport: &str, seed: u64, planner: &str, extra: &[&str]) -> serde_json::Value {
     let scratch = tempfile::Builder::new()
         .prefix(&format!("aim-e2e-{transport}-{planner}-"))
         .tempdir()
@@ -34,6 +38,7 @@ fn demo_with(transport: &str, seed: u64, planner: &str) -> serde_json::Value {
             "--planner",
             planner,
         ])
+        .args(extra)
         .arg("--out")
         .arg(&out)
         .env("AIM_LOG", "warn")
@@ -115,4 +120,14 @@ fn a_demo_whose_planner_fails_stops_with_the_planners_log() {
     );
     let log = std::fs::read_to_string(out.join("planner.log")).expect("planner.log kept");
     assert!(log.contains("unknown planner"), "{log}");
+}
+
+/// `aim demo --robot-interface ros2`: every robot a simulated ROS 2 robot
+/// over rmw_zenoh, each joined to the fleet by its own `aim agent` process
+/// with the ROS 2 backend, in its own odometry frame (cmd_vel and Nav2-goal
+/// robots both).
+#[test]
+fn ros2_robots_explore_a_small_world() {
+    let summary = demo_args("zenoh", 0, "hungarian", &["--robot-interface", "ros2"]);
+    check(&summary, "zenoh");
 }

@@ -1,5 +1,5 @@
-//! ROS 2 robots as fleet members, with real processes: `aim ros2-sim`
-//! simulates two robots that speak only ROS 2 over rmw_zenoh (scan, tf,
+//! ROS 2 robots as fleet members, with real processes: `aim sim` with
+//! `[sim] interface = "ros2"` simulates two robots that speak only ROS 2 over rmw_zenoh (scan, tf,
 //! odom in; cmd_vel and goal_pose out), and each is joined to the fleet by an
 //! `aim agent` with `[backend] kind = "ros2"`. Robot 0 takes its pose from
 //! the `/tf` chain map -> odom -> base_link and is driven by `cmd_vel` from
@@ -86,21 +86,21 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     // The robots' own Zenoh network: the simulated robots listen on their
     // port, as a robot's rmw_zenoh router would.
     let sim = write(
-        "ros2-sim.toml",
+        "sim-ros2.toml",
         format!(
-            "robots = 3\nseed = 7\nmap_hz = 1.0\n[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n{world_toml}"
+            "[transport]\nkind = \"zenoh\"\n[transport.zenoh]\nmode = \"peer\"\nlisten = [\"tcp/127.0.0.1:{robot_port}\"]\nmulticast_scouting = false\n{world_toml}[sim]\nrobots = 3\nseed = 7\ninterface = \"ros2\"\n[sim.sensor]\nfov_deg = 360.0\nrange_m = 4.0\n[sim.ros2]\nmap_hz = 1.0\n"
         ),
     );
     let mut sim_proc = Proc::spawn(
-        "ros2-sim",
+        "sim",
         Command::new(env!("CARGO_BIN_EXE_aim"))
-            .args(["ros2-sim", "--config"])
+            .args(["sim", "--config"])
             .arg(&sim)
             .arg("--report")
-            .arg(dir.path().join("ros2-sim.json"))
+            .arg(dir.path().join("sim.json"))
             .env("AIM_LOG", "warn"),
     )
-    .expect("ros2-sim");
+    .expect("aim sim");
     // Each agent joins both networks.
     let map = format!(
         "[backend.map]\norigin_x_m = {}\norigin_y_m = {}\nwidth_m = {}\nheight_m = {}\nresolution_m = {}\n",
@@ -236,15 +236,15 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     std::thread::sleep(Duration::from_secs(3));
     sim_proc
         .terminate(Duration::from_secs(10))
-        .expect("ros2-sim stops on SIGTERM");
+        .expect("aim sim stops on SIGTERM");
     let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("ros2-sim.json")).expect("ros2-sim report"),
+        &std::fs::read_to_string(dir.path().join("sim.json")).expect("the sim report"),
     )
     .expect("json");
     let h = heard.lock().expect("lock");
     eprintln!(
         "coverage {:.3}, assigned {:?}, final poses on the wire {:?}, robots {}",
-        h.coverage, h.assigned, h.poses, report["robots"]
+        h.coverage, h.assigned, h.poses, report["ros2_robots"]
     );
     assert!(h.coverage >= 0.95, "coverage {}", h.coverage);
     assert!(
@@ -270,7 +270,7 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         agree as f64 >= 0.97 * known as f64,
         "robot2's map agrees with the truth on {agree} of {known} known cells"
     );
-    for (i, r) in report["robots"]
+    for (i, r) in report["ros2_robots"]
         .as_array()
         .expect("robots")
         .iter()

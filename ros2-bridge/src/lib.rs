@@ -4,16 +4,14 @@
 //! with `[backend] kind = "ros2"`): its `LaserScan` and pose (the `/tf` chain
 //! or `Odometry`) in, `cmd_vel` from the agent's path follower or a Nav2
 //! goal out. [`config`] is that `[backend]` table, checked whole before
-//! anything is declared; [`tf`] follows the robot's frame tree. [`sim_robot`] is
-//! `aim ros2-sim`: simulated robots that speak the same topics, to try the
-//! backend (and test it) without a robot. The messages and rmw_zenoh's wire
-//! rules are `aim-ros2`'s.
+//! anything is declared; [`tf`] follows the robot's frame tree. The
+//! messages and rmw_zenoh's wire rules are `aim-ros2`'s; simulated ROS 2
+//! robots to try the backend with are `aim sim`'s (`[sim] interface =
+//! "ros2"`).
 
 pub mod backend;
 pub mod config;
-pub mod sim_robot;
 pub mod tf;
 
 pub use backend::Ros2Backend;
 pub use config::{LaserMount, MapExtent, MapSource, Output, PoseSource, Ros2BackendConfig};
-pub use sim_robot::{Ros2SimConfig, SimRobotReport};

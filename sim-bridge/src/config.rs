@@ -22,6 +22,20 @@ pub enum SimMode {
     Lockstep,
 }
 
+/// What the simulated robots are to the fleet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SimInterface {
+    /// Each robot is driven by a real agent in this process (the fleet's
+    /// own wire).
+    #[default]
+    Agents,
+    /// Each robot is a ROS 2 robot over rmw_zenoh (scan, tf, odom, map out;
+    /// cmd_vel and Nav2 goals in, `[sim.ros2]`), for `aim agent` processes
+    /// with `[backend] kind = "ros2"` to join to the fleet.
+    Ros2,
+}
+
 /// `[sim]` settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -37,6 +51,8 @@ pub struct BridgeConfig {
     pub agent: AgentConfig,
     pub mode: SimMode,
     pub lockstep: LockstepConfig,
+    pub interface: SimInterface,
+    pub ros2: crate::ros2::Ros2Interface,
 }
 
 impl Default for BridgeConfig {
@@ -50,6 +66,8 @@ impl Default for BridgeConfig {
             agent: AgentConfig::default(),
             mode: SimMode::RealTime,
             lockstep: LockstepConfig::default(),
+            interface: SimInterface::Agents,
+            ros2: crate::ros2::Ros2Interface::default(),
         }
     }
 }

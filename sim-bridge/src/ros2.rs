@@ -1,4 +1,5 @@
-//! `aim ros2-sim`: simulated robots that speak ROS 2 over rmw_zenoh, as a
+//! `aim sim` with `[sim] interface = "ros2"`: simulated robots that speak
+//! ROS 2 over rmw_zenoh, as a
 //! real robot with a lidar, odometry and Nav2 would: each publishes
 //! `LaserScan` on `<ns>/scan`, `/tf`-style `TFMessage`s on `<ns>/tf`
 //! (`map` -> `odom` -> `base_link`) and `Odometry` on `<ns>/odom`, and
@@ -26,22 +27,19 @@ use aim_ros2::node::{NodeSettings, RosNode, RosPublisher, RosSubscription};
 use aim_ros2::rmw::{AttachmentFormat, Qos};
 use aim_ros2::{decode, encode, Distro, Message};
 use aim_sim::robot::{apply_velocity, RobotState};
-use aim_sim::{SensorConfig, World, WorldSpec, NAV_INFLATION_M, ROBOT_RADIUS_M};
+use aim_sim::{World, NAV_INFLATION_M, ROBOT_RADIUS_M};
 use aim_transport::Transport;
 use serde::{Deserialize, Serialize};
 
-use crate::config::frame;
+use crate::BridgeConfig;
 use aim_ros2::convert::laser_scan;
 
-/// The whole `aim ros2-sim` config file.
+/// `[sim.ros2]`: how the simulated robots speak ROS 2 when `[sim]
+/// interface = "ros2"` (robots, seed, rate, world and sensor are `aim
+/// sim`'s own settings).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Ros2SimConfig {
-    pub transport: aim_transport::TransportConfig,
-    pub world: WorldSpec,
-    pub robots: usize,
-    /// Seed of the start poses (as `aim sim`'s `[sim] seed`).
-    pub seed: u64,
+pub struct Ros2Interface {
     /// Robot `i` lives in namespace `<namespace_prefix><i>`.
     pub namespace_prefix: String,
     pub domain_id: u32,
@@ -49,11 +47,8 @@ pub struct Ros2SimConfig {
     pub distro: String,
     /// `binary` or `keyed`.
     pub attachment: String,
-    /// Simulation steps per second.
-    pub rate_hz: f64,
     /// Scans per second.
     pub scan_hz: f64,
-    pub sensor: SensorConfig,
     /// A robot stops when `cmd_vel` has been quiet this long.
     pub cmd_vel_timeout_s: f64,
     /// How fast the stand-in for Nav2 drives to a goal.
@@ -64,23 +59,14 @@ pub struct Ros2SimConfig {
     pub map_hz: f64,
 }
 
-impl Default for Ros2SimConfig {
+impl Default for Ros2Interface {
     fn default() -> Self {
         Self {
-            transport: aim_transport::TransportConfig::default(),
-            world: WorldSpec::default(),
-            robots: 1,
-            seed: 0,
             namespace_prefix: "/robot".into(),
             domain_id: 0,
             distro: "jazzy".into(),
             attachment: "binary".into(),
-            rate_hz: 20.0,
             scan_hz: 10.0,
-            sensor: SensorConfig {
-                range_m: 4.0,
-                ..SensorConfig::lidar()
-            },
             cmd_vel_timeout_s: 0.5,
             nav_linear_mps: 0.5,
             nav_angular_radps: 1.5,
@@ -124,13 +110,14 @@ pub struct SimRobotReport {
     pub commands_rejected: u64,
 }
 
-/// Runs the robots until `stop` is set.
+/// Runs the robots of `sim` as ROS 2 robots until `stop` is set.
 pub fn run(
     transport: Arc<dyn Transport>,
-    cfg: &Ros2SimConfig,
+    sim: &BridgeConfig,
     world: Arc<World>,
     stop: &AtomicBool,
 ) -> Result<Vec<SimRobotReport>, String> {
+    let cfg = &sim.ros2;
     let distro = match cfg.distro.as_str() {
         "jazzy" => Distro::Jazzy,
         "humble" => Distro::Humble,
@@ -141,14 +128,14 @@ pub fn run(
         "keyed" => AttachmentFormat::Keyed,
         a => return Err(format!("attachment = {a:?}: \"binary\" or \"keyed\"")),
     };
-    if !(cfg.rate_hz.is_finite() && cfg.rate_hz >= 1.0 && cfg.scan_hz > 0.0) {
+    if !(sim.rate_hz.is_finite() && sim.rate_hz >= 1.0 && cfg.scan_hz > 0.0) {
         return Err(format!(
             "rate_hz = {}, scan_hz = {}: rate_hz >= 1 and scan_hz > 0",
-            cfg.rate_hz, cfg.scan_hz
+            sim.rate_hz, cfg.scan_hz
         ));
     }
     let starts = world
-        .sample_starts(cfg.robots, cfg.seed)
+        .sample_starts(sim.robots, sim.seed)
         .map_err(|e| e.to_string())?;
     let err = |e: aim_ros2::node::NodeError| e.to_string();
     let t = transport.as_ref();
@@ -203,7 +190,7 @@ pub fn run(
                             let p = WorldPoint::new(g.pose.position.x, g.pose.position.y);
                             // Goals come in `map` (the world) or `odom`
                             // (the start pose's frame).
-                            match frame(&g.header.frame_id) {
+                            match g.header.frame_id.trim_start_matches('/') {
                                 _ if !p.is_finite() => None,
                                 "map" => Some(p),
                                 "odom" => {
@@ -266,15 +253,15 @@ pub fn run(
     );
     let passable_cost = costmap(&world.truth, ROBOT_RADIUS_M, NAV_INFLATION_M);
     let mut fmm = FastMarching::new();
-    let dt = 1.0 / cfg.rate_hz;
+    let dt = 1.0 / sim.rate_hz;
     let period = Duration::from_secs_f64(dt);
-    let scan_every = (cfg.rate_hz / cfg.scan_hz).round().max(1.0) as u64;
+    let scan_every = (sim.rate_hz / cfg.scan_hz).round().max(1.0) as u64;
     let map_every = if cfg.map_hz > 0.0 {
-        (cfg.rate_hz / cfg.map_hz).round().max(1.0) as u64
+        (sim.rate_hz / cfg.map_hz).round().max(1.0) as u64
     } else {
         u64::MAX
     };
-    let mut rng = rand_seed(cfg.seed);
+    let mut rng = rand_seed(sim.seed);
     let mut next = Instant::now();
     let mut step: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -308,7 +295,7 @@ pub fn run(
             apply_velocity(&mut r.state, v, w, dt, &world.truth);
             publish_pose(r, v, w).map_err(err)?;
             if step.is_multiple_of(scan_every) {
-                let s = aim_sim::sensor::scan(&world.truth, r.state.pose, &cfg.sensor, &mut rng);
+                let s = aim_sim::sensor::scan(&world.truth, r.state.pose, &sim.sensor, &mut rng);
                 let mut msg = laser_scan(&s, 0.05);
                 msg.header = header("base_link");
                 r.scan.put(&encode(&msg)).map_err(err)?;
@@ -359,7 +346,7 @@ fn rand_seed(seed: u64) -> impl rand::Rng {
 
 /// The Nav2 stand-in: the follower's action as a velocity, nothing once
 /// there.
-fn nav_velocity(r: &SimRobot, world: &World, cfg: &Ros2SimConfig) -> (f64, f64) {
+fn nav_velocity(r: &SimRobot, world: &World, cfg: &Ros2Interface) -> (f64, f64) {
     let Some((_, follower)) = &r.path else {
         return (0.0, 0.0);
     };

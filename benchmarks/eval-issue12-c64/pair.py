@@ -1,0 +1,45 @@
+"""Paired T95 comparison of learned planners evaluated on their own (the
+episodes.csv files given) against the rows of benchmarks/eval-issue12-cosine
+(CoScan and the shipped models): mean T95 per group, the relative
+difference, and a bootstrap 95 % interval (2,000 resamples, seed 0)."""
+import csv, random, sys, statistics
+def load(p):
+    rows={}
+    for r in csv.DictReader(open(p)):
+        rows[(r['planner'], r['map'], r['robots'], r['seed'])]=r
+    return rows
+old=load('benchmarks/eval-issue12-cosine/episodes.csv')
+new={}
+for p in sys.argv[1:]:
+    new.update(load(p))
+def t95(r):
+    v=r['t95']; 
+    return float(v) if v not in ('','-1') else float(r['steps'])
+def rows(label):
+    src = new if any(k[0]==label for k in new) else old
+    return {(k[1],k[2],k[3]):v for k,v in src.items() if k[0]==label}
+def compare(a,b,key):
+    A,B=rows(a),rows(b)
+    groups={}
+    for k in A:
+        if k not in B: continue
+        g=key(A[k])
+        groups.setdefault(g,[]).append((t95(A[k]),t95(B[k])))
+    rnd=random.Random(0)
+    res={}
+    for g,ps in sorted(groups.items()):
+        ma=statistics.mean(x for x,_ in ps); mb=statistics.mean(y for _,y in ps)
+        d=100*(ma/mb-1)
+        bs=[]
+        for _ in range(2000):
+            s=[ps[rnd.randrange(len(ps))] for _ in ps]
+            bs.append(100*(statistics.mean(x for x,_ in s)/statistics.mean(y for _,y in s)-1))
+        bs.sort()
+        res[g]=(len(ps),ma,mb,d,bs[50],bs[1949])
+    return res
+for a,b in [('aim-c64','aim'),('aim-c64','coscan'),('ncm-c64','ncm'),('ncm-c64','coscan')]:
+    for name,key in [('size',lambda r:r['size_class']),('robots',lambda r:r['robots'])]:
+        res=compare(a,b,key)
+        print(a,'vs',b,'by',name)
+        for g,(n,ma,mb,d,lo,hi) in res.items():
+            print(f"  {g:8s} n={n:3d} {a} {ma:7.1f} {b} {mb:7.1f}  {d:+5.1f}% [{lo:+5.1f}, {hi:+5.1f}]")
