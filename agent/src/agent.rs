@@ -177,7 +177,7 @@ impl Agent {
 
     pub fn counters(&self) -> AgentCounters {
         AgentCounters {
-            rejected: self.inbox.rejected.load(Ordering::Relaxed),
+            rejected: self.inbox.rejected.load(Ordering::Relaxed) + self.backend.rejected(),
             dropped: self.inbox.dropped.load(Ordering::Relaxed),
             ..self.counters
         }

@@ -87,6 +87,12 @@ pub trait RobotBackend: Send {
         None
     }
 
+    /// Inputs the backend refused so far (malformed or senseless sensor
+    /// messages); the agent reports them with its own rejections.
+    fn rejected(&self) -> u64 {
+        0
+    }
+
     /// [`Drive::Goals`]: called every tick with the current goal (in the
     /// backend's frame; `None` = hold where you are). The backend sends a new
     /// goal to its navigation, watches progress and reports it.

@@ -132,6 +132,10 @@ impl<B: RobotBackend> RobotBackend for Framed<B> {
         self.inner.maps_itself()
     }
 
+    fn rejected(&self) -> u64 {
+        self.inner.rejected()
+    }
+
     fn own_map(
         &mut self,
         local: &mut OccupancyGrid,

@@ -15,7 +15,9 @@
 //! coverage >= 0.95; every robot moved; each agent's fleet-frame pose agrees
 //! with the robot's true pose once they hold still; robot 2's map on the
 //! wire agrees with the ground truth where it is known; the agents are nodes
-//! in the ROS graph (`@ros2_lv` tokens for the node and its topics).
+//! in the ROS graph (`@ros2_lv` tokens for the node and its topics); a
+//! hostile peer's malformed and unattached scans are dropped and counted in
+//! the agent's status.
 
 use std::process::Command;
 use std::sync::{Arc, Mutex};
@@ -38,6 +40,10 @@ struct Heard {
     tokens: Vec<String>,
     /// Robot 2's local map as the fleet hears it.
     slam_robot_map: Option<aim_mapping::OccupancyGrid>,
+    /// Robot 0's agent's count of refused messages.
+    robot0_rejected: u64,
+    /// Robot 0's agent's last status (for failure messages).
+    robot0_status: Option<pb::AgentStatus>,
 }
 
 fn world() -> aim_sim::WorldSpec {
@@ -69,7 +75,10 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
             Command::new(env!("CARGO_BIN_EXE_aim"))
                 .args(args)
                 .arg(path)
-                .env("AIM_LOG", "warn"),
+                .env(
+                    "AIM_LOG",
+                    std::env::var("ROS2_TEST_LOG").unwrap_or("warn".into()),
+                ),
         )
         .expect(name)
     };
@@ -205,6 +214,26 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         )
         .expect("robot2 map");
     let h = Arc::clone(&heard);
+    let _status0 = session
+        .subscribe(
+            &format!("aim/{FLEET}/agent/robot0/status"),
+            Box::new(move |s| {
+                if let Ok(st) = pb::AgentStatus::decode(s.payload) {
+                    let mut h = h.lock().expect("lock");
+                    h.robot0_rejected = h.robot0_rejected.max(st.messages_rejected);
+                    h.robot0_status = Some(st);
+                }
+            }),
+        )
+        .expect("robot0 status");
+    // A hostile peer on the robots' network: LaserScans on robot 0's topic
+    // that are not CDR, and one without the rmw attachment. The agent drops
+    // and counts them (and keeps exploring).
+    let bad_scan = session
+        .publisher("0/robot0/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828")
+        .expect("bad publisher");
+    let mut bad_seq = 0i64;
+    let h = Arc::clone(&heard);
     let _graph = session
         .watch_liveliness(
             "@ros2_lv/0/**",
@@ -218,16 +247,31 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
 
     let deadline = Instant::now() + Duration::from_secs(300);
     loop {
+        // Until the agent has counted them (bounded by the run's deadline).
+        if heard.lock().expect("lock").robot0_rejected < 2 {
+            bad_seq += 1;
+            let attachment = aim_ros2::rmw::Attachment {
+                sequence_number: bad_seq,
+                source_timestamp_ns: 0,
+                gid: [7; 16],
+            }
+            .encode(aim_ros2::rmw::AttachmentFormat::Binary);
+            bad_scan
+                .put_attached(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff], &attachment)
+                .expect("put");
+            bad_scan.put(b"no attachment").expect("put");
+        }
         {
             let h = heard.lock().expect("lock");
-            if h.complete && h.coverage > 0.0 {
+            if h.complete && h.coverage > 0.0 && h.robot0_rejected >= 2 {
                 break;
             }
             assert!(
                 Instant::now() < deadline,
-                "no completion in 300 s: coverage {}, robots assigned {:?}",
+                "no completion in 300 s: coverage {}, robots assigned {:?}, robot 0 refused {}",
                 h.coverage,
-                h.assigned
+                h.assigned,
+                h.robot0_rejected
             );
         }
         std::thread::sleep(Duration::from_millis(100));
@@ -247,6 +291,11 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         h.coverage, h.assigned, h.poses, report["ros2_robots"]
     );
     assert!(h.coverage >= 0.95, "coverage {}", h.coverage);
+    assert!(
+        h.robot0_rejected >= 2,
+        "robot 0's agent counted {} refused messages",
+        h.robot0_rejected
+    );
     assert!(
         ["robot0", "robot1", "robot2"]
             .iter()
@@ -277,7 +326,11 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         .enumerate()
     {
         let moved = r["distance_m"].as_f64().expect("distance");
-        assert!(moved > 2.0, "robot{i} moved {moved} m");
+        assert!(
+            moved > 2.0,
+            "robot{i} moved {moved} m; robot 0's last status {:?}",
+            h.robot0_status
+        );
         let (x, y) = (
             r["pose"][0].as_f64().unwrap_or(f64::NAN),
             r["pose"][1].as_f64().unwrap_or(f64::NAN),

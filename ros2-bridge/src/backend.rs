@@ -107,6 +107,8 @@ impl GoalWatch {
 }
 
 enum Motion {
+    /// While connecting: nothing is declared yet.
+    Pending,
     CmdVel(RosPublisher),
     Goal(GoalWatch),
 }
@@ -267,18 +269,36 @@ impl Ros2Backend {
                 .map_err(err)?,
             );
         }
-        let motion = match cfg.output {
+        let mut backend = Self {
+            cfg: cfg.clone(),
+            resolved,
+            inputs,
+            motion: Motion::Pending,
+            _subs: subs,
+            _node: node,
+            last: None,
+            slam_applied: 0,
+            slam_refused: 0,
+        };
+        backend.wait_for_data(distro)?;
+        // The output is declared once the robot's network is reached (its
+        // data has arrived), so the publisher is matched to the robot's
+        // subscriber from the start.
+        backend.motion = match cfg.output {
             Output::CmdVel => Motion::CmdVel(
-                node.publisher(
-                    transport,
-                    &cfg.cmd_vel_topic,
-                    Twist::TYPE_NAME,
-                    Qos::DEFAULT,
-                )
-                .map_err(err)?,
+                backend
+                    ._node
+                    .publisher(
+                        transport,
+                        &cfg.cmd_vel_topic,
+                        Twist::TYPE_NAME,
+                        Qos::DEFAULT,
+                    )
+                    .map_err(err)?,
             ),
             Output::GoalPose => Motion::Goal(GoalWatch {
-                publisher: node
+                publisher: backend
+                    ._node
                     .publisher(
                         transport,
                         &cfg.goal_topic,
@@ -290,18 +310,7 @@ impl Ros2Backend {
                 resent: 0,
             }),
         };
-        let backend = Self {
-            cfg: cfg.clone(),
-            resolved,
-            inputs,
-            motion,
-            _subs: subs,
-            _node: node,
-            last: None,
-            slam_applied: 0,
-            slam_refused: 0,
-        };
-        backend.wait_for_data(distro)?;
+        backend.check_listener();
         tracing::info!(
             robot,
             namespace = backend.resolved.node.namespace,
@@ -319,6 +328,27 @@ impl Ros2Backend {
 
     fn topic(&self, t: &str) -> String {
         aim_ros2::rmw::qualified(&self.resolved.node.namespace, t).unwrap_or_else(|_| t.into())
+    }
+
+    /// Warns when nobody on the robot listens to the output (a robot that
+    /// would not move), after giving the declaration a moment to match.
+    fn check_listener(&self) {
+        let (publisher, what) = match &self.motion {
+            Motion::CmdVel(p) => (p, "its base controller"),
+            Motion::Goal(w) => (&w.publisher, "Nav2's bt_navigator"),
+            Motion::Pending => return,
+        };
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while !publisher.has_subscribers() {
+            if Instant::now() >= deadline {
+                tracing::warn!(
+                    topic = publisher.topic(),
+                    "nobody subscribes to the robot's command topic yet: the robot will not move until {what} listens"
+                );
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
     }
 
     fn wait_for_data(&self, distro: aim_ros2::Distro) -> Result<(), String> {
@@ -405,6 +435,7 @@ impl Ros2Backend {
                 (Some(_), Some(pose)) => watch.send(&frame_id, pose.position(), pose.yaw_rad),
                 _ => Ok(()),
             },
+            Motion::Pending => Ok(()),
         }
     }
 
@@ -468,6 +499,20 @@ impl RobotBackend for Ros2Backend {
 
     fn hold(&mut self) -> Result<(), String> {
         self.stop()
+    }
+
+    fn rejected(&self) -> u64 {
+        use std::sync::atomic::Ordering::Relaxed;
+        // Samples that did not decode or made no sense, and those dropped
+        // before decoding for a missing or broken rmw attachment.
+        let unattached: u64 = self
+            ._subs
+            .iter()
+            .map(|s| {
+                s.counters().no_attachment.load(Relaxed) + s.counters().bad_attachment.load(Relaxed)
+            })
+            .sum();
+        lock(&self.inputs).rejected + unattached
     }
 
     fn maps_itself(&self) -> bool {

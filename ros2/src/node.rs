@@ -289,6 +289,11 @@ impl RosPublisher {
         self.gid
     }
 
+    /// Whether a subscriber is matched (as far as the transport can tell).
+    pub fn has_subscribers(&self) -> bool {
+        self.publisher.has_subscribers()
+    }
+
     /// Samples put so far.
     pub fn sent(&self) -> i64 {
         self.seq

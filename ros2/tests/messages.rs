@@ -228,3 +228,72 @@ fn yaw_survives_the_quaternion() {
     );
     assert_eq!(Time::from_ns(12_000_000_345).as_ns(), 12_000_000_345);
 }
+
+/// The bytes of `vals` as little-endian f64s.
+fn f64s(vals: &[f64]) -> Vec<u8> {
+    vals.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+#[test]
+fn a_twist_is_six_doubles_after_the_header() {
+    // geometry_msgs/Twist: Vector3 linear, Vector3 angular; each three
+    // float64, so 48 bytes after the CDR_LE encapsulation header.
+    let t = Twist {
+        linear: Vector3 {
+            x: 0.25,
+            y: 0.0,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: -1.5,
+        },
+    };
+    let mut want = vec![0x00, 0x01, 0x00, 0x00];
+    want.extend(f64s(&[0.25, 0.0, 0.0, 0.0, 0.0, -1.5]));
+    assert_eq!(encode(&t), want);
+    assert_eq!(decode::<Twist>(&want), Ok(t));
+}
+
+#[test]
+fn a_pose_stamped_is_written_as_its_idl_says() {
+    // std_msgs/Header (int32 sec, uint32 nanosec, string frame_id), then
+    // geometry_msgs/Pose (Point: 3 float64, Quaternion: 4 float64), the
+    // doubles aligned to 8 from the end of the encapsulation header.
+    let p = PoseStamped {
+        header: header("map"),
+        pose: Pose {
+            position: Point {
+                x: 1.5,
+                y: -2.0,
+                z: 0.0,
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.5,
+                w: 0.75,
+            },
+        },
+    };
+    let mut want = vec![0x00, 0x01, 0x00, 0x00];
+    want.extend(12i32.to_le_bytes());
+    want.extend(345u32.to_le_bytes());
+    want.extend(4u32.to_le_bytes());
+    want.extend(b"map\0");
+    // 16 bytes so far: already aligned for the doubles.
+    want.extend(f64s(&[1.5, -2.0, 0.0, 0.0, 0.0, 0.5, 0.75]));
+    assert_eq!(encode(&p), want);
+    assert_eq!(decode::<PoseStamped>(&want), Ok(p));
+    // A frame id of another length moves the doubles to the next multiple
+    // of 8: "odom\0" (5 bytes) ends at 17, padding to 24.
+    let q = PoseStamped {
+        header: header("odom"),
+        ..PoseStamped::default()
+    };
+    let b = encode(&q);
+    assert_eq!(&b[4 + 12..4 + 17], b"odom\0");
+    assert_eq!(&b[4 + 17..4 + 24], &[0u8; 7]);
+    assert_eq!(b.len(), 4 + 24 + 56);
+}
