@@ -215,20 +215,10 @@ pub struct Resolved {
 impl Ros2BackendConfig {
     /// Checks every setting for robot `robot`; each error names the key.
     pub fn resolve(&self, robot: &str) -> Result<Resolved, String> {
-        let distro = match self.distro.as_str() {
-            "jazzy" => Distro::Jazzy,
-            "humble" => Distro::Humble,
-            d => return Err(format!("[backend] distro = {d:?}: \"jazzy\" or \"humble\"")),
-        };
-        let attachment = match self.attachment.as_str() {
-            "binary" => AttachmentFormat::Binary,
-            "keyed" => AttachmentFormat::Keyed,
-            a => {
-                return Err(format!(
-                    "[backend] attachment = {a:?}: \"binary\" or \"keyed\""
-                ))
-            }
-        };
+        let distro =
+            Distro::from_name(&self.distro).map_err(|e| format!("[backend] distro: {e}"))?;
+        let attachment = AttachmentFormat::from_name(&self.attachment)
+            .map_err(|e| format!("[backend] attachment: {e}"))?;
         let namespace = if self.namespace.is_empty() {
             rmw::check_name(robot).map_err(|_| {
                 format!(

@@ -15,6 +15,17 @@ pub enum Distro {
     Jazzy,
 }
 
+impl Distro {
+    /// `jazzy` or `humble`, as configs name it.
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        match name {
+            "jazzy" => Ok(Self::Jazzy),
+            "humble" => Ok(Self::Humble),
+            d => Err(format!("{d:?} is not \"jazzy\" or \"humble\"")),
+        }
+    }
+}
+
 /// `builtin_interfaces/Time` (and `Duration`, the same layout).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Time {

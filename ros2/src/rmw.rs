@@ -313,6 +313,17 @@ pub enum AttachmentFormat {
     Keyed,
 }
 
+impl AttachmentFormat {
+    /// `binary` or `keyed`, as configs name it.
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        match name {
+            "binary" => Ok(Self::Binary),
+            "keyed" => Ok(Self::Keyed),
+            a => Err(format!("{a:?} is not \"binary\" or \"keyed\"")),
+        }
+    }
+}
+
 /// rmw_zenoh's per-sample attachment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Attachment {

@@ -71,23 +71,12 @@ impl Default for Ros2Output {
 
 impl Ros2Output {
     fn distro(&self) -> Result<Distro, ServiceError> {
-        match self.distro.as_str() {
-            "jazzy" => Ok(Distro::Jazzy),
-            "humble" => Ok(Distro::Humble),
-            d => Err(ServiceError::Ros2(format!(
-                "distro {d:?}: \"jazzy\" or \"humble\""
-            ))),
-        }
+        Distro::from_name(&self.distro).map_err(|e| ServiceError::Ros2(format!("distro {e}")))
     }
 
     fn attachment_format(&self) -> Result<AttachmentFormat, ServiceError> {
-        match self.attachment.as_str() {
-            "binary" => Ok(AttachmentFormat::Binary),
-            "keyed" => Ok(AttachmentFormat::Keyed),
-            a => Err(ServiceError::Ros2(format!(
-                "attachment {a:?}: \"binary\" or \"keyed\""
-            ))),
-        }
+        AttachmentFormat::from_name(&self.attachment)
+            .map_err(|e| ServiceError::Ros2(format!("attachment {e}")))
     }
 }
 

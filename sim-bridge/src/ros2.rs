@@ -118,16 +118,9 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<Vec<SimRobotReport>, String> {
     let cfg = &sim.ros2;
-    let distro = match cfg.distro.as_str() {
-        "jazzy" => Distro::Jazzy,
-        "humble" => Distro::Humble,
-        d => return Err(format!("distro = {d:?}: \"jazzy\" or \"humble\"")),
-    };
-    let attachment = match cfg.attachment.as_str() {
-        "binary" => AttachmentFormat::Binary,
-        "keyed" => AttachmentFormat::Keyed,
-        a => return Err(format!("attachment = {a:?}: \"binary\" or \"keyed\"")),
-    };
+    let distro = Distro::from_name(&cfg.distro).map_err(|e| format!("[sim.ros2] distro: {e}"))?;
+    let attachment = AttachmentFormat::from_name(&cfg.attachment)
+        .map_err(|e| format!("[sim.ros2] attachment: {e}"))?;
     if !(sim.rate_hz.is_finite() && sim.rate_hz >= 1.0 && cfg.scan_hz > 0.0) {
         return Err(format!(
             "rate_hz = {}, scan_hz = {}: rate_hz >= 1 and scan_hz > 0",
