@@ -14,8 +14,18 @@ use crate::features::{build_input, History, PolicyInput};
 pub enum Choice<'a> {
     /// The most probable frontier (deployment, evaluation).
     Greedy,
-    /// Sampled (PPO rollouts).
-    Sample(&'a mut dyn rand::RngCore),
+    /// Sampled (PPO rollouts) from the assignment probabilities sharpened
+    /// by a temperature ([`temper`]; 1: as they are).
+    Sample(&'a mut dyn rand::RngCore, f64),
+}
+
+/// Each robot's log-probabilities (`[n_r, n_f]`) at `temperature`:
+/// `log_softmax(lp / temperature)` per row (below 1 sharper, 1 unchanged).
+pub fn temper(log_probs: &Tensor, temperature: f64) -> Result<Tensor> {
+    if temperature == 1.0 {
+        return Ok(log_probs.clone());
+    }
+    candle_nn::ops::log_softmax(&(log_probs / temperature)?, 1)
 }
 
 pub struct AimPlanner {
@@ -163,7 +173,10 @@ impl AimPlanner {
         if nf == 0 {
             return Ok((vec![None; input.robot_count()], 0.0));
         }
-        let lp = self.log_probs(input)?;
+        let lp = match &choice {
+            Choice::Sample(_, t) => temper(&self.log_probs(input)?, *t)?,
+            Choice::Greedy => self.log_probs(input)?,
+        };
         let rows: Vec<Vec<f32>> = lp.to_vec2()?;
         let mut actions = Vec::with_capacity(rows.len());
         let mut choice = choice;
@@ -176,7 +189,7 @@ impl AimPlanner {
             }
             let a = match &mut choice {
                 Choice::Greedy => open.max_by(|&a, &b| row[a].total_cmp(&row[b]).then(b.cmp(&a))),
-                Choice::Sample(rng) => {
+                Choice::Sample(rng, _) => {
                     let u: f32 = rng.random();
                     let mut acc = 0.0;
                     let mut pick = None;

@@ -236,8 +236,12 @@ fn one_training_loss_reaches_every_parameter() {
         3,
         1,
         Arc::clone(&p),
-        rollout::Driver::Policy { seed: 2 },
+        rollout::Driver::Policy {
+            seed: 2,
+            temperature: 1.0,
+        },
         env,
+        None,
     )
     .expect("rollout");
     assert!(
@@ -259,7 +263,8 @@ fn one_training_loss_reaches_every_parameter() {
         })
         .collect();
     let (loss, parts) =
-        update::minibatch_loss(&p.net, &batch, &train, &update::Objective::Ppo, 1.0).expect("loss");
+        update::minibatch_loss(&p.net, &batch, &train, &update::Objective::Ppo, 1.0, 1.0)
+            .expect("loss");
     assert!(parts.value.is_finite() && parts.policy.is_finite() && parts.mi.is_finite());
     let grads = loss.backward().expect("backward");
     let data = p.varmap.data().lock().expect("lock");

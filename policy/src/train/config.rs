@@ -85,6 +85,42 @@ pub struct TrainConfig {
     /// Networks trained alongside on the same DAgger minibatches, each into
     /// `<out>/<name>/` (data-matched ablations and baselines).
     pub companions: Vec<Companion>,
+    /// What PPO maximises.
+    pub reward: Reward,
+    /// The first PPO rounds train the critic (and the MI estimator) only:
+    /// the actor's loss is off, so a policy from DAgger, whose critic never
+    /// trained, is not moved by advantages from an untrained critic.
+    pub critic_warmup_rounds: usize,
+    /// The learning rate of the critic-only rounds.
+    pub critic_warmup_lr: f64,
+    /// PPO samples each robot's frontier from its assignment probabilities
+    /// at this temperature (below 1: closer to the greedy policy that is
+    /// deployed; the PPO loss uses the same sharpened distribution).
+    pub sample_temperature: f64,
+}
+
+/// PPO's reward.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reward {
+    /// The paper's: `reward_per_m2` per m² of new area (weighted by d_t),
+    /// `time_reward` per decision, and the MI gain (weighted by 1 - d_t).
+    #[default]
+    Coverage,
+    /// The evaluation metric: -1 per 100 simulation steps until coverage
+    /// reaches 95 %; a PPO episode ends at the decision that reaches it.
+    TimeToT95,
+}
+
+impl Reward {
+    /// Coverage at which a PPO episode ends early (`None`: it runs to the
+    /// environment's own end).
+    pub fn stop_coverage(self) -> Option<f64> {
+        match self {
+            Reward::Coverage => None,
+            Reward::TimeToT95 => Some(0.95),
+        }
+    }
 }
 
 /// A network trained alongside the main one on its DAgger minibatches: the
@@ -157,6 +193,10 @@ impl Default for TrainConfig {
             dagger_lr: 1e-3,
             dagger_lr_final: None,
             companions: Vec::new(),
+            reward: Reward::Coverage,
+            critic_warmup_rounds: 0,
+            critic_warmup_lr: 1e-3,
+            sample_temperature: 1.0,
         }
     }
 }
@@ -277,6 +317,15 @@ impl TrainConfig {
                 .any(|n| n.is_empty() || n.contains(['/', '\\']) || n.starts_with('.'))
         {
             return bad("companion names must be distinct plain directory names");
+        }
+        if !(self.sample_temperature.is_finite() && self.sample_temperature > 0.0) {
+            return bad("sample_temperature must be positive");
+        }
+        if !(self.critic_warmup_lr.is_finite() && self.critic_warmup_lr > 0.0) {
+            return bad("critic_warmup_lr must be positive");
+        }
+        if self.critic_warmup_rounds > self.rounds {
+            return bad("critic_warmup_rounds must not exceed rounds");
         }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every must be positive");

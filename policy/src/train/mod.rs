@@ -14,7 +14,7 @@ pub mod curves;
 pub mod rollout;
 pub mod update;
 
-pub use config::{Companion, TrainConfig};
+pub use config::{Companion, Reward, TrainConfig};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -83,6 +83,20 @@ fn load_worlds(cfg: &TrainConfig) -> Result<Vec<Arc<World>>, PolicyError> {
         return Err(PolicyError::Train("the training maps hold no world".into()));
     }
     Ok(worlds)
+}
+
+/// [`Reward::TimeToT95`]: each decision costs its horizon's steps (per 100)
+/// that fall before the episode's T95 (all of them if it never got there).
+fn time_to_t95_rewards(steps: impl Iterator<Item = u32>, t95: Option<u64>) -> Vec<f64> {
+    let mut elapsed = 0u64;
+    steps
+        .map(|s| {
+            let start = elapsed;
+            elapsed += u64::from(s);
+            let end = t95.map_or(elapsed, |t95| elapsed.min(t95));
+            -(end.saturating_sub(start) as f64) / 100.0
+        })
+        .collect()
 }
 
 /// Discounted returns and GAE advantages of one episode.
@@ -204,6 +218,7 @@ impl Trainer<'_> {
                 } else {
                     Driver::Policy {
                         seed: seed ^ 0xA5A5,
+                        temperature: self.cfg.sample_temperature,
                     }
                 };
                 rollout::run(
@@ -213,6 +228,11 @@ impl Trainer<'_> {
                     Arc::clone(&self.policy),
                     driver,
                     env_cfg,
+                    if phase == Objective::Ppo {
+                        self.cfg.reward.stop_coverage()
+                    } else {
+                        None
+                    },
                 )
             })
             .collect()
@@ -241,18 +261,23 @@ impl Trainer<'_> {
         let mut k = 0;
         for e in &episodes {
             let n = e.transitions.len();
-            let rewards: Vec<f64> = (0..n)
-                .map(|i| {
-                    let t = &e.transitions[i];
-                    let coverage = cfg.reward_per_m2 * t.new_area_m2;
-                    let gain = if mi_on && i + 1 < n {
-                        mi[k + i + 1] - mi[k + i]
-                    } else {
-                        0.0
-                    };
-                    cfg.time_reward + d * coverage + (1.0 - d) * gain
-                })
-                .collect();
+            let rewards: Vec<f64> = match cfg.reward {
+                Reward::Coverage => (0..n)
+                    .map(|i| {
+                        let t = &e.transitions[i];
+                        let coverage = cfg.reward_per_m2 * t.new_area_m2;
+                        let gain = if mi_on && i + 1 < n {
+                            mi[k + i + 1] - mi[k + i]
+                        } else {
+                            0.0
+                        };
+                        cfg.time_reward + d * coverage + (1.0 - d) * gain
+                    })
+                    .collect(),
+                Reward::TimeToT95 => {
+                    time_to_t95_rewards(e.transitions.iter().map(|t| t.steps), e.t95)
+                }
+            };
             returns_sum += rewards.iter().sum::<f64>();
             let (adv, ret) = gae(&rewards, &vals[k..k + n], cfg.gamma, cfg.gae_lambda);
             for (i, t) in e.transitions.iter().enumerate() {
@@ -277,6 +302,12 @@ impl Trainer<'_> {
                 t.advantage = ((t.advantage as f64 - m) / (s + 1e-8)) as f32;
             }
         }
+        // Critic-only rounds: the actor's loss is off.
+        let actor_weight = if ppo && round < cfg.critic_warmup_rounds {
+            0.0
+        } else {
+            1.0
+        };
         let mi_coef = if ppo {
             cfg.mi_coef_at(round)
         } else if cfg.mi {
@@ -301,8 +332,14 @@ impl Trainer<'_> {
                     continue;
                 }
                 let batch: Vec<Target> = chunk.iter().map(|&i| targets[i]).collect();
-                let (loss, l) =
-                    update::minibatch_loss(&self.policy.net, &batch, cfg, &phase, mi_coef)?;
+                let (loss, l) = update::minibatch_loss(
+                    &self.policy.net,
+                    &batch,
+                    cfg,
+                    &phase,
+                    mi_coef,
+                    actor_weight,
+                )?;
                 update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 batches += 1;
@@ -599,6 +636,14 @@ pub fn train(
             Objective::Ppo => t.opt.set_learning_rate(cfg.lr),
         }
         for round in done..total {
+            if phase == Objective::Ppo {
+                t.opt
+                    .set_learning_rate(if round < cfg.critic_warmup_rounds {
+                        cfg.critic_warmup_lr
+                    } else {
+                        cfg.lr
+                    });
+            }
             let r = match phase {
                 Objective::Dagger => {
                     let lr = cfg.dagger_lr_at(round);
@@ -627,4 +672,22 @@ pub fn train(
         Arc::try_unwrap(t.policy).map_err(|_| PolicyError::Train("policy still shared".into()))?;
     out.meta = t.meta;
     Ok(Arc::new(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::time_to_t95_rewards;
+
+    #[test]
+    fn time_to_t95_counts_the_steps_before_t95_only() {
+        // Horizons of 10, 10 and 10 steps, 95 % reached at step 25.
+        let r = time_to_t95_rewards([10, 10, 10].into_iter(), Some(25));
+        assert_eq!(r, vec![-0.1, -0.1, -0.05]);
+        // Never reached: every step costs.
+        let r = time_to_t95_rewards([10, 30].into_iter(), None);
+        assert_eq!(r, vec![-0.1, -0.3]);
+        // The return is minus T95 / 100.
+        let r = time_to_t95_rewards([7, 9, 4, 12].into_iter(), Some(19));
+        assert!((r.iter().sum::<f64>() + 0.19).abs() < 1e-12);
+    }
 }

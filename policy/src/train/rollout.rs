@@ -20,6 +20,8 @@ pub struct Transition {
     /// Joint log-probability under the rollout policy (0 for expert steps).
     pub log_prob: f32,
     pub new_area_m2: f64,
+    /// Simulation steps this decision's horizon took.
+    pub steps: u32,
     /// The episode ended after this decision.
     pub done: bool,
     /// DAgger: the teacher's soft target per robot, `(frontier node,
@@ -68,7 +70,11 @@ impl EpisodeLog {
 /// Who picks the goals.
 pub enum Driver {
     Expert(Box<dyn Planner>),
-    Policy { seed: u64 },
+    /// The policy samples at `temperature` (`TrainConfig::sample_temperature`).
+    Policy {
+        seed: u64,
+        temperature: f64,
+    },
 }
 
 /// A training episode's environment and the policy as a planner, both
@@ -91,6 +97,8 @@ fn start(
     Ok((env, planner))
 }
 
+/// An episode driven by `driver`; it ends with the environment, or at the
+/// first decision after which coverage reached `stop_coverage`.
 pub fn run(
     world: Arc<World>,
     robots: usize,
@@ -98,11 +106,12 @@ pub fn run(
     policy: Arc<Policy>,
     driver: Driver,
     env_cfg: EnvConfig,
+    stop_coverage: Option<f64>,
 ) -> Result<EpisodeLog, PolicyError> {
     let (mut env, mut student) = start(world, robots, seed, policy, env_cfg)?;
     let mut driver = driver;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(match driver {
-        Driver::Policy { seed } => seed,
+        Driver::Policy { seed, .. } => seed,
         Driver::Expert(_) => 0,
     });
     let mut transitions = Vec::new();
@@ -114,22 +123,28 @@ pub fn run(
                 let decision = expert.decide(&view);
                 (student.follow(&view, &input, &decision), 0.0, decision)
             }
-            Driver::Policy { .. } => {
-                let (actions, lp) = student.choose(&input, Choice::Sample(&mut rng))?;
+            Driver::Policy { temperature, .. } => {
+                let (actions, lp) =
+                    student.choose(&input, Choice::Sample(&mut rng, *temperature))?;
                 let decision = student.finish(&view, &input, &actions);
                 (actions, lp, decision)
             }
         };
         let goals: Vec<_> = decision.iter().map(|g| g.target).collect();
         let outcome = env.step(&goals)?;
+        let stop = stop_coverage.is_some_and(|c| outcome.coverage >= c);
         transitions.push(Transition {
             input,
             actions,
             log_prob,
             new_area_m2: outcome.new_area_m2,
-            done: outcome.done,
+            steps: outcome.steps_taken,
+            done: outcome.done || stop,
             soft_targets: Vec::new(),
         });
+        if stop {
+            break;
+        }
     }
     Ok(EpisodeLog::of(&env, transitions, 0, 0.0))
 }
@@ -209,6 +224,7 @@ pub fn run_dagger(
                     actions,
                     log_prob: 0.0,
                     new_area_m2: 0.0,
+                    steps: 0,
                     done: false,
                     soft_targets: soft,
                 });

@@ -9,7 +9,7 @@ use super::rollout::Transition;
 use super::TrainConfig;
 use crate::config::MAP_CHANNELS;
 use crate::model::AimNet;
-use crate::planner::{action_log_prob, choice_entropy};
+use crate::planner::{action_log_prob, choice_entropy, temper};
 
 /// A transition with its training targets.
 #[derive(Clone, Copy)]
@@ -95,13 +95,15 @@ pub fn mi_embeddings(net: &AimNet, batch: &[&Transition]) -> Result<Option<(Tens
     Ok(Some((g, p)))
 }
 
-/// The loss of one minibatch and its parts.
+/// The loss of one minibatch and its parts; `actor_weight` scales the
+/// policy and entropy terms (0 in critic-only rounds).
 pub fn minibatch_loss(
     net: &AimNet,
     batch: &[Target<'_>],
     cfg: &TrainConfig,
     objective: &Objective,
     mi_coef: f64,
+    actor_weight: f64,
 ) -> Result<(Tensor, Losses)> {
     let dev = net.device();
     let partial: Vec<&[f32]> = batch.iter().map(|b| b.t.input.raster.as_slice()).collect();
@@ -137,6 +139,11 @@ pub fn minibatch_loss(
             None
         };
         let lp = net.assignment(&b.t.input, f.as_ref())?;
+        // PPO's policy is the one that sampled the rollouts.
+        let lp = match objective {
+            Objective::Ppo => temper(&lp, cfg.sample_temperature)?,
+            Objective::Imitation | Objective::Dagger => lp,
+        };
         let new_lp = action_log_prob(&lp, &b.t.actions)?;
         match objective {
             Objective::Imitation | Objective::Dagger => {
@@ -160,8 +167,8 @@ pub fn minibatch_loss(
         Objective::Imitation | Objective::Dagger => 0.0,
         Objective::Ppo => cfg.entropy_coef,
     };
-    let mut total =
-        ((&policy_loss + (&value_loss * cfg.value_coef)?)? - (&entropy * entropy_coef)?)?;
+    let mut total = (((&policy_loss * actor_weight)? + (&value_loss * cfg.value_coef)?)?
+        - (&entropy * (entropy_coef * actor_weight))?)?;
     let mut losses = Losses {
         policy: policy_loss.to_scalar::<f32>()? as f64,
         value: value_loss.to_scalar::<f32>()? as f64,
