@@ -31,6 +31,13 @@ pub enum Command {
     /// Operator commands to a running planner: status, start, pause, resume,
     /// home, stop, exclude / include a robot, set-planner.
     Ctl(crate::ctl::CtlArgs),
+    /// Record a fleet's wire into an MCAP file (Foxglove opens it; `aim replay` plays it).
+    #[cfg(feature = "observe")]
+    Record(crate::observe::RecordArgs),
+    /// Replay a recording on the fleet's keys with its original timing, or
+    /// print what is in it (`--summary`).
+    #[cfg(feature = "observe")]
+    Replay(crate::observe::ReplayArgs),
     /// Fleet security: a CA, per-identity certificates and the Zenoh access control.
     Certs(crate::certs::CertsArgs),
     /// Benchmarks (each prints ratios against a baseline measured in the same run).
@@ -56,6 +63,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => crate::eval::run(args),
         Command::Certs(args) => crate::certs::run(args),
         Command::Ctl(args) => crate::ctl::run(args),
+        #[cfg(feature = "observe")]
+        Command::Record(args) => crate::observe::record(args),
+        #[cfg(feature = "observe")]
+        Command::Replay(args) => crate::observe::replay(args),
         #[cfg(feature = "learned")]
         Command::Train(args) => crate::train::run(args),
         Command::Demo(args) => crate::demo::run(args),

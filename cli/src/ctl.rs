@@ -9,8 +9,10 @@ use aim_proto::{pb, RobotId};
 use clap::{Args, Subcommand};
 use prost::Message;
 
-#[derive(Args)]
-pub struct CtlArgs {
+/// How a participant that is neither planner nor robot (an operator, a
+/// recorder, a replay) joins a fleet.
+#[derive(Args, Clone)]
+pub struct ParticipantArgs {
     /// A config file with `fleet` and `[transport]` (an operator's; e.g. the
     /// planner's own file works on its host). Without it: a Zenoh peer to
     /// `--connect`.
@@ -22,6 +24,53 @@ pub struct CtlArgs {
     /// Without `--config`: the Zenoh endpoint of the planner (or router).
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     pub connect: String,
+}
+
+impl ParticipantArgs {
+    /// The fleet and the transport config to join it with.
+    pub fn session(&self) -> anyhow::Result<(String, aim_transport::TransportConfig)> {
+        Ok(match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+                // Only `fleet` and `[transport]` matter here.
+                let table: toml::Table = toml::from_str(&text)
+                    .map_err(|e| anyhow::anyhow!("parsing {}: {e}", path.display()))?;
+                let mut keep = toml::Table::new();
+                for k in ["fleet", "transport"] {
+                    if let Some(v) = table.get(k) {
+                        keep.insert(k.into(), v.clone());
+                    }
+                }
+                let cfg: OperatorConfig = toml::Value::Table(keep)
+                    .try_into()
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                let mut t = cfg.transport;
+                // A participant connects; it does not take the planner's port.
+                if !t.zenoh.listen.is_empty() && t.zenoh.connect.is_empty() {
+                    t.zenoh.connect = t
+                        .zenoh
+                        .listen
+                        .iter()
+                        .map(|e| e.replace("0.0.0.0", "127.0.0.1"))
+                        .collect();
+                }
+                t.zenoh.listen.clear();
+                (cfg.fleet, t)
+            }
+            None => {
+                let mut t = aim_transport::TransportConfig::default();
+                t.zenoh.connect = vec![self.connect.clone()];
+                (self.fleet.clone(), t)
+            }
+        })
+    }
+}
+
+#[derive(Args)]
+pub struct CtlArgs {
+    #[command(flatten)]
+    pub join: ParticipantArgs,
     /// How long to wait for the planner's answer, seconds (the planner
     /// itself answers within 3 s or says it did not apply the command).
     #[arg(long, default_value_t = 5.0)]
@@ -97,41 +146,7 @@ pub fn state_name(state: i32) -> &'static str {
 }
 
 pub fn run(args: CtlArgs) -> anyhow::Result<()> {
-    let (fleet, transport) = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
-            // Only `fleet` and `[transport]` matter here.
-            let table: toml::Table = toml::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("parsing {}: {e}", path.display()))?;
-            let mut keep = toml::Table::new();
-            for k in ["fleet", "transport"] {
-                if let Some(v) = table.get(k) {
-                    keep.insert(k.into(), v.clone());
-                }
-            }
-            let cfg: OperatorConfig = toml::Value::Table(keep)
-                .try_into()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            let mut t = cfg.transport;
-            // An operator connects; it does not take the planner's port.
-            if !t.zenoh.listen.is_empty() && t.zenoh.connect.is_empty() {
-                t.zenoh.connect = t
-                    .zenoh
-                    .listen
-                    .iter()
-                    .map(|e| e.replace("0.0.0.0", "127.0.0.1"))
-                    .collect();
-            }
-            t.zenoh.listen.clear();
-            (cfg.fleet, t)
-        }
-        None => {
-            let mut t = aim_transport::TransportConfig::default();
-            t.zenoh.connect = vec![args.connect.clone()];
-            (args.fleet.clone(), t)
-        }
-    };
+    let (fleet, transport) = args.join.session()?;
     let keys = FleetKeys::new(RobotId::new(fleet.clone())?);
     if let CtlCommand::Exclude { robot } | CtlCommand::Include { robot } = &args.command {
         RobotId::new(robot.clone())?;

@@ -76,6 +76,17 @@ pub struct DemoArgs {
     /// its own odometry frame).
     #[arg(long, value_enum, default_value = "agents")]
     robot_interface: RobotInterface,
+    /// Watch it: the planner serves the live view (Foxglove's WebSocket
+    /// protocol) on 127.0.0.1:`--view-port`; the demo prints the address
+    /// and keeps the view up after the run until Ctrl-C.
+    #[arg(long)]
+    view: bool,
+    #[arg(long, default_value_t = 8765)]
+    view_port: u16,
+    /// The planner records the run's wire into this MCAP file (it must not
+    /// exist yet): `aim replay --summary FILE`, or open it in Foxglove.
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -339,9 +350,24 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                 },
                 ..world_spec.clone()
             }),
+            record: match &args.record {
+                Some(r) => Some(std::path::absolute(r)?),
+                None => None,
+            },
             ..Default::default()
         },
+        viewer: aim_server::ViewerConfig {
+            listen: args.view.then(|| format!("127.0.0.1:{}", args.view_port)),
+        },
     };
+    if args.view && cfg!(not(feature = "observe")) {
+        anyhow::bail!("--view needs the `observe` feature (this is a slim build)");
+    }
+    if let Some(r) = &args.record {
+        if r.exists() {
+            anyhow::bail!("{} already exists; record into a new file", r.display());
+        }
+    }
     // ROS 2 robots live on a network of their own (as a robot's rmw_zenoh
     // router would), which their agents join besides the fleet's.
     let mut sim_transport = connect.clone();
@@ -399,6 +425,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         )?);
     }
 
+    if args.view {
+        println!(
+            "live view: open Foxglove (app or desktop), \"Open connection\", Foxglove WebSocket, ws://127.0.0.1:{port}\n  or {}\n  layout: deploy/foxglove-layout.json",
+            crate::demo::view_url(args.view_port),
+            port = args.view_port
+        );
+    }
     // Watch as a third participant.
     let transport = aim_transport::open(&observer)?;
     let observed = Arc::new(Mutex::new(Observed::default()));
@@ -616,5 +649,20 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         o.steps,
         args.out.display()
     );
+    if let Some(r) = &args.record {
+        println!("recording: {} (aim replay --summary {0})", r.display());
+    }
+    if args.view {
+        drop(o);
+        println!("the live view stays up until Ctrl-C");
+        crate::services::wait_for_stop(&*crate::services::stop_on_signal()?);
+    }
     Ok(())
+}
+
+/// The Foxglove app's URL of a live view on this host's `port`.
+pub fn view_url(port: u16) -> String {
+    format!(
+        "https://app.foxglove.dev/~/view?ds=foxglove-websocket&ds.url=ws%3A%2F%2F127.0.0.1%3A{port}"
+    )
 }

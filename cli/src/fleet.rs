@@ -71,6 +71,7 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                 fleet: "bench".into(),
                 transport: listen,
                 planner: aim_server::ServiceConfig::default(),
+                viewer: aim_server::ViewerConfig::default(),
             };
             let sim_cfg = SimProcessConfig {
                 fleet: "bench".into(),

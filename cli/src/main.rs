@@ -10,6 +10,8 @@ mod demo;
 mod eval;
 mod fleet;
 mod fuzz;
+#[cfg(feature = "observe")]
+mod observe;
 mod planners;
 mod procfs;
 mod services;

@@ -60,13 +60,34 @@ pub fn stop_on_signal() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// Waits until `stop` is set.
+pub fn wait_for_stop(stop: &AtomicBool) {
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
 pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
     let cfg: aim_server::PlannerProcessConfig = read_config(&arg.config)?;
     let keys = FleetKeys::new(RobotId::new(cfg.fleet.clone())?);
     let factory = crate::planners::for_service(&cfg.planner)?;
     let transport = aim_transport::open(&cfg.transport)?;
     let stop = stop_on_signal()?;
-    let report = aim_server::run(transport, &keys, &cfg.planner, factory.as_ref(), &stop)?;
+    #[cfg(feature = "observe")]
+    let observer = crate::observe::for_planner(Arc::clone(&transport), &keys, &cfg)?;
+    #[cfg(not(feature = "observe"))]
+    if cfg.viewer.listen.is_some() || cfg.planner.record.is_some() {
+        anyhow::bail!(
+            "{}: [viewer] listen and [planner] record need the `observe` feature (this is a slim build)",
+            arg.config.display()
+        );
+    }
+    let report = aim_server::run(transport, &keys, &cfg.planner, factory.as_ref(), &stop);
+    #[cfg(feature = "observe")]
+    if let Some(o) = observer {
+        crate::observe::log_report(&o.finish()?);
+    }
+    let report = report?;
     tracing::info!(
         decisions = report.decisions,
         complete = report.complete,

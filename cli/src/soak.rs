@@ -463,6 +463,7 @@ pub fn run(args: SoakArgs) -> anyhow::Result<()> {
             ground_truth: Some(world.clone()),
             ..Default::default()
         },
+        viewer: aim_server::ViewerConfig::default(),
     };
     let planner_path = args.out.join("planner.toml");
     std::fs::write(&planner_path, toml::to_string(&planner_cfg)?)?;

@@ -132,11 +132,111 @@ impl FleetKeys {
         let rest = key.strip_prefix(&self.alive_agents_prefix())?;
         RobotId::new(rest).ok()
     }
+
+    /// The `aim.v1` message a key of this fleet carries (`None`: not one of
+    /// the contract's publication keys).
+    pub fn message_of_key(&self, key: &str) -> Option<WireMessage> {
+        let rest = key
+            .strip_prefix("aim/")?
+            .strip_prefix(self.fleet.as_str())?
+            .strip_prefix('/')?;
+        let parts: Vec<&str> = rest.split('/').collect();
+        Some(match parts.as_slice() {
+            ["agent", robot, topic] if RobotId::new(*robot).is_ok() => match *topic {
+                "pose" => WireMessage::RobotPose,
+                "map" => WireMessage::MapUpdate,
+                "status" => WireMessage::AgentStatus,
+                _ => return None,
+            },
+            ["planner", "goals"] => WireMessage::GoalAssignment,
+            ["planner", "map"] => WireMessage::JointMapUpdate,
+            ["planner", "status"] => WireMessage::PlannerStatus,
+            ["sim", "barrier"] => WireMessage::LockstepBarrier,
+            _ => return None,
+        })
+    }
+}
+
+/// The message types published on a fleet's keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum WireMessage {
+    RobotPose,
+    MapUpdate,
+    AgentStatus,
+    GoalAssignment,
+    JointMapUpdate,
+    PlannerStatus,
+    LockstepBarrier,
+}
+
+impl WireMessage {
+    pub const ALL: [WireMessage; 7] = [
+        WireMessage::RobotPose,
+        WireMessage::MapUpdate,
+        WireMessage::AgentStatus,
+        WireMessage::GoalAssignment,
+        WireMessage::JointMapUpdate,
+        WireMessage::PlannerStatus,
+        WireMessage::LockstepBarrier,
+    ];
+
+    /// The protobuf full name, `aim.v1.<Message>`.
+    pub fn full_name(self) -> &'static str {
+        match self {
+            WireMessage::RobotPose => "aim.v1.RobotPose",
+            WireMessage::MapUpdate => "aim.v1.MapUpdate",
+            WireMessage::AgentStatus => "aim.v1.AgentStatus",
+            WireMessage::GoalAssignment => "aim.v1.GoalAssignment",
+            WireMessage::JointMapUpdate => "aim.v1.JointMapUpdate",
+            WireMessage::PlannerStatus => "aim.v1.PlannerStatus",
+            WireMessage::LockstepBarrier => "aim.v1.LockstepBarrier",
+        }
+    }
+
+    pub fn from_full_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.full_name() == name)
+    }
+
+    /// Published by the planner (what a planner replacing it republishes).
+    pub fn from_planner(self) -> bool {
+        matches!(
+            self,
+            WireMessage::GoalAssignment | WireMessage::JointMapUpdate | WireMessage::PlannerStatus
+        )
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_publication_key_names_its_message() {
+        let keys = FleetKeys::new(RobotId::new("f1").expect("valid"));
+        let r = RobotId::new("r7").expect("valid");
+        let cases = [
+            (keys.agent_pose(&r), WireMessage::RobotPose),
+            (keys.agent_map(&r), WireMessage::MapUpdate),
+            (keys.agent_status(&r), WireMessage::AgentStatus),
+            (keys.planner_goals(), WireMessage::GoalAssignment),
+            (keys.planner_map(), WireMessage::JointMapUpdate),
+            (keys.planner_status(), WireMessage::PlannerStatus),
+            (keys.sim_barrier(), WireMessage::LockstepBarrier),
+        ];
+        for (key, m) in cases {
+            assert_eq!(keys.message_of_key(&key), Some(m), "{key}");
+            assert_eq!(WireMessage::from_full_name(m.full_name()), Some(m));
+        }
+        for other in [
+            "aim/f2/planner/goals",
+            "aim/f1/planner/control",
+            "aim/f1/alive/agent/r7",
+            "aim/f1/agent/r7/pose/x",
+            "aim/f1/agent//pose",
+        ] {
+            assert_eq!(keys.message_of_key(other), None, "{other}");
+        }
+    }
 
     #[test]
     fn keys_follow_the_contract() {

@@ -20,6 +20,10 @@ pub mod pb {
     include!(concat!(env!("OUT_DIR"), "/aim.v1.rs"));
 }
 
+/// The `FileDescriptorSet` of `proto/aim/v1/aim.proto` (protobuf binary, as
+/// protox compiled it): the schema of every `aim.v1` message in a recording.
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/aim.v1.fds.bin"));
+
 pub use error::WireError;
 pub use robot_id::RobotId;
 pub use validate::{Barrier, GoalSet, MapDelta, PoseSample, RobotGoal, WireLimits};

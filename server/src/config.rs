@@ -37,6 +37,10 @@ pub struct ServiceConfig {
     /// The joint map, goals and frontiers for RViz2 and other ROS 2 tools
     /// over rmw_zenoh (off by default).
     pub ros2: crate::Ros2Output,
+    /// Record the fleet's wire into this MCAP file (it must not exist yet;
+    /// `aim replay` reads it, Foxglove opens it). Done by `aim planner`
+    /// beside the service (aim-observe), not by the service loop.
+    pub record: Option<std::path::PathBuf>,
 }
 
 impl Default for ServiceConfig {
@@ -55,6 +59,7 @@ impl Default for ServiceConfig {
             classical: PlannerConfig::default(),
             ground_truth: None,
             ros2: crate::Ros2Output::default(),
+            record: None,
         }
     }
 }
@@ -107,6 +112,17 @@ pub struct PlannerProcessConfig {
     pub fleet: String,
     pub transport: aim_transport::TransportConfig,
     pub planner: ServiceConfig,
+    /// The live view (`[viewer]`).
+    pub viewer: ViewerConfig,
+}
+
+/// `[viewer]`: the planner serves Foxglove's WebSocket protocol (the joint
+/// map, robots, trails, goals, frontier clusters and every wire message).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ViewerConfig {
+    /// `host:port` to serve on, e.g. `127.0.0.1:8765`; unset: no live view.
+    pub listen: Option<String>,
 }
 
 impl Default for PlannerProcessConfig {
@@ -115,6 +131,7 @@ impl Default for PlannerProcessConfig {
             fleet: "fleet".into(),
             transport: aim_transport::TransportConfig::default(),
             planner: ServiceConfig::default(),
+            viewer: ViewerConfig::default(),
         }
     }
 }

@@ -21,7 +21,7 @@ mod publish;
 mod ros2;
 mod service;
 
-pub use config::{FleetLimits, PlannerProcessConfig, ServiceConfig};
+pub use config::{FleetLimits, PlannerProcessConfig, ServiceConfig, ViewerConfig};
 pub use control::HOME_TOLERANCE_M;
 pub use counters::{Counters, Topic, WireCounters};
 pub use error::ServiceError;
