@@ -153,6 +153,7 @@ impl Recording {
             .map(FleetKeys::new);
         let (mut first, mut last) = (u64::MAX, 0u64);
         let mut robots = BTreeSet::new();
+        let mut scene = crate::scene::FleetScene::default();
         for m in &self.messages {
             first = first.min(m.log_time_ns);
             last = last.max(m.log_time_ns);
@@ -170,14 +171,26 @@ impl Recording {
             match m.wire {
                 Some(WireMessage::PlannerStatus) => {
                     if let Ok(st) = pb::PlannerStatus::decode(m.data.as_slice()) {
-                        s.final_coverage = Some(st.coverage);
-                        s.complete = st.complete;
-                        s.decisions = st.decisions;
-                        s.missions = st.mission + 1;
+                        // -1: the planner had no ground truth to measure against.
+                        if st.coverage >= 0.0 {
+                            s.final_coverage = Some(st.coverage);
+                        }
+                        s.complete |= st.complete;
+                        s.decisions = s.decisions.max(st.decisions);
+                        s.missions = s.missions.max(st.mission + 1);
                         s.planner = Some(st.planner);
                     }
                 }
-                Some(WireMessage::GoalAssignment) => s.goal_assignments += 1,
+                Some(WireMessage::GoalAssignment) => {
+                    s.goal_assignments += 1;
+                    if let Ok(g) = pb::GoalAssignment::decode(m.data.as_slice()) {
+                        s.complete |= g.complete;
+                        s.planner.get_or_insert(g.planner);
+                    }
+                }
+                Some(WireMessage::JointMapUpdate) => {
+                    let _ = scene.observe(WireMessage::JointMapUpdate, &m.data);
+                }
                 _ => {}
             }
         }
@@ -186,6 +199,10 @@ impl Recording {
             s.duration_s = (last - first) as f64 * 1e-9;
         }
         s.robots = robots.into_iter().collect();
+        if let Some(joint) = scene.joint_map() {
+            let cell_m2 = joint.geometry().resolution_m.powi(2);
+            s.known_free_m2 = Some(joint.count(aim_mapping::CellState::Free) as f64 * cell_m2);
+        }
         s
     }
 }
@@ -202,9 +219,13 @@ pub struct Summary {
     /// Messages by type: `aim.v1.*`, `liveliness`, Foxglove schemas.
     pub by_type: BTreeMap<String, u64>,
     pub goal_assignments: u64,
-    /// From the last `PlannerStatus`.
     pub planner: Option<String>,
+    /// The last coverage a `PlannerStatus` reported (planners with a
+    /// simulation's ground truth only).
     pub final_coverage: Option<f64>,
+    /// Free area of the last joint map in the recording, m².
+    pub known_free_m2: Option<f64>,
+    /// A goal assignment or status said the exploration was complete.
     pub complete: bool,
     pub decisions: u64,
     pub missions: u64,
@@ -233,15 +254,21 @@ impl std::fmt::Display for Summary {
                 self.decisions, self.missions
             )?;
         }
-        match self.final_coverage {
-            Some(c) => writeln!(
-                f,
-                "  coverage:   {:.1} % at the end{}",
-                100.0 * c,
-                if self.complete { ", complete" } else { "" }
-            )?,
-            None => writeln!(f, "  coverage:   no planner status recorded")?,
+        if let Some(m2) = self.known_free_m2 {
+            writeln!(f, "  joint map:  {m2:.1} m² known free at the end")?;
         }
+        match self.final_coverage {
+            Some(c) => writeln!(f, "  coverage:   {:.1} % at the end", 100.0 * c)?,
+            None => writeln!(
+                f,
+                "  coverage:   not reported (the planner had no ground truth)"
+            )?,
+        }
+        writeln!(
+            f,
+            "  complete:   {}",
+            if self.complete { "yes" } else { "no" }
+        )?;
         if let Some(t) = &self.truncated {
             writeln!(f, "  truncated:  read up to the last complete chunk ({t})")?;
         }
