@@ -18,10 +18,29 @@ fn planner_toml_parses() {
     assert!(aim_planners::classical(&cfg.planner.planner, cfg.planner.classical).is_ok());
     // The file shows the defaults of the limits.
     assert_eq!(cfg.planner.limits, aim_server::FleetLimits::default());
+    // No live view and no recording unless asked for.
+    assert_eq!(cfg.viewer.listen, None);
+    assert_eq!(cfg.planner.record, None);
+    let view: aim_server::PlannerProcessConfig = toml::from_str(
+        &read("planner.toml").replace("# listen = \"127.0.0.1:8765\"", "listen = \"127.0.0.1:8765\""),
+    )
+    .expect("planner.toml with the viewer on");
+    assert_eq!(view.viewer.listen.as_deref(), Some("127.0.0.1:8765"));
     assert_eq!(
         cfg.transport.zenoh.max_message_bytes,
         aim_transport::ZenohConfig::default().max_message_bytes
     );
+}
+
+#[test]
+fn the_foxglove_layout_is_json_with_the_derived_topics() {
+    let layout: serde_json::Value =
+        serde_json::from_str(&read("foxglove-layout.json")).expect("foxglove-layout.json");
+    let text = layout.to_string();
+    for topic in aim_observe::DERIVED_TOPICS {
+        assert!(text.contains(&format!("\"{topic}\"")), "the layout shows {topic}");
+    }
+    assert!(layout["layout"].is_object(), "a panel arrangement");
 }
 
 #[test]
