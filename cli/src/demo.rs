@@ -612,12 +612,32 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         1.0,
     );
     plot.save_png(&args.out.join("coverage.png"))?;
+    let svg = aim_mapping::render::svg_line_plot(
+        &format!(
+            "Coverage, {} robots, {} on {}",
+            args.robots, args.planner, world.name
+        ),
+        "wall-clock time (s)",
+        "coverage of the explorable free space (0-1)",
+        &[Series {
+            label: format!("{} over {}", args.planner, args.transport.name()),
+            points: curve.clone(),
+            colour: robot_colour(2),
+        }],
+        wall_secs.max(1.0),
+        1.0,
+    );
+    std::fs::write(args.out.join("coverage.svg"), svg)?;
     let topics: serde_json::Map<String, serde_json::Value> = o
         .topics
         .iter()
         .map(|(k, (m, b))| (k.clone(), serde_json::json!({"messages": m, "bytes": b})))
         .collect();
     let summary = serde_json::json!({
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "version": env!("CARGO_PKG_VERSION"),
+        "commit": crate::cli::commit(),
+        "seed": args.seed,
         "transport": args.transport.name(),
         "secure": args.secure,
         "auth": args.secure.then_some(match args.auth {
@@ -642,7 +662,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!(
-        "{} after {:.1} s: coverage {:.1} %, {} steps; wrote map.png, coverage.png, summary.json to {}",
+        "{} after {:.1} s: coverage {:.1} %, {} steps; wrote map.png, coverage.svg (labelled), coverage.png, summary.json to {}",
         if complete { "exploration complete" } else { "stopped" },
         wall_secs,
         coverage * 100.0,

@@ -62,17 +62,6 @@ pub struct TrainArgs {
     seed: Option<u64>,
 }
 
-fn commit() -> String {
-    std::process::Command::new("git")
-        .args(["describe", "--always", "--dirty"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "unknown".into())
-}
-
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let mut cfg = match (&args.config, args.preset) {
         (Some(path), _) => {
@@ -128,7 +117,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         resume: args.resume,
         command: std::env::args().collect::<Vec<_>>().join(" "),
-        commit: commit(),
+        commit: crate::cli::commit(),
     };
     let mut on_round = |r: &RoundReport| {
         let line = if r.phase == "dagger" {

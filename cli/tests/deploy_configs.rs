@@ -21,9 +21,10 @@ fn planner_toml_parses() {
     // No live view and no recording unless asked for.
     assert_eq!(cfg.viewer.listen, None);
     assert_eq!(cfg.planner.record, None);
-    let view: aim_server::PlannerProcessConfig = toml::from_str(
-        &read("planner.toml").replace("# listen = \"127.0.0.1:8765\"", "listen = \"127.0.0.1:8765\""),
-    )
+    let view: aim_server::PlannerProcessConfig = toml::from_str(&read("planner.toml").replace(
+        "# listen = \"127.0.0.1:8765\"",
+        "listen = \"127.0.0.1:8765\"",
+    ))
     .expect("planner.toml with the viewer on");
     assert_eq!(view.viewer.listen.as_deref(), Some("127.0.0.1:8765"));
     assert_eq!(
@@ -38,7 +39,10 @@ fn the_foxglove_layout_is_json_with_the_derived_topics() {
         serde_json::from_str(&read("foxglove-layout.json")).expect("foxglove-layout.json");
     let text = layout.to_string();
     for topic in aim_observe::DERIVED_TOPICS {
-        assert!(text.contains(&format!("\"{topic}\"")), "the layout shows {topic}");
+        assert!(
+            text.contains(&format!("\"{topic}\"")),
+            "the layout shows {topic}"
+        );
     }
     assert!(layout["layout"].is_object(), "a panel arrangement");
 }

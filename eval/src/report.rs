@@ -213,7 +213,7 @@ pub fn report_markdown(
         }
         out.push('\n');
     }
-    out.push_str("\n## Plots\n\n`coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the step limit), one line per planner in these colours: ");
+    out.push_str("\n## Plots\n\n`coverage.svg`: the labelled plot (title, axes, ticks, legend). `coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the step limit), one line per planner in these colours: ");
     for (k, p) in planners.iter().enumerate() {
         let [r, g, b] = robot_colour(k);
         let _ = write!(out, "{p} = rgb({r},{g},{b}); ");
@@ -224,7 +224,18 @@ pub fn report_markdown(
 
 /// Mean coverage curve per planner (episodes padded with their last value).
 pub fn coverage_plot(records: &[EpisodeRecord], planners: &[String], max_steps: u64) -> Canvas {
-    let series: Vec<Series> = planners
+    line_plot(
+        &coverage_series(records, planners, max_steps),
+        800,
+        500,
+        max_steps as f64,
+        1.0,
+    )
+}
+
+/// Mean coverage against steps, one series per planner (named by it).
+fn coverage_series(records: &[EpisodeRecord], planners: &[String], max_steps: u64) -> Vec<Series> {
+    planners
         .iter()
         .enumerate()
         .map(|(k, p)| {
@@ -250,8 +261,7 @@ pub fn coverage_plot(records: &[EpisodeRecord], planners: &[String], max_steps: 
                 colour: robot_colour(k),
             }
         })
-        .collect();
-    line_plot(&series, 800, 500, max_steps as f64, 1.0)
+        .collect()
 }
 
 /// Writes all outputs into `out`.
@@ -285,6 +295,15 @@ pub fn write_all(
     md.push_str(&crate::compare::markdown(&comparisons));
     write(&out.join("report.md"), md.as_bytes())?;
     coverage_plot(records, planners, max_steps).save_png(&out.join("coverage.png"))?;
+    let svg = aim_mapping::render::svg_line_plot(
+        "Mean coverage of the explorable free space",
+        "simulation steps",
+        "coverage (0-1)",
+        &coverage_series(records, planners, max_steps),
+        max_steps as f64,
+        1.0,
+    );
+    write(&out.join("coverage.svg"), svg.as_bytes())?;
     for (planner, canvas) in pictures {
         canvas.save_png(&out.join(format!("trajectory-{planner}.png")))?;
     }

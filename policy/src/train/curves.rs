@@ -94,8 +94,8 @@ pub fn read_csv(path: &Path) -> Option<Vec<RoundReport>> {
 /// DAgger).
 pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<(), PolicyError> {
     let xs = rows.len().max(1) as f64;
-    let series = |f: &dyn Fn(&RoundReport) -> f64, scale: f64, colour| Series {
-        label: String::new(),
+    let series = |label: &str, f: &dyn Fn(&RoundReport) -> f64, scale: f64, colour| Series {
+        label: label.to_owned(),
         points: rows
             .iter()
             .enumerate()
@@ -111,25 +111,48 @@ pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<()
             .fold(1e-9f64, |a, v| a.max(v.abs()))
     };
     let plots = [
-        series(&|r| r.steps, max_steps as f64, [30, 90, 200]),
-        series(&|r| r.coverage, 1.0, [30, 160, 60]),
         series(
+            "episode steps / step limit",
+            &|r| r.steps,
+            max_steps as f64,
+            [30, 90, 200],
+        ),
+        series("coverage", &|r| r.coverage, 1.0, [30, 160, 60]),
+        series(
+            "return / its max (PPO)",
             &|r| r.episode_return,
             max_of(&|r| r.episode_return),
             [200, 40, 40],
         ),
-        series(&|r| r.entropy, max_of(&|r| r.entropy), [140, 140, 140]),
         series(
+            "entropy / its max",
+            &|r| r.entropy,
+            max_of(&|r| r.entropy),
+            [140, 140, 140],
+        ),
+        series(
+            "policy loss / its max",
             &|r| r.policy_loss,
             max_of(&|r| r.policy_loss),
             [230, 140, 20],
         ),
         series(
+            "teacher gain per label / its max (DAgger)",
             &|r| r.teacher_gain_steps,
             max_of(&|r| r.teacher_gain_steps),
             [150, 60, 200],
         ),
     ];
     line_plot(&plots, 640, 360, xs, 1.0).save_png(path)?;
+    // The same curves with a title, axes, ticks and a legend.
+    let svg = aim_mapping::render::svg_line_plot(
+        "Training curves (each scaled to 0-1)",
+        "round (cloning, DAgger, then PPO)",
+        "scaled value",
+        &plots,
+        xs,
+        1.0,
+    );
+    std::fs::write(path.with_extension("svg"), svg)?;
     Ok(())
 }
