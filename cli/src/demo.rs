@@ -587,6 +587,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let o = observed
         .lock()
         .map_err(|_| anyhow::anyhow!("observer lock poisoned"))?;
+    let mut scale_bar_m = None;
     if let Some(joint) = &o.joint {
         let mut canvas = Canvas::from_grid(joint, 2);
         for (k, (robot, t)) in o.trajectories.iter().enumerate() {
@@ -598,6 +599,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                 canvas.cross(*g, 6, robot_colour(k));
             }
         }
+        // The explored part (known cells and a 1 m margin), with a scale bar.
+        let mut canvas = match aim_mapping::render::region_of(joint, 1.0, |c| c.is_known()) {
+            Some(r) => canvas.crop_to_cells(r),
+            None => canvas,
+        };
+        scale_bar_m = canvas.scale_bar();
         canvas.save_png(&args.out.join("map.png"))?;
     }
     let plot = line_plot(
@@ -638,6 +645,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         "version": env!("CARGO_PKG_VERSION"),
         "commit": crate::cli::commit(),
         "seed": args.seed,
+        "map_png_scale_bar_m": scale_bar_m,
         "transport": args.transport.name(),
         "secure": args.secure,
         "auth": args.secure.then_some(match args.auth {

@@ -181,6 +181,16 @@ impl Canvas {
         let y0 = (g.height - top_row) * s;
         let h = region.height.min(top_row) * s;
         let mut out = Canvas::new(w, h, UNKNOWN);
+        out.scale = s;
+        out.geometry = Some(GridGeometry::new(
+            w / s,
+            h / s,
+            g.resolution_m,
+            WorldPoint::new(
+                g.origin.x_m + f64::from(x0 / s) * g.resolution_m,
+                g.origin.y_m + f64::from(top_row - h / s) * g.resolution_m,
+            ),
+        ));
         for y in 0..h {
             for x in 0..w {
                 out.pixels[(y * w + x) as usize] =
@@ -188,6 +198,42 @@ impl Canvas {
             }
         }
         out
+    }
+
+    /// A scale bar at the bottom left of a map canvas: black on a white
+    /// box, 1, 2 or 5 times a power of ten metres, about a fifth of the
+    /// width. Returns its length in metres (`None` without a map).
+    pub fn scale_bar(&mut self) -> Option<f64> {
+        let g = self.geometry?;
+        let px_per_m = f64::from(self.scale) / g.resolution_m;
+        let target_m = f64::from(self.width) / 5.0 / px_per_m;
+        if !(target_m.is_finite() && target_m > 0.0) {
+            return None;
+        }
+        let base = 10f64.powf(target_m.log10().floor());
+        let length_m = [5.0, 2.0, 1.0]
+            .iter()
+            .map(|k| k * base)
+            .find(|&l| l <= target_m)
+            .unwrap_or(base);
+        let len_px = (length_m * px_per_m).round() as i64;
+        let (x0, y0) = (8i64, i64::from(self.height) - 14);
+        for y in y0 - 6..y0 + 8 {
+            for x in x0 - 4..x0 + len_px + 4 {
+                self.put(x, y, [255, 255, 255]);
+            }
+        }
+        for y in y0..y0 + 3 {
+            for x in x0..=x0 + len_px {
+                self.put(x, y, [0, 0, 0]);
+            }
+        }
+        for x in [x0, x0 + len_px] {
+            for y in y0 - 4..y0 + 3 {
+                self.put(x, y, [0, 0, 0]);
+            }
+        }
+        Some(length_m)
     }
 
     pub fn save_png(&self, path: &Path) -> Result<(), MapError> {
@@ -208,6 +254,29 @@ impl Canvas {
         writer.write_image_data(&data).map_err(png_err)?;
         writer.finish().map_err(png_err)
     }
+}
+
+/// The cells of `grid` whose state `keep` accepts, as one region grown by
+/// `margin_m` on every side (clipped to the grid); `None` if there are none.
+/// What a picture of a map is cropped to.
+pub fn region_of(
+    grid: &OccupancyGrid,
+    margin_m: f64,
+    keep: impl Fn(CellState) -> bool,
+) -> Option<crate::CellRegion> {
+    let mut bounds = crate::region::RegionBuilder::default();
+    let g = grid.geometry();
+    for (i, c) in grid.cells().iter().enumerate() {
+        if keep(*c) {
+            bounds.add(g.cell_at_index(i));
+        }
+    }
+    let r = bounds.region()?;
+    let m = (margin_m / g.resolution_m).max(0.0) as u32;
+    let (x, y) = (r.x.saturating_sub(m), r.y.saturating_sub(m));
+    let right = (r.x + r.width + m).min(g.width);
+    let top = (r.y + r.height + m).min(g.height);
+    Some(crate::CellRegion::new(x, y, right - x, top - y))
 }
 
 /// One named series of a line plot.

@@ -1,9 +1,8 @@
 //! Pictures of an episode: the joint map with frontiers, trajectories, robots and
 //! goals.
 
-use aim_mapping::region::RegionBuilder;
-use aim_mapping::render::{robot_colour, Canvas, FRONTIER};
-use aim_mapping::{CellRegion, CellState, WorldPoint};
+use aim_mapping::render::{region_of, robot_colour, Canvas, FRONTIER};
+use aim_mapping::{CellState, WorldPoint};
 
 use crate::{ExplorationEnv, ROBOT_RADIUS_M};
 
@@ -26,20 +25,8 @@ pub fn episode_png(env: &ExplorationEnv, goals: &[WorldPoint], scale: u32) -> Ca
         }
     }
     // Crop to the world's extent (its free space) plus a 2 m margin.
-    let mut bounds = RegionBuilder::default();
-    let g = truth.geometry();
-    for (i, c) in truth.cells().iter().enumerate() {
-        if *c == CellState::Free {
-            bounds.add(g.cell_at_index(i));
-        }
-    }
-    match bounds.region() {
-        Some(r) => {
-            let m = (2.0 / g.resolution_m) as u32;
-            let x = r.x.saturating_sub(m);
-            let y = r.y.saturating_sub(m);
-            canvas.crop_to_cells(CellRegion::new(x, y, r.width + 2 * m, r.height + 2 * m))
-        }
+    match region_of(truth, 2.0, |c| c == CellState::Free) {
+        Some(r) => canvas.crop_to_cells(r),
         None => canvas,
     }
 }
