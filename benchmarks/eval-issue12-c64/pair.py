@@ -1,7 +1,8 @@
 """Paired T95 comparison of learned planners evaluated on their own (the
 episodes.csv files given) against the rows of benchmarks/eval-issue12-cosine
 (CoScan and the shipped models): mean T95 per group, the relative
-difference, and a bootstrap 95 % interval (2,000 resamples, seed 0)."""
+difference, and a bootstrap 95 % interval (2,000 resamples, seed 0).
+Pairs to compare: `--pair A:B` arguments (default: the session-7 pairs)."""
 import csv, random, sys, statistics
 def load(p):
     rows={}
@@ -10,8 +11,12 @@ def load(p):
     return rows
 old=load('benchmarks/eval-issue12-cosine/episodes.csv')
 new={}
+pairs=[]
 for p in sys.argv[1:]:
-    new.update(load(p))
+    if p.startswith('--pair='):
+        pairs.append(tuple(p[len('--pair='):].split(':')))
+    else:
+        new.update(load(p))
 def t95(r):
     v=r['t95']; 
     return float(v) if v not in ('','-1') else float(r['steps'])
@@ -37,9 +42,12 @@ def compare(a,b,key):
         bs.sort()
         res[g]=(len(ps),ma,mb,d,bs[50],bs[1949])
     return res
-for a,b in [('aim-c64','aim'),('aim-c64','coscan'),('ncm-c64','ncm'),('ncm-c64','coscan')]:
+for a,b in pairs or [('aim-c64','aim'),('aim-c64','coscan'),('ncm-c64','ncm'),('ncm-c64','coscan')]:
     for name,key in [('size',lambda r:r['size_class']),('robots',lambda r:r['robots'])]:
         res=compare(a,b,key)
         print(a,'vs',b,'by',name)
         for g,(n,ma,mb,d,lo,hi) in res.items():
             print(f"  {g:8s} n={n:3d} {a} {ma:7.1f} {b} {mb:7.1f}  {d:+5.1f}% [{lo:+5.1f}, {hi:+5.1f}]")
+    A,B=rows(a),rows(b)
+    missed=lambda R:sum(1 for k in A if k in B and R[k]['t95'] in ('','-1'))
+    print(f"  missed T95: {a} {missed(A)}, {b} {missed(B)}")

@@ -103,15 +103,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         args.max_steps,
     )?;
     if !skipped.is_empty() {
-        let mut csv = String::from("map,robots,reason\n");
-        for s in &skipped {
-            let robots = s.robots.map_or(String::new(), |n| n.to_string());
-            csv.push_str(&format!(
-                "{},{robots},\"{}\"\n",
-                s.map,
-                s.reason.replace('"', "'")
-            ));
-        }
+        let csv = aim_eval::report::skipped_csv(&skipped);
         let path = args.out.join("skipped.csv");
         std::fs::write(&path, csv)
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;

@@ -100,33 +100,51 @@ pub const CSV_HEADER: &str = "planner,map,size_class,robots,seed,steps,coverage,
 /// `episodes.csv`: one row per episode. Everything but the two latency columns
 /// (wall clock) is a function of the seeds.
 pub fn episodes_csv(records: &[EpisodeRecord]) -> String {
-    let mut out = String::from(CSV_HEADER);
-    out.push('\n');
+    // Map names come from file names: the csv writer quotes what needs it.
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut rows: Vec<Vec<String>> = vec![CSV_HEADER.split(',').map(str::to_owned).collect()];
     let opt = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
     for r in records {
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{:.6},{},{},{:.3},{:.6},{},{:.6},{},{},{:.3},{:.3}",
-            r.planner,
-            r.map,
-            r.size_class,
-            r.robots,
-            r.seed,
-            r.steps,
-            r.coverage,
+        rows.push(vec![
+            r.planner.clone(),
+            r.map.clone(),
+            r.size_class.to_string(),
+            r.robots.to_string(),
+            r.seed.to_string(),
+            r.steps.to_string(),
+            format!("{:.6}", r.coverage),
             opt(r.t90),
             opt(r.t95),
-            r.total_distance_m,
-            r.overlap_ratio,
-            r.complete,
-            r.reachable_coverage,
-            r.goal_overrides,
-            r.given_up_cells,
-            r.decision_ms_p50,
-            r.decision_ms_p99
-        );
+            format!("{:.3}", r.total_distance_m),
+            format!("{:.6}", r.overlap_ratio),
+            r.complete.to_string(),
+            format!("{:.6}", r.reachable_coverage),
+            r.goal_overrides.to_string(),
+            r.given_up_cells.to_string(),
+            format!("{:.3}", r.decision_ms_p50),
+            format!("{:.3}", r.decision_ms_p99),
+        ]);
     }
-    out
+    for row in rows {
+        // Writing into a Vec cannot fail.
+        let _ = w.write_record(&row);
+    }
+    w.into_inner()
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .unwrap_or_default()
+}
+
+/// `skipped.csv`: maps (and robot counts) an evaluation could not use, and why.
+pub fn skipped_csv(skipped: &[crate::Skipped]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let _ = w.write_record(["map", "robots", "reason"]);
+    for s in skipped {
+        let robots = s.robots.map_or(String::new(), |n| n.to_string());
+        let _ = w.write_record([s.map.as_str(), robots.as_str(), s.reason.as_str()]);
+    }
+    w.into_inner()
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .unwrap_or_default()
 }
 
 /// `report.md`: the paper's layout, by size class and by robot count.
@@ -308,4 +326,26 @@ pub fn write_all(
         canvas.save_png(&out.join(format!("trajectory-{planner}.png")))?;
     }
     Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::skipped_csv;
+    use crate::Skipped;
+
+    #[test]
+    fn map_names_with_commas_and_quotes_survive_the_csv() {
+        let skipped = vec![Skipped {
+            map: "floor 2, \"east\" wing.yaml".into(),
+            robots: Some(4),
+            reason: "no free start cell".into(),
+        }];
+        let text = skipped_csv(&skipped);
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        let rows: Vec<csv::StringRecord> = r.records().map(|x| x.expect("row")).collect();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(&rows[0][0], "floor 2, \"east\" wing.yaml");
+        assert_eq!(&rows[0][1], "4");
+        assert_eq!(&rows[0][2], "no free start cell");
+    }
 }
