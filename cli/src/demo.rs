@@ -427,8 +427,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
     if args.view {
         println!(
-            "live view: open Foxglove (app or desktop), \"Open connection\", Foxglove WebSocket, ws://127.0.0.1:{port}\n  or {}\n  layout: deploy/foxglove-layout.json",
+            "live view: open Foxglove (app or desktop), \"Open connection\", Foxglove WebSocket, ws://127.0.0.1:{port}\n  or {}\n  layout: deploy/foxglove-layout.json\n  steer: aim ctl --config {} pause|resume|home|status",
             crate::demo::view_url(args.view_port),
+            planner_path.display(),
             port = args.view_port
         );
     }
