@@ -93,15 +93,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             None => eprintln!("eval: skipped {}: {}", s.map, s.reason),
         }
     }
-    let command = std::env::args().collect::<Vec<_>>().join(" ");
-    let rows = aim_eval::report::write_all(
-        &args.out,
-        &records,
-        &pictures,
-        &planners,
-        &command,
-        args.max_steps,
-    )?;
+    let provenance = aim_eval::report::Provenance {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        version: env!("CARGO_PKG_VERSION").into(),
+        commit: crate::cli::commit(),
+        seed: args.seed,
+        max_steps: args.max_steps,
+    };
+    let rows = aim_eval::report::write_all(&args.out, &records, &pictures, &planners, &provenance)?;
     if !skipped.is_empty() {
         let csv = aim_eval::report::skipped_csv(&skipped);
         let path = args.out.join("skipped.csv");

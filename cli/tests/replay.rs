@@ -161,3 +161,97 @@ fn a_planner_against_a_replay_makes_the_recorded_decisions() {
         "the planner against the replay decided as the recorded one"
     );
 }
+
+#[test]
+fn a_recorder_killed_mid_run_leaves_a_file_that_reads_up_to_its_last_chunk() {
+    use aim_mapping::{CellRegion, CellState, GridGeometry, MapPatch, WorldPoint};
+    use aim_proto::encode::{self, MapUpdateParts};
+    use aim_proto::RobotId;
+
+    let net = TestNet::new(TransportKind::Zenoh);
+    let fleet = format!("kill{}", net.port);
+    let dir = tempfile::tempdir().expect("tmp");
+    let path = dir.path().join("killed.mcap");
+    // The test's session listens; the recorder connects to it.
+    let (listen, _) = net.configs();
+    let session = aim_transport::open(&listen).expect("session");
+    let rec_cfg = net.write_config(
+        "recorder",
+        &format!("fleet = \"{fleet}\"\n{}\n", net.transport_section(false)),
+    );
+    let mut recorder = Proc::spawn(
+        "recorder",
+        Command::new(env!("CARGO_BIN_EXE_aim"))
+            .args(["record", "--config"])
+            .arg(&rec_cfg)
+            .arg("--out")
+            .arg(&path)
+            .env("AIM_LOG", "warn"),
+    )
+    .expect("recorder");
+    let robot = RobotId::new("r1").expect("id");
+    let keys = aim_proto::keys::FleetKeys::new(RobotId::new(fleet.clone()).expect("fleet"));
+    let publisher = session
+        .publisher(&keys.agent_map(&robot))
+        .expect("publisher");
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while !publisher.has_subscribers() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the recorder never subscribed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // About 4 MB of map updates with noisy cells (they compress poorly),
+    // several 1 MiB chunks.
+    let g = GridGeometry::new(64, 64, 0.1, WorldPoint::new(0.0, 0.0));
+    let mut x = 12345u64;
+    for seq in 1..=1000u64 {
+        let cells = (0..64 * 64)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                [CellState::Unknown, CellState::Free, CellState::Occupied][(x % 3) as usize]
+            })
+            .collect();
+        let patch = MapPatch {
+            region: CellRegion::new(0, 0, 64, 64),
+            cells,
+        };
+        let msg = encode::map_update(
+            &robot,
+            MapUpdateParts {
+                seq,
+                stamp_ns: seq,
+                geometry: &g,
+                patch: &patch,
+                full_frame: true,
+                encoding: pb::CellEncoding::RosI8,
+            },
+        );
+        publisher.put(&msg.encode_to_vec()).expect("put");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    recorder.kill9();
+    let _ = recorder.wait_exit(Duration::from_secs(10));
+    let rec = Recording::open(&path).expect("a killed recorder's file opens");
+    assert!(rec.truncated().is_some(), "it says it was not closed");
+    let n = rec
+        .messages()
+        .iter()
+        .filter(|m| m.wire == Some(WireMessage::MapUpdate))
+        .count();
+    assert!(n >= 500, "{n} of 1000 map updates survive the kill");
+    // What survives is the beginning of the run, in order.
+    for (i, m) in rec
+        .messages()
+        .iter()
+        .filter(|m| m.wire == Some(WireMessage::MapUpdate))
+        .enumerate()
+    {
+        let u = pb::MapUpdate::decode(m.data.as_slice()).expect("decodes");
+        assert_eq!(u.seq, i as u64 + 1);
+    }
+}

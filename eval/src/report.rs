@@ -282,22 +282,45 @@ fn coverage_series(records: &[EpisodeRecord], planners: &[String], max_steps: u6
         .collect()
 }
 
+/// What made an evaluation's outputs (recorded in `summary.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Provenance {
+    pub command: String,
+    pub version: String,
+    /// `git describe --always --dirty` where it ran.
+    pub commit: String,
+    pub seed: u64,
+    pub max_steps: u64,
+}
+
+/// `summary.json`: the provenance and the summary rows.
+#[derive(Debug, Serialize)]
+struct SummaryFile<'a> {
+    #[serde(flatten)]
+    provenance: &'a Provenance,
+    rows: &'a [SummaryRow],
+}
+
 /// Writes all outputs into `out`.
 pub fn write_all(
     out: &Path,
     records: &[EpisodeRecord],
     pictures: &[(String, Canvas)],
     planners: &[String],
-    command: &str,
-    max_steps: u64,
+    provenance: &Provenance,
 ) -> Result<Vec<SummaryRow>, EvalError> {
+    let (command, max_steps) = (provenance.command.as_str(), provenance.max_steps);
     std::fs::create_dir_all(out).map_err(|e| EvalError::Write {
         path: out.display().to_string(),
         reason: e.to_string(),
     })?;
     write(&out.join("episodes.csv"), episodes_csv(records).as_bytes())?;
     let rows = summarize(records, max_steps);
-    let json = serde_json::to_string_pretty(&rows).map_err(|e| EvalError::Write {
+    let summary = SummaryFile {
+        provenance,
+        rows: &rows,
+    };
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| EvalError::Write {
         path: "summary.json".into(),
         reason: e.to_string(),
     })?;
