@@ -59,6 +59,8 @@ pub struct RobotAdvice {
     pub scores: Vec<(usize, f64)>,
     /// The kept cluster (`None`: the robot holds).
     pub chosen: Option<usize>,
+    /// The base planner's proposal for this robot (`None`: it held).
+    pub proposal: Option<usize>,
 }
 
 /// What the teacher decided at one state.
@@ -165,7 +167,11 @@ impl RolloutTeacher {
                     decision = trial;
                 }
             }
-            robots.push(RobotAdvice { scores, chosen });
+            robots.push(RobotAdvice {
+                scores,
+                chosen,
+                proposal: proposed,
+            });
         }
         Advice {
             decision,

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use aim_eval::{RolloutTeacher, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
-use aim_policy::train::{rollout::soft_targets, train, Options, TrainConfig};
+use aim_policy::train::rollout::{soft_targets, TargetShape};
+use aim_policy::train::{train, Options, TrainConfig};
 use aim_policy::{AimPlanner, ModelMeta, Policy};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 
@@ -37,7 +38,29 @@ fn soft_targets_are_distributions_favouring_the_best_rollout() {
         let view = env.view(false);
         let input = learner.prepare(&view);
         let advice = teacher.advise(&env);
-        let targets = soft_targets(&advice, &input, 4.0);
+        let raw = TargetShape {
+            temperature_steps: 4.0,
+            base_margin_steps: 0.0,
+        };
+        let targets = soft_targets(&advice, &input, raw);
+        // With a margin larger than any rollout, every robot's target is
+        // its base proposal (where the network sees the proposal at all).
+        let loyal = soft_targets(
+            &advice,
+            &input,
+            TargetShape {
+                base_margin_steps: 1e6,
+                ..raw
+            },
+        );
+        for (robot, target) in advice.robots.iter().zip(&loyal) {
+            let Some(p) = robot.proposal else { continue };
+            let Some(j) = input.candidates.iter().position(|&k| k == p) else {
+                continue;
+            };
+            let mass = target.iter().find(|&&(i, _)| i == j).map(|&(_, m)| m);
+            assert!(mass.is_some_and(|m| m > 0.999), "proposal mass {mass:?}");
+        }
         assert_eq!(targets.len(), 4);
         for (robot, target) in advice.robots.iter().zip(&targets) {
             if target.is_empty() {

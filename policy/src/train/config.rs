@@ -71,6 +71,10 @@ pub struct TrainConfig {
     /// Soft-target temperature: a candidate whose rollout took this many
     /// more steps than the best gets 1/e of its weight.
     pub soft_target_steps: f64,
+    /// The base planner's proposal is credited this many steps before the
+    /// soft targets are formed: a deviation must save more than that to be
+    /// labelled better (a single rollout's few-step wins are mostly noise).
+    pub base_margin_steps: f64,
     /// Labelled decisions kept for training (the DAgger aggregate; the
     /// oldest are dropped first; a resumed run starts it empty).
     pub replay_capacity: usize,
@@ -188,6 +192,7 @@ impl Default for TrainConfig {
             teacher: TeacherConfig::default(),
             label_share: 0.5,
             soft_target_steps: 4.0,
+            base_margin_steps: 0.0,
             replay_capacity: 20_000,
             dagger_epochs: 4,
             dagger_lr: 1e-3,
@@ -296,6 +301,9 @@ impl TrainConfig {
             }
             if !(self.soft_target_steps.is_finite() && self.soft_target_steps > 0.0) {
                 return bad("soft_target_steps must be positive");
+            }
+            if !(self.base_margin_steps.is_finite() && self.base_margin_steps >= 0.0) {
+                return bad("base_margin_steps must be zero or positive");
             }
             if self.replay_capacity < self.minibatch || self.dagger_epochs == 0 {
                 return bad("replay_capacity must hold a minibatch, dagger_epochs be positive");

@@ -149,13 +149,26 @@ pub fn run(
     Ok(EpisodeLog::of(&env, transitions, 0, 0.0))
 }
 
+/// How the teacher's rollout scores become soft targets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetShape {
+    /// A candidate whose rollout took this many more steps than the best
+    /// gets 1/e of its weight.
+    pub temperature_steps: f64,
+    /// The base planner's proposal scores this many steps better than its
+    /// rollout did: a deviation is labelled better only when it saves more
+    /// than this (single rollouts are noisy; 0 = the raw scores).
+    pub base_margin_steps: f64,
+}
+
 /// The teacher's scores as soft targets over the network's frontier nodes:
-/// candidate j gets weight `exp(-(s_j - s_min) / temperature)`; candidates
-/// outside the network's frontier set are dropped.
+/// candidate j gets weight `exp(-(s_j - s_min) / temperature)`, the base
+/// proposal's score lowered by the margin first; candidates outside the
+/// network's frontier set are dropped.
 pub fn soft_targets(
     advice: &Advice,
     input: &PolicyInput,
-    temperature_steps: f64,
+    shape: TargetShape,
 ) -> Vec<Vec<(usize, f32)>> {
     advice
         .robots
@@ -165,7 +178,14 @@ pub fn soft_targets(
                 .scores
                 .iter()
                 .filter(|(_, s)| s.is_finite())
-                .filter_map(|&(c, s)| {
+                .map(|&(c, s)| {
+                    if Some(c) == robot.proposal {
+                        (c, s - shape.base_margin_steps)
+                    } else {
+                        (c, s)
+                    }
+                })
+                .filter_map(|(c, s)| {
                     input
                         .candidates
                         .iter()
@@ -178,7 +198,7 @@ pub fn soft_targets(
             };
             let weights: Vec<f64> = scored
                 .iter()
-                .map(|&(_, s)| (-(s - best) / temperature_steps.max(1e-6)).exp())
+                .map(|&(_, s)| (-(s - best) / shape.temperature_steps.max(1e-6)).exp())
                 .collect();
             let total: f64 = weights.iter().sum();
             scored
@@ -201,7 +221,7 @@ pub fn run_dagger(
     policy: Arc<Policy>,
     teacher: &RolloutTeacher,
     label_share: f64,
-    temperature_steps: f64,
+    shape: TargetShape,
     env_cfg: EnvConfig,
 ) -> Result<EpisodeLog, PolicyError> {
     let (mut env, mut learner) = start(world, robots, seed, policy, env_cfg)?;
@@ -217,7 +237,7 @@ pub fn run_dagger(
             let advice = teacher.advise(&env);
             labels += 1;
             gain += advice.base_score - advice.score;
-            let soft = soft_targets(&advice, &input, temperature_steps);
+            let soft = soft_targets(&advice, &input, shape);
             if soft.iter().any(|t| !t.is_empty()) {
                 transitions.push(Transition {
                     input,
