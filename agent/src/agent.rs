@@ -190,17 +190,14 @@ impl Agent {
     /// One control step: take in planner messages, act, sense, publish.
     pub fn tick(&mut self) -> Result<(), AgentError> {
         self.drain_inbox();
+        let before = self.pose.position();
         match self.backend.drive() {
             Drive::Actions if self.complete || self.holding => {
                 self.backend.hold().map_err(AgentError::Backend)?;
             }
             Drive::Actions => {
                 let action = self.choose_action();
-                if self.backend.act(action).map_err(AgentError::Backend)?
-                    && action == Action::Forward
-                {
-                    self.counters.distance_m += self.motion.step_m;
-                }
+                self.backend.act(action).map_err(AgentError::Backend)?;
             }
             Drive::Goals => {
                 let goal = if self.complete || self.holding {
@@ -212,11 +209,10 @@ impl Agent {
             }
         }
         self.counters.steps += 1;
-        let before = self.pose.position();
         self.sense()?;
-        if self.backend.drive() == Drive::Goals {
-            self.counters.distance_m += before.distance_m(self.pose.position());
-        }
+        // Measured, not commanded: a real robot driven by velocities moves
+        // what its controller makes of them, not one simulator step.
+        self.counters.distance_m += before.distance_m(self.pose.position());
         if self.counters.steps.is_multiple_of(10) {
             self.publish_status()?;
         }

@@ -44,6 +44,11 @@ struct Heard {
     robot0_rejected: u64,
     /// Robot 0's agent's last status (for failure messages).
     robot0_status: Option<pb::AgentStatus>,
+    /// Every agent's status changes (seconds since start, state, goal
+    /// decision, distance): what a robot that did not move was doing.
+    states: std::collections::BTreeMap<String, Vec<(f64, String, u64, f64)>>,
+    /// Every goal each robot was given (seconds since start, decision, x, y).
+    goals: std::collections::BTreeMap<String, Vec<(f64, u64, f64, f64)>>,
 }
 
 fn world() -> aim_sim::WorldSpec {
@@ -155,6 +160,7 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     let session = aim_transport::open(&cfg).expect("watcher session");
     let heard = Arc::new(Mutex::new(Heard::default()));
     let h = Arc::clone(&heard);
+    let t0 = Instant::now();
     let _goals = session
         .subscribe(
             &format!("aim/{FLEET}/planner/goals"),
@@ -162,6 +168,14 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
                 if let Ok(g) = pb::GoalAssignment::decode(s.payload) {
                     let mut h = h.lock().expect("lock");
                     h.complete |= g.complete;
+                    let t = t0.elapsed().as_secs_f64();
+                    for goal in &g.goals {
+                        let (x, y) = (goal.x_m, goal.y_m);
+                        let log = h.goals.entry(goal.robot_id.clone()).or_default();
+                        if log.last().is_none_or(|l| (l.2, l.3) != (x, y)) {
+                            log.push((t, g.decision_id, x, y));
+                        }
+                    }
                     h.assigned
                         .extend(g.goals.iter().map(|g| g.robot_id.clone()));
                 }
@@ -214,18 +228,33 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         )
         .expect("robot2 map");
     let h = Arc::clone(&heard);
-    let _status0 = session
+    let _status = session
         .subscribe(
-            &format!("aim/{FLEET}/agent/robot0/status"),
+            &format!("aim/{FLEET}/agent/*/status"),
             Box::new(move |s| {
                 if let Ok(st) = pb::AgentStatus::decode(s.payload) {
                     let mut h = h.lock().expect("lock");
-                    h.robot0_rejected = h.robot0_rejected.max(st.messages_rejected);
-                    h.robot0_status = Some(st);
+                    let state = format!("{:?}", st.state());
+                    let log = h.states.entry(st.robot_id.clone()).or_default();
+                    if log
+                        .last()
+                        .is_none_or(|l| (&l.1, l.2) != (&state, st.goal_decision_id))
+                    {
+                        log.push((
+                            t0.elapsed().as_secs_f64(),
+                            state,
+                            st.goal_decision_id,
+                            st.distance_travelled_m,
+                        ));
+                    }
+                    if st.robot_id == "robot0" {
+                        h.robot0_rejected = h.robot0_rejected.max(st.messages_rejected);
+                        h.robot0_status = Some(st);
+                    }
                 }
             }),
         )
-        .expect("robot0 status");
+        .expect("agent status");
     // A hostile peer on the robots' network: LaserScans on robot 0's topic
     // that are not CDR, and one without the rmw attachment. The agent drops
     // and counts them (and keeps exploring).
@@ -287,8 +316,8 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
     .expect("json");
     let h = heard.lock().expect("lock");
     eprintln!(
-        "coverage {:.3}, assigned {:?}, final poses on the wire {:?}, robots {}",
-        h.coverage, h.assigned, h.poses, report["ros2_robots"]
+        "coverage {:.3}, assigned {:?}, final poses on the wire {:?}, robots {}, states {:?}",
+        h.coverage, h.assigned, h.poses, report["ros2_robots"], h.states
     );
     assert!(h.coverage >= 0.95, "coverage {}", h.coverage);
     assert!(
@@ -326,9 +355,12 @@ fn ros2_robots_explore_with_the_fleet_over_rmw_zenoh() {
         .enumerate()
     {
         let moved = r["distance_m"].as_f64().expect("distance");
+        let name = format!("robot{i}");
         assert!(
             moved > 2.0,
-            "robot{i} moved {moved} m; robot 0's last status {:?}",
+            "robot{i} moved {moved} m; its states {:?}; its goals {:?}; robot 0's last status {:?}",
+            h.states.get(&name),
+            h.goals.get(&name),
             h.robot0_status
         );
         let (x, y) = (

@@ -3,7 +3,6 @@
 //! planner's answer is in) and during a horizon (plan once, then step without
 //! replanning), so a lockstep run steps exactly as the in-process environment.
 
-use aim_mapping::navigate::Action;
 use aim_proto::{encode, now_ns};
 
 use super::{put_message, Agent};
@@ -67,11 +66,11 @@ impl Agent {
     /// publish); returns the distance to the goal afterwards, cells.
     pub fn step_in_horizon(&mut self) -> Result<f32, AgentError> {
         let action = self.horizon_action();
-        if self.backend.act(action).map_err(AgentError::Backend)? && action == Action::Forward {
-            self.counters.distance_m += self.motion.step_m;
-        }
+        let before = self.pose.position();
+        self.backend.act(action).map_err(AgentError::Backend)?;
         self.counters.steps += 1;
         self.sense()?;
+        self.counters.distance_m += before.distance_m(self.pose.position());
         Ok(self.distance_to_goal_cells())
     }
 }
