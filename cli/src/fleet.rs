@@ -59,12 +59,9 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
             );
             let port = TransportConfig::free_loopback_port()?;
             let prefix = format!("aimfleet{}_{port}_", std::process::id());
-            let (mut listen, mut connect) = TransportConfig::loopback_pair(kind, port, &prefix);
-            for cfg in [&mut listen, &mut connect] {
-                // Every agent subscribes to the planner's goals and map on its own.
-                cfg.iceoryx2.max_subscribers = n + 8;
-                cfg.iceoryx2.max_nodes = n + 8;
-            }
+            // The iceoryx2 defaults hold: the sim's agents share one
+            // subscriber per service.
+            let (listen, connect) = TransportConfig::loopback_pair(kind, port, &prefix);
             let dir = args.work_dir.join(format!("{}-{n}", kind.name()));
             std::fs::create_dir_all(&dir)?;
             let planner_cfg = aim_server::PlannerProcessConfig {

@@ -151,6 +151,52 @@ fn fan_in(kind: TransportKind, publishers: u32, count: u64) {
     }
 }
 
+/// Several subscriptions in one process: to the same concrete key twice and
+/// to a wildcard over it. Each gets every message in order; dropping some
+/// leaves the rest receiving.
+fn shared_key(kind: TransportKind, drop_extras_at: Option<u64>) {
+    let net = TestNet::new(kind);
+    let key = format!("conf/{}/shared/k", net.iox_prefix);
+    let wildcard = format!("conf/{}/shared/*", net.iox_prefix);
+    let count = 200u64;
+    let cfg = net.write_config("sub", &net.listener_toml());
+    let mut cmd = peer(&cfg);
+    cmd.args(["sub", "--pattern", &key, "--expect", &count.to_string()]);
+    cmd.args(["--extra", &key, "--extra", &wildcard]);
+    if let Some(at) = drop_extras_at {
+        cmd.args(["--drop-extras-at", &at.to_string()]);
+    }
+    let sub = Proc::spawn("sub", &mut cmd).expect("spawn subscriber");
+    sub.wait_line(WAIT, |l| l == "READY")
+        .expect("subscriber ready");
+    let mut publisher = start_pub(&net, "pub", &key, 3, count, 64, &[]);
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert!(
+        lines.iter().any(|l| l == &format!("DONE {count}")),
+        "{:?}",
+        lines.last()
+    );
+    assert_eq!(check_stream(&lines, 64).get(&3), Some(&count), "the first");
+    let dropped_at = lines.iter().position(|l| l == "DROPPED");
+    assert_eq!(dropped_at.is_some(), drop_extras_at.is_some());
+    for k in [1, 2] {
+        let prefix = format!("X{k} ");
+        let extra: Vec<String> = lines
+            .iter()
+            .filter_map(|l| l.strip_prefix(&prefix).map(str::to_owned))
+            .collect();
+        let heard = check_stream(&extra, 64).get(&3).copied().unwrap_or(0);
+        match drop_extras_at {
+            None => assert_eq!(heard, count, "subscription {k} heard {heard}"),
+            Some(_) => assert!(heard <= count, "subscription {k} heard {heard}"),
+        }
+    }
+    assert!(publisher
+        .wait_exit(WAIT)
+        .expect("publisher exits")
+        .success());
+}
+
 fn start_watch(net: &TestNet, pattern: &str) -> Proc {
     let cfg = net.write_config("watch", &net.listener_toml());
     let watch = Proc::spawn("watch", peer(&cfg).args(["watch", "--pattern", pattern]))
@@ -263,6 +309,16 @@ macro_rules! conformance {
             #[test]
             fn sixteen_publishers_into_one_subscriber() {
                 fan_in($kind, 16, 50);
+            }
+
+            #[test]
+            fn one_process_subscribing_a_key_three_times_hears_it_three_times() {
+                shared_key($kind, None);
+            }
+
+            #[test]
+            fn dropping_some_subscriptions_of_a_key_leaves_the_others_hearing() {
+                shared_key($kind, Some(50));
             }
 
             #[test]

@@ -189,6 +189,12 @@ pub struct Iceoryx2Config {
     /// How often services and nodes are listed to discover new publishers and
     /// liveliness changes, milliseconds.
     pub discovery_period_ms: u64,
+    /// Directory of iceoryx2's service and node files, shared by every
+    /// process of the fleet (default: iceoryx2's own, `/tmp/iceoryx2/`).
+    /// Where `/tmp` is on disk, a tmpfs directory such as
+    /// `/dev/shm/iceoryx2/` makes setting up many ports faster (each port
+    /// creates and locks files there).
+    pub root_path: Option<String>,
 }
 
 impl Default for Iceoryx2Config {
@@ -201,6 +207,7 @@ impl Default for Iceoryx2Config {
             max_subscribers: 8,
             max_nodes: 64,
             discovery_period_ms: 100,
+            root_path: None,
         }
     }
 }

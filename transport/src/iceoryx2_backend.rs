@@ -2,11 +2,17 @@
 //!
 //! * Topics: one publish-subscribe service of `[u8]` per key; the service name is
 //!   the key. Publishers loan a slice and the message is encoded in place.
+//! * Subscriptions to a concrete key share one iceoryx2 subscriber per key and
+//!   process (64 simulated agents in one `aim sim` are one subscriber of the
+//!   planner's goals, not 64): a publisher's shared memory grows with its
+//!   subscriber count times their buffers, and per-handler subscribers made a
+//!   64-agent sim spend seconds setting up segments. A concrete subscription
+//!   gets everything published after `subscribe` returns (as on Zenoh).
 //! * Wildcard subscriptions: a worker thread lists services every
 //!   `discovery_period_ms` and subscribes to new ones that match, so the planner
-//!   finds robots that appear later. Late subscribers receive the service
-//!   history (the last `subscriber_buffer` samples), so nothing sent before
-//!   discovery is lost.
+//!   finds robots that appear later. These subscribers are the subscription's
+//!   own and receive the service history (the last `subscriber_buffer`
+//!   samples), so nothing sent before discovery is lost.
 //! * Liveliness: a token is an iceoryx2 node named by its key. The worker lists
 //!   nodes; a node whose process died is reported gone and its stale resources
 //!   are removed, so a restarted process is never blocked by them.
@@ -48,8 +54,17 @@ struct SubEntry {
     id: u64,
     pattern: String,
     handler: SampleHandler,
-    /// Service name -> (factory kept alive, subscriber).
+    /// A wildcard subscription's own subscribers: service name ->
+    /// (factory kept alive, subscriber).
     open: BTreeMap<String, OpenSub>,
+}
+
+/// A concrete key this process receives, and the subscriptions it feeds.
+struct SharedService {
+    /// The factory keeps the service open; the subscriber is shared.
+    sub: OpenSub,
+    /// Ids of the [`SubEntry`]s fed, in subscription order.
+    entries: Vec<u64>,
 }
 
 struct WatchEntry {
@@ -62,8 +77,41 @@ struct WatchEntry {
 #[derive(Default)]
 struct Registry {
     subs: Vec<SubEntry>,
+    /// Concrete key -> its shared subscriber.
+    shared: BTreeMap<String, SharedService>,
     watches: Vec<WatchEntry>,
     next_id: u64,
+}
+
+impl Registry {
+    /// Feeds concrete `key` to subscription `id`, opening the key's shared
+    /// subscriber if the process does not receive it yet.
+    fn attach(&mut self, shared: &Shared, key: &str, id: u64) -> Result<(), TransportError> {
+        if let Some(service) = self.shared.get_mut(key) {
+            service.entries.push(id);
+            return Ok(());
+        }
+        let sub = shared.open_subscriber(key)?;
+        self.shared.insert(
+            key.to_owned(),
+            SharedService {
+                sub,
+                entries: vec![id],
+            },
+        );
+        Ok(())
+    }
+
+    /// Removes subscription or watch `id`; a shared subscriber nobody reads
+    /// any more is closed.
+    fn remove(&mut self, id: u64) {
+        self.subs.retain(|s| s.id != id);
+        self.watches.retain(|w| w.id != id);
+        for service in self.shared.values_mut() {
+            service.entries.retain(|&e| e != id);
+        }
+        self.shared.retain(|_, s| !s.entries.is_empty());
+    }
 }
 
 struct Shared {
@@ -87,6 +135,12 @@ impl Iceoryx2Transport {
         iox_config.global.prefix = FileName::new(cfg.prefix.as_bytes()).map_err(|e| {
             TransportError::Config(format!("iceoryx2 prefix {:?}: {e:?}", cfg.prefix))
         })?;
+        if let Some(root) = &cfg.root_path {
+            let path = Path::new(root.as_bytes()).map_err(|e| {
+                TransportError::Config(format!("iceoryx2 root_path {root:?}: {e:?}"))
+            })?;
+            iox_config.global.set_root_path(&path);
+        }
         let node = NodeBuilder::new()
             .config(&iox_config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -117,7 +171,7 @@ impl Iceoryx2Transport {
     /// immediate discovery pass.
     fn register(
         &self,
-        add: impl FnOnce(&mut Registry, u64),
+        add: impl FnOnce(&mut Registry, u64) -> Result<(), TransportError>,
     ) -> Result<Box<dyn Subscription>, TransportError> {
         let mut reg = self
             .shared
@@ -126,7 +180,10 @@ impl Iceoryx2Transport {
             .map_err(|_| TransportError::Closed)?;
         let id = reg.next_id;
         reg.next_id += 1;
-        add(&mut reg, id);
+        if let Err(e) = add(&mut reg, id) {
+            reg.remove(id);
+            return Err(e);
+        }
         self.shared.rediscover.store(true, Ordering::Release);
         Ok(Box::new(Registered {
             shared: Arc::clone(&self.shared),
@@ -234,8 +291,7 @@ impl Subscription for Registered {}
 impl Drop for Registered {
     fn drop(&mut self) {
         if let Ok(mut reg) = self.shared.registry.lock() {
-            reg.subs.retain(|s| s.id != self.id);
-            reg.watches.retain(|w| w.id != self.id);
+            reg.remove(self.id);
         }
     }
 }
@@ -267,11 +323,14 @@ impl Transport for Iceoryx2Transport {
         // subscriber's worker polls again (at most every 1 ms when idle), a full
         // queue would drop instead of applying backpressure. Give existing
         // subscribers that moment before the first burst. (Subscribers that
-        // appear later get the service history instead.)
-        if let Err(e) = publisher.update_connections() {
-            tracing::debug!("iceoryx2 update_connections on {key}: {e:?}");
+        // appear later get the service history instead, so a service nobody
+        // subscribes to yet needs no wait.)
+        if factory.dynamic_config().number_of_subscribers() > 0 {
+            if let Err(e) = publisher.update_connections() {
+                tracing::debug!("iceoryx2 update_connections on {key}: {e:?}");
+            }
+            std::thread::sleep(Duration::from_millis(10));
         }
-        std::thread::sleep(Duration::from_millis(10));
         Ok(Box::new(IoxPublisher {
             key: key.to_owned(),
             publisher,
@@ -286,20 +345,22 @@ impl Transport for Iceoryx2Transport {
         handler: SampleHandler,
     ) -> Result<Box<dyn Subscription>, TransportError> {
         check_pattern(pattern)?;
-        let mut open = BTreeMap::new();
-        // A concrete key is subscribed at once, so nothing published after this
-        // call returns is missed.
-        if !pattern.split('/').any(|c| c == "*" || c == "**") {
-            open.insert(pattern.to_owned(), self.shared.open_subscriber(pattern)?);
-        }
+        let concrete = !pattern.split('/').any(|c| c == "*" || c == "**");
         let pattern = pattern.to_owned();
-        self.register(|reg, id| {
+        let shared = Arc::clone(&self.shared);
+        self.register(move |reg, id| {
+            // A concrete key is subscribed at once, so nothing published
+            // after this call returns is missed.
+            if concrete {
+                reg.attach(&shared, &pattern, id)?;
+            }
             reg.subs.push(SubEntry {
                 id,
                 pattern,
                 handler,
-                open,
-            })
+                open: BTreeMap::new(),
+            });
+            Ok(())
         })
     }
 
@@ -328,7 +389,8 @@ impl Transport for Iceoryx2Transport {
                 pattern,
                 handler,
                 alive: HashSet::new(),
-            })
+            });
+            Ok(())
         })
     }
 }
@@ -363,30 +425,46 @@ fn poll(shared: &Shared) -> usize {
     let Ok(mut reg) = shared.registry.lock() else {
         return 0;
     };
+    let Registry { subs, shared, .. } = &mut *reg;
     let mut delivered = 0;
-    for entry in &mut reg.subs {
-        for (key, (_, sub)) in &entry.open {
-            loop {
-                match sub.receive() {
-                    Ok(Some(sample)) => {
-                        delivered += 1;
-                        (entry.handler)(Sample {
-                            key,
-                            payload: sample.payload(),
-                            shared_memory: true,
-                            attachment: None,
-                        });
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        tracing::warn!("iceoryx2 receive on {key}: {e:?}");
-                        break;
-                    }
-                }
+    for (key, service) in shared.iter() {
+        // Every subscription fed by the key sees the same shared-memory
+        // sample, in subscription order.
+        delivered += drain(key, &service.sub.1, &mut |sample| {
+            for entry in subs.iter_mut().filter(|e| service.entries.contains(&e.id)) {
+                (entry.handler)(sample);
             }
+        });
+    }
+    for entry in subs.iter_mut() {
+        for (key, (_, sub)) in &entry.open {
+            delivered += drain(key, sub, &mut |sample| (entry.handler)(sample));
         }
     }
     delivered
+}
+
+/// Hands every queued sample of `sub` to `deliver`; returns how many.
+fn drain(key: &str, sub: &IoxSubscriber, deliver: &mut dyn FnMut(Sample<'_>)) -> usize {
+    let mut n = 0;
+    loop {
+        match sub.receive() {
+            Ok(Some(sample)) => {
+                n += 1;
+                deliver(Sample {
+                    key,
+                    payload: sample.payload(),
+                    shared_memory: true,
+                    attachment: None,
+                });
+            }
+            Ok(None) => return n,
+            Err(e) => {
+                tracing::warn!("iceoryx2 receive on {key}: {e:?}");
+                return n;
+            }
+        }
+    }
 }
 
 fn discover(shared: &Shared) {

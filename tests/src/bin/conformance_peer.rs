@@ -48,6 +48,14 @@ enum Role {
         /// Also watch liveliness on this pattern (printed as UP/DOWN lines).
         #[arg(long)]
         watch: Option<String>,
+        /// More subscriptions in this process (each `--extra` one more);
+        /// their lines are prefixed `X<k> ` (k from 1).
+        #[arg(long)]
+        extra: Vec<String>,
+        /// Drop the extra subscriptions once the first has received this
+        /// many messages (they then need not reach `expect`).
+        #[arg(long)]
+        drop_extras_at: Option<u64>,
     },
     /// Declare a liveliness token and wait to be killed.
     Token {
@@ -128,6 +136,8 @@ fn main() -> anyhow::Result<()> {
             expect,
             timeout_secs,
             watch,
+            extra,
+            drop_extras_at,
         } => {
             let _watch = watch
                 .map(|w| {
@@ -137,36 +147,56 @@ fn main() -> anyhow::Result<()> {
                     )
                 })
                 .transpose()?;
-            let (tx, rx) = std::sync::mpsc::sync_channel::<String>(4096);
-            let _sub = transport.subscribe(
-                &pattern,
-                Box::new(move |s| {
-                    let shm = if s.shared_memory { "shm" } else { "copy" };
-                    let (key, len) = (s.key, s.payload.len());
-                    let line = match check(s.payload) {
-                        Some((id, seq, ok)) => format!("RX {key} {id} {seq} {len} {ok} {shm}"),
-                        None => format!("RX {key} ? ? {len} false {shm}"),
-                    };
-                    let _ = tx.send(line);
-                }),
-            )?;
+            // (subscription index, line)
+            let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, String)>(4096);
+            let subscribe = |k: usize, pattern: &str| {
+                let tx = tx.clone();
+                transport.subscribe(
+                    pattern,
+                    Box::new(move |s| {
+                        let shm = if s.shared_memory { "shm" } else { "copy" };
+                        let (key, len) = (s.key, s.payload.len());
+                        let line = match check(s.payload) {
+                            Some((id, seq, ok)) => format!("RX {key} {id} {seq} {len} {ok} {shm}"),
+                            None => format!("RX {key} ? ? {len} false {shm}"),
+                        };
+                        let _ = tx.send((k, line));
+                    }),
+                )
+            };
+            let _sub = subscribe(0, &pattern)?;
+            let mut extras = extra
+                .iter()
+                .enumerate()
+                .map(|(i, p)| subscribe(i + 1, p))
+                .collect::<Result<Vec<_>, _>>()?;
             println!("READY");
             let deadline = Instant::now() + Duration::from_secs(timeout_secs);
-            let mut got = 0;
-            while got < expect {
+            let mut got = vec![0u64; 1 + extra.len()];
+            let mut dropped = false;
+            while got[0] < expect || (!dropped && got[1..].iter().any(|&n| n < expect)) {
                 let left = deadline.saturating_duration_since(Instant::now());
                 match rx.recv_timeout(left) {
-                    Ok(line) => {
-                        println!("{line}");
-                        got += 1;
+                    Ok((k, line)) => {
+                        if k == 0 {
+                            println!("{line}");
+                        } else if !dropped {
+                            println!("X{k} {line}");
+                        }
+                        got[k] += 1;
+                        if k == 0 && drop_extras_at == Some(got[0]) {
+                            extras.clear();
+                            dropped = true;
+                            println!("DROPPED");
+                        }
                     }
                     Err(_) => {
-                        println!("TIMEOUT {got}");
+                        println!("TIMEOUT {got:?}");
                         std::process::exit(1);
                     }
                 }
             }
-            println!("DONE {got}");
+            println!("DONE {}", got[0]);
         }
         Role::Token { key } => {
             let _token = transport.declare_token(&key)?;
