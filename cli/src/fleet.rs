@@ -48,8 +48,8 @@ fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
 pub fn run(args: FleetArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.work_dir)?;
     let exe = std::env::current_exe()?;
-    println!("| transport | robots | map updates sent | delivered | lost | decision p50 ms | p99 ms | planner CPU % | planner peak RSS MiB | bytes/s per robot |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| transport | robots | map updates sent | delivered | lost | agent ticks/s (of {}) | decision p50 ms | p99 ms | planner CPU % | planner peak RSS MiB | bytes/s per robot |", args.rate_hz);
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &kind in &args.transports {
         for &n in &args.robots {
             eprintln!(
@@ -121,7 +121,7 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                 (Ok(p), Ok(s)) => (p, s),
                 (p, s) => {
                     println!(
-                        "| {} | {n} | failed: {:?} {:?} | | | | | | | |",
+                        "| {} | {n} | failed: {:?} {:?} | | | | | | | | |",
                         kind.name(),
                         p.err(),
                         s.err()
@@ -130,11 +130,14 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                 }
             };
             let sent = s["map_updates_sent"].as_u64().unwrap_or(0);
+            // Ticks each agent made, over the run (start-up included): below
+            // the rate, the sim fell behind.
+            let ticks = s["poses_sent"].as_u64().unwrap_or(0) as f64 / n as f64 / elapsed;
             let delivered = p["received"]["agent.map"]["messages"].as_u64().unwrap_or(0);
             let bytes = p["received"]["agent.map"]["bytes"].as_u64().unwrap_or(0)
                 + p["received"]["agent.pose"]["bytes"].as_u64().unwrap_or(0);
             println!(
-                "| {} | {n} | {sent} | {delivered} | {} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
+                "| {} | {n} | {sent} | {delivered} | {} | {ticks:.1} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
                 kind.name(),
                 sent.saturating_sub(delivered),
                 p["decision_ms_p50"].as_f64().unwrap_or(0.0),
