@@ -162,7 +162,7 @@ impl Observer {
             std::thread::Builder::new()
                 .name("observer".into())
                 .spawn(move || {
-                    let mut w = Worker::new(ctx, keys, mcap)?;
+                    let mut w = Worker::new(ctx, keys, mcap);
                     w.run(&rx, &queued, derived_period);
                     w.finish()
                 })
@@ -279,12 +279,12 @@ impl Worker {
         ctx: Arc<Context>,
         keys: FleetKeys,
         mcap: Option<(PathBuf, foxglove::McapWriterHandle<BufWriter<File>>)>,
-    ) -> Result<Self, ObserveError> {
+    ) -> Self {
         let map = ctx.channel_builder(DERIVED_TOPICS[0]).build::<Grid>();
         let scene_channel = ctx
             .channel_builder(DERIVED_TOPICS[1])
             .build::<SceneUpdate>();
-        Ok(Self {
+        Self {
             ctx,
             keys,
             raw: HashMap::new(),
@@ -297,7 +297,7 @@ impl Worker {
             scene_dirty: false,
             last_derived: None,
             last_ns: 0,
-        })
+        }
     }
 
     fn run(&mut self, rx: &mpsc::Receiver<Event>, queued: &AtomicUsize, period: Duration) {
@@ -342,11 +342,13 @@ impl Worker {
         self.derive();
     }
 
+    /// The raw channel of `key`, opened on first use (`schema` is only built
+    /// then).
     fn channel(
         &mut self,
         key: String,
         encoding: &str,
-        schema: Option<Schema>,
+        schema: impl FnOnce() -> Option<Schema>,
     ) -> Option<Arc<RawChannel>> {
         if let Some(c) = self.raw.get(&key) {
             return Some(Arc::clone(c));
@@ -355,7 +357,7 @@ impl Worker {
             .ctx
             .channel_builder(key.clone())
             .message_encoding(encoding)
-            .schema(schema)
+            .schema(schema())
             .build_raw();
         match built {
             Ok(c) => {
@@ -375,8 +377,14 @@ impl Worker {
             return;
         };
         self.last_ns = recv_ns;
-        let schema = Schema::new(kind.full_name(), PROTOBUF, aim_proto::FILE_DESCRIPTOR_SET);
-        if let Some(c) = self.channel(key, PROTOBUF, Some(schema)) {
+        let schema = || {
+            Some(Schema::new(
+                kind.full_name(),
+                PROTOBUF,
+                aim_proto::FILE_DESCRIPTOR_SET,
+            ))
+        };
+        if let Some(c) = self.channel(key, PROTOBUF, schema) {
             c.log_with_meta(
                 payload,
                 PartialMetadata {
@@ -409,7 +417,7 @@ impl Worker {
 
     fn alive(&mut self, key: String, alive: bool, recv_ns: u64) {
         self.report.liveliness_events += 1;
-        if let Some(c) = self.channel(key, LIVELINESS_ENCODING, None) {
+        if let Some(c) = self.channel(key, LIVELINESS_ENCODING, || None) {
             let body = serde_json::json!({ "alive": alive }).to_string();
             c.log_with_meta(
                 body.as_bytes(),

@@ -368,12 +368,10 @@ pub fn replay(
                 }
             }
             None => {
-                let p = match publishers.get(&m.topic) {
-                    Some(p) => p,
-                    None => {
-                        let p = transport.publisher(&m.topic)?;
-                        publishers.entry(m.topic.clone()).or_insert(p)
-                    }
+                // Every wire key got its publisher above.
+                let Some(p) = publishers.get(&m.topic) else {
+                    report.skipped += 1;
+                    continue;
                 };
                 match p.put(&m.data) {
                     Ok(()) => report.published += 1,
