@@ -352,7 +352,10 @@ pub fn replay(
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
-                std::thread::sleep((due - started.elapsed()).min(Duration::from_millis(50)));
+                std::thread::sleep(
+                    due.saturating_sub(started.elapsed())
+                        .min(Duration::from_millis(50)),
+                );
             }
         }
         match m.liveliness {
