@@ -54,26 +54,12 @@ fn sixty_four_agents_in_one_sim_over_iceoryx2_lose_no_map_update() {
     );
     let (planner_report, sim_report) =
         (dir.path().join("planner.json"), dir.path().join("sim.json"));
-    let mut planner = aim(
-        "planner",
-        &[
-            "planner",
-            "--config",
-            planner_cfg.to_str().expect("path"),
-            "--report",
-            planner_report.to_str().expect("path"),
-        ],
-    );
-    let mut sim = aim(
-        "sim",
-        &[
-            "sim",
-            "--config",
-            sim_cfg.to_str().expect("path"),
-            "--report",
-            sim_report.to_str().expect("path"),
-        ],
-    );
+    let start = |role: &str, cfg: &std::path::Path, report: &std::path::Path| {
+        let (cfg, report) = (cfg.to_str().expect("path"), report.to_str().expect("path"));
+        aim(role, &[role, "--config", cfg, "--report", report])
+    };
+    let mut planner = start("planner", &planner_cfg, &planner_report);
+    let mut sim = start("sim", &sim_cfg, &sim_report);
 
     // Wait until the planner's status names every robot.
     let (_, watcher_cfg) = net.configs();

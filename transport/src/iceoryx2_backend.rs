@@ -345,14 +345,14 @@ impl Transport for Iceoryx2Transport {
         handler: SampleHandler,
     ) -> Result<Box<dyn Subscription>, TransportError> {
         check_pattern(pattern)?;
-        let concrete = !pattern.split('/').any(|c| c == "*" || c == "**");
+        let concrete = !is_wildcard(pattern);
         let pattern = pattern.to_owned();
-        let shared = Arc::clone(&self.shared);
+        let shared = &self.shared;
         self.register(move |reg, id| {
             // A concrete key is subscribed at once, so nothing published
             // after this call returns is missed.
             if concrete {
-                reg.attach(&shared, &pattern, id)?;
+                reg.attach(shared, &pattern, id)?;
             }
             reg.subs.push(SubEntry {
                 id,
@@ -421,6 +421,11 @@ fn worker_loop(shared: &Shared) {
     }
 }
 
+/// A pattern with a `*` or `**` chunk (discovered by the worker), not a key.
+fn is_wildcard(pattern: &str) -> bool {
+    pattern.split('/').any(|c| c == "*" || c == "**")
+}
+
 fn poll(shared: &Shared) -> usize {
     let Ok(mut reg) = shared.registry.lock() else {
         return 0;
@@ -471,7 +476,7 @@ fn discover(shared: &Shared) {
     let needs_services = shared
         .registry
         .lock()
-        .map(|r| r.subs.iter().any(|s| s.pattern.contains('*')))
+        .map(|r| r.subs.iter().any(|s| is_wildcard(&s.pattern)))
         .unwrap_or(false);
     let mut services: Vec<String> = Vec::new();
     if needs_services {
@@ -512,7 +517,7 @@ fn discover(shared: &Shared) {
         return;
     };
     for entry in &mut reg.subs {
-        if !entry.pattern.contains('*') {
+        if !is_wildcard(&entry.pattern) {
             continue;
         }
         for name in &services {
