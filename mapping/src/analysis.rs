@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::cluster::{cluster_frontiers, FrontierCluster};
+use crate::fmm::Watch;
 use crate::inflate::costmap;
 use crate::{frontier_cells, Cell, FastMarching, GridGeometry, OccupancyGrid, WorldPoint};
 
@@ -87,6 +88,28 @@ pub fn analyze_excluding(
     fmm: &mut FastMarching,
     excluded: Option<&[bool]>,
 ) -> FrontierAnalysis {
+    analyze_with(joint, robots, cfg, fmm, excluded, March::UntilSettled)
+}
+
+/// How far each robot's march runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum March {
+    /// Until every cluster's distance is settled (the same distances).
+    UntilSettled,
+    /// Over everything reachable (the reference, and the baseline of
+    /// `aim bench mapping`).
+    Full,
+}
+
+/// [`analyze_excluding`] with the choice of [`March`].
+pub fn analyze_with(
+    joint: &OccupancyGrid,
+    robots: &[WorldPoint],
+    cfg: &AnalysisConfig,
+    fmm: &mut FastMarching,
+    excluded: Option<&[bool]>,
+    march: March,
+) -> FrontierAnalysis {
     let g = *joint.geometry();
     let (passable, slowness) = costmap(joint, cfg.footprint_m, cfg.inflation_m);
     let mut frontier = frontier_cells(joint);
@@ -99,6 +122,21 @@ pub fn analyze_excluding(
         c.id = i as u32;
     }
     let mut own = passable.clone();
+    // Which cluster each cell near a frontier counts for (the last one
+    // written where neighbourhoods overlap: any of them gives a valid bound).
+    let mut slot = vec![0u32; g.len()];
+    for (k, c) in clusters.iter().enumerate() {
+        for m in &c.members {
+            for dy in -REACH_CELLS..=REACH_CELLS {
+                for dx in -REACH_CELLS..=REACH_CELLS {
+                    if let Some(i) = g.index(Cell::new(m.x + dx, m.y + dy)) {
+                        slot[i] = k as u32 + 1;
+                    }
+                }
+            }
+        }
+    }
+    let watched: Vec<bool> = slot.iter().map(|&s| s != 0).collect();
     let distance_m = robots
         .iter()
         .map(|p| {
@@ -107,7 +145,15 @@ pub fn analyze_excluding(
             // the clearance of a wall or of unknown space, e.g. in a doorway
             // looking out, is not cut off from the map).
             let opened = open_footprint(joint, &mut own, *p, cfg.footprint_m);
-            let field = fmm.solve_in_place(&g, &own, &[g.cell_of(*p)]);
+            let mut watch = ClusterWatch {
+                slot: &slot,
+                bound_cells: vec![f32::INFINITY; clusters.len()],
+            };
+            let source = [g.cell_of(*p)];
+            let field = match march {
+                March::UntilSettled => fmm.solve_watched(&g, &own, &source, &watched, &mut watch),
+                March::Full => fmm.solve_in_place(&g, &own, &source),
+            };
             let row = clusters
                 .iter()
                 .map(|c| cluster_distance_cells(field, &g, c) * g.resolution_m)
@@ -123,6 +169,38 @@ pub fn analyze_excluding(
         slowness,
         clusters,
         distance_m,
+    }
+}
+
+/// Stops a robot's march once every cluster's distance is settled: a frozen
+/// cell within [`REACH_CELLS`] of a member bounds the cluster's distance by its
+/// own plus the longest reach, and once every bound lies a margin below the
+/// march's front no cell still to freeze can lower any cluster's distance.
+/// The distances are then exactly those of the full march.
+struct ClusterWatch<'a> {
+    slot: &'a [u32],
+    bound_cells: Vec<f32>,
+}
+
+/// The longest straight remainder [`cluster_distance_cells`] adds, cells.
+const MAX_REACH_OFFSET_CELLS: f32 = REACH_CELLS as f32 * std::f32::consts::SQRT_2;
+/// Kept between the bounds and the march's front: more than the untidy
+/// march's tolerance (a fraction of a cell).
+const SETTLED_MARGIN_CELLS: f32 = 2.0;
+
+impl Watch for ClusterWatch<'_> {
+    fn frozen(&mut self, cell: usize, dist_cells: f32) {
+        let k = self.slot[cell] as usize;
+        if k > 0 {
+            let b = &mut self.bound_cells[k - 1];
+            *b = b.min(dist_cells + MAX_REACH_OFFSET_CELLS);
+        }
+    }
+
+    fn done(&mut self, lower_bound_cells: f32) -> bool {
+        self.bound_cells
+            .iter()
+            .all(|&b| b + SETTLED_MARGIN_CELLS <= lower_bound_cells)
     }
 }
 
@@ -177,4 +255,58 @@ pub fn cluster_distance_cells(field: &[f32], g: &GridGeometry, c: &FrontierClust
         }
     }
     best as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generator::{generate, GeneratorConfig, SizeClass};
+    use crate::CellState;
+
+    #[test]
+    fn stopping_the_march_early_gives_the_full_marchs_distances() {
+        let cfg = AnalysisConfig::default();
+        let mut fmm = FastMarching::new();
+        let mut compared = 0;
+        for (class, seed) in [
+            (SizeClass::Small, 3),
+            (SizeClass::Medium, 4),
+            (SizeClass::Large, 5),
+        ] {
+            let world = generate(&GeneratorConfig::default(), class, seed).expect("generates");
+            let g = *world.grid.geometry();
+            let free: Vec<Cell> = (0..g.len())
+                .filter(|&i| world.grid.cells()[i] == CellState::Free)
+                .map(|i| g.cell_at_index(i))
+                .collect();
+            // Partial maps: the truth revealed in discs around a few points,
+            // growing as exploration would.
+            for revealed in [1usize, 3, 8] {
+                let points: Vec<Cell> = (0..revealed)
+                    .map(|k| free[(k * 7919 + seed as usize * 104_729) % free.len()])
+                    .collect();
+                let mut joint = OccupancyGrid::filled(g, CellState::Unknown);
+                let r = (3.0 / g.resolution_m) as i32;
+                for p in &points {
+                    for dy in -r..=r {
+                        for dx in -r..=r {
+                            let c = Cell::new(p.x + dx, p.y + dy);
+                            if dx * dx + dy * dy <= r * r && g.contains(c) {
+                                joint.set(c, world.grid.get(c));
+                            }
+                        }
+                    }
+                }
+                let robots: Vec<WorldPoint> = points.iter().map(|c| g.center_of(*c)).collect();
+                let analysis = analyze(&joint, &robots, &cfg, &mut fmm);
+                let full = full_march_distances(&joint, &robots, &cfg, &analysis.clusters);
+                assert_eq!(
+                    analysis.distance_m, full,
+                    "{class} seed {seed}, {revealed} discs"
+                );
+                compared += analysis.clusters.len() * robots.len();
+            }
+        }
+        assert!(compared > 50, "only {compared} distances compared");
+    }
 }

@@ -57,12 +57,42 @@ impl DistanceField {
 /// against scikit-fmm.
 #[derive(Debug, Default, Clone)]
 pub struct FastMarching {
+    window: Window,
+    /// Padded mask of the cells a [`Watch`] is told about (empty: none).
+    watched: Vec<bool>,
     frozen: Vec<f32>,
     tentative: Vec<f32>,
     /// Padded per-cell slowness of the current costed solve (empty: unit speed).
     slowness: Vec<f32>,
     buckets: Vec<Vec<u32>>,
     out: Vec<f32>,
+}
+
+/// Stops a march once its caller has what it needs (e.g. the planner's
+/// analysis stops once every frontier cluster has its distance).
+pub trait Watch {
+    /// Whether the march calls this watch at all (false only for the march
+    /// that runs to the end, whose checks compile away).
+    const ACTIVE: bool = true;
+    /// A watched cell (row-major index into the grid) froze at `dist_cells`.
+    fn frozen(&mut self, cell: usize, dist_cells: f32);
+    /// Asked once per cell of distance: every cell not yet frozen will freeze
+    /// at `lower_bound_cells` or more, less the untidy tolerance (a small
+    /// fraction of a cell); `true` stops the march.
+    fn done(&mut self, lower_bound_cells: f32) -> bool;
+}
+
+/// The march that runs to the end.
+struct Unwatched;
+
+impl Watch for Unwatched {
+    const ACTIVE: bool = false;
+    #[inline(always)]
+    fn frozen(&mut self, _: usize, _: f32) {}
+    #[inline(always)]
+    fn done(&mut self, _: f32) -> bool {
+        false
+    }
 }
 
 /// Width of one bucket of the narrow band, cells.
@@ -86,7 +116,7 @@ impl FastMarching {
         passable: &[bool],
         sources: &[Cell],
     ) -> DistanceField {
-        self.run(geometry, passable, sources);
+        self.solve_in_place(geometry, passable, sources);
         DistanceField {
             geometry: *geometry,
             dist_cells: self.out.clone(),
@@ -101,7 +131,27 @@ impl FastMarching {
         passable: &[bool],
         sources: &[Cell],
     ) -> &[f32] {
-        self.run(geometry, passable, sources);
+        self.window = Window::of(geometry, passable, sources);
+        self.run(geometry, passable, sources, &mut Unwatched);
+        &self.out
+    }
+
+    /// Like [`FastMarching::solve_in_place`], telling `watch` the distance of
+    /// every cell where `watched` is true as it freezes and stopping when
+    /// `watch` is done; the cells not frozen by then read infinity. The cells
+    /// that did freeze hold exactly the values of the full march.
+    pub fn solve_watched(
+        &mut self,
+        geometry: &GridGeometry,
+        passable: &[bool],
+        sources: &[Cell],
+        watched: &[bool],
+        watch: &mut impl Watch,
+    ) -> &[f32] {
+        self.window = Window::of(geometry, passable, sources);
+        self.load_watched(geometry, watched);
+        self.run(geometry, passable, sources, watch);
+        self.watched.clear();
         &self.out
     }
 
@@ -115,35 +165,80 @@ impl FastMarching {
         slowness: &[f32],
         sources: &[Cell],
     ) -> DistanceField {
-        let w = geometry.width as usize;
-        let pw = w + 2;
-        self.slowness.clear();
-        self.slowness
-            .resize(pw * (geometry.height as usize + 2), 1.0);
-        for (y, row) in slowness
-            .chunks(w.max(1))
-            .take(geometry.height as usize)
-            .enumerate()
-        {
-            let start = (y + 1) * pw + 1;
-            for (d, &s) in self.slowness[start..start + row.len()].iter_mut().zip(row) {
-                *d = if s.is_finite() { s.max(1.0) } else { 1.0 };
-            }
+        self.solve_costed_watched(geometry, passable, slowness, sources, &[], &mut Unwatched)
+    }
+
+    /// [`FastMarching::solve_costed`] watched as [`FastMarching::solve_watched`].
+    pub fn solve_costed_watched(
+        &mut self,
+        geometry: &GridGeometry,
+        passable: &[bool],
+        slowness: &[f32],
+        sources: &[Cell],
+        watched: &[bool],
+        watch: &mut impl Watch,
+    ) -> DistanceField {
+        self.window = Window::of(geometry, passable, sources);
+        self.load_slowness(geometry, slowness);
+        if !watched.is_empty() {
+            self.load_watched(geometry, watched);
         }
-        self.run(geometry, passable, sources);
+        self.run(geometry, passable, sources, watch);
         self.slowness.clear();
+        self.watched.clear();
         DistanceField {
             geometry: *geometry,
             dist_cells: self.out.clone(),
         }
     }
 
-    fn run(&mut self, geometry: &GridGeometry, passable: &[bool], sources: &[Cell]) {
+    /// Pads the window's part of `slowness` into the solver (values below 1
+    /// or not finite read 1).
+    fn load_slowness(&mut self, geometry: &GridGeometry, slowness: &[f32]) {
+        let win = self.window;
+        let w = geometry.width as usize;
+        self.slowness.clear();
+        self.slowness.resize(win.len(), 1.0);
+        for wy in 0..win.h {
+            let from = (win.y0 + wy) * w + win.x0;
+            let row = slowness
+                .get(from..(from + win.w).min(slowness.len()))
+                .unwrap_or(&[]);
+            let start = win.padded(wy, 0);
+            for (d, &s) in self.slowness[start..start + row.len()].iter_mut().zip(row) {
+                *d = if s.is_finite() { s.max(1.0) } else { 1.0 };
+            }
+        }
+    }
+
+    /// Pads the window's part of the `watched` mask into the solver.
+    fn load_watched(&mut self, geometry: &GridGeometry, watched: &[bool]) {
+        let win = self.window;
+        let w = geometry.width as usize;
+        self.watched.clear();
+        self.watched.resize(win.len(), false);
+        for wy in 0..win.h {
+            let from = (win.y0 + wy) * w + win.x0;
+            let row = watched
+                .get(from..(from + win.w).min(watched.len()))
+                .unwrap_or(&[]);
+            let start = win.padded(wy, 0);
+            self.watched[start..start + row.len()].copy_from_slice(row);
+        }
+    }
+
+    fn run<W: Watch>(
+        &mut self,
+        geometry: &GridGeometry,
+        passable: &[bool],
+        sources: &[Cell],
+        watch: &mut W,
+    ) {
         let w = geometry.width as usize;
         let h = geometry.height as usize;
-        let pw = w + 2;
-        let n = pw * (h + 2);
-        let padded = |x: usize, y: usize| (y + 1) * pw + x + 1;
+        let win = self.window;
+        let pw = win.w + 2;
+        let n = win.len();
         self.frozen.clear();
         self.frozen.resize(n, f32::INFINITY);
         // Tentative distances; blocked cells (and the padding) hold a negative
@@ -151,9 +246,12 @@ impl FastMarching {
         // beaten either, so one comparison decides whether a neighbour improves.
         self.tentative.clear();
         self.tentative.resize(n, BLOCKED);
-        for y in 0..h {
-            let row = passable.get(y * w..(y + 1) * w).unwrap_or(&[]);
-            let start = padded(0, y);
+        for wy in 0..win.h {
+            let from = (win.y0 + wy) * w + win.x0;
+            let row = passable
+                .get(from..(from + win.w).min(passable.len()))
+                .unwrap_or(&[]);
+            let start = win.padded(wy, 0);
             for (t, &p) in self.tentative[start..start + row.len()].iter_mut().zip(row) {
                 if p {
                     *t = f32::INFINITY;
@@ -180,7 +278,7 @@ impl FastMarching {
         let mut pending = 0usize;
         for s in sources {
             if geometry.contains(*s) {
-                let i = padded(s.x as usize, s.y as usize);
+                let i = win.padded(s.y as usize - win.y0, s.x as usize - win.x0);
                 self.tentative[i] = 0.0;
                 self.buckets[0].push(i as u32);
                 pending += 1;
@@ -190,10 +288,20 @@ impl FastMarching {
             (&mut self.frozen, &mut self.tentative, &mut self.buckets);
         let slowness = &self.slowness;
         let costed = !slowness.is_empty();
+        let watched = &self.watched;
+        let watching = W::ACTIVE && !watched.is_empty();
+        // Buckets per cell of distance (a power of two).
+        let per_cell = (1.0 / BUCKET_WIDTH_CELLS) as usize;
         let mut current = 0usize; // absolute bucket number
         while pending > 0 {
             let Some(item) = buckets[current % ring].pop() else {
                 current += 1;
+                if watching
+                    && current.is_multiple_of(per_cell)
+                    && watch.done(current as f32 * BUCKET_WIDTH_CELLS)
+                {
+                    break;
+                }
                 continue;
             };
             pending -= 1;
@@ -203,6 +311,9 @@ impl FastMarching {
             }
             let d = tentative[i];
             frozen[i] = d;
+            if watching && watched[i] {
+                watch.frozen((win.y0 + i / pw - 1) * w + win.x0 + i % pw - 1, d);
+            }
             for j in [i - 1, i + 1, i - pw, i + pw] {
                 // Blocked (and padding) cells hold a negative sentinel; frozen
                 // neighbours are at most about `d`.
@@ -235,11 +346,70 @@ impl FastMarching {
             }
         }
         self.out.clear();
-        self.out.reserve(w * h);
-        for y in 0..h {
-            let start = padded(0, y);
-            self.out.extend_from_slice(&frozen[start..start + w]);
+        self.out.resize(w * h, f32::INFINITY);
+        for wy in 0..win.h {
+            let start = win.padded(wy, 0);
+            let to = (win.y0 + wy) * w + win.x0;
+            self.out[to..to + win.w].copy_from_slice(&frozen[start..start + win.w]);
         }
+    }
+}
+
+/// The part of the grid a march covers: the bounding box of the passable
+/// cells and the sources (nothing outside it can be reached), padded by one
+/// blocked cell on every side. Early in exploration it is a small part of the
+/// map, and every buffer of the march is sized to it.
+#[derive(Debug, Default, Clone, Copy)]
+struct Window {
+    x0: usize,
+    y0: usize,
+    /// Width and height without the padding, cells.
+    w: usize,
+    h: usize,
+}
+
+impl Window {
+    fn of(geometry: &GridGeometry, passable: &[bool], sources: &[Cell]) -> Self {
+        let w = geometry.width as usize;
+        let h = geometry.height as usize;
+        let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
+        let mut grow = |x: usize, y: usize| {
+            x0 = x0.min(x);
+            x1 = x1.max(x + 1);
+            y0 = y0.min(y);
+            y1 = y1.max(y + 1);
+        };
+        for (y, row) in passable.chunks(w.max(1)).take(h).enumerate() {
+            if let Some(first) = row.iter().position(|&p| p) {
+                let last = row.iter().rposition(|&p| p).unwrap_or(first);
+                grow(first, y);
+                grow(last, y);
+            }
+        }
+        for s in sources {
+            if geometry.contains(*s) {
+                grow(s.x as usize, s.y as usize);
+            }
+        }
+        if x1 <= x0 {
+            return Self::default();
+        }
+        Self {
+            x0,
+            y0,
+            w: x1 - x0,
+            h: y1 - y0,
+        }
+    }
+
+    /// Cells of the padded window.
+    fn len(&self) -> usize {
+        (self.w + 2) * (self.h + 2)
+    }
+
+    /// Padded index of the window's cell (`wx`, `wy`) (window coordinates).
+    fn padded(&self, wy: usize, wx: usize) -> usize {
+        (wy + 1) * (self.w + 2) + wx + 1
     }
 }
 

@@ -4,11 +4,37 @@
 //! looks towards unknown space once within the goal tolerance, else drives
 //! down the distance field around known obstacles, else turns in place.
 
+use crate::fmm::Watch;
 use crate::navigate::{
     follow_clear, goal_cell, look_towards_unknown, passable_components, touches_occupied, Action,
     MotionConfig,
 };
 use crate::{DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
+
+/// How far past the robot the path's distance field reaches, metres: the
+/// march from the goal stops this far beyond the robot's own distance (the
+/// robot only needs the field between itself and the goal, and a margin for
+/// detours before its next replan: a horizon of the environment is at most
+/// 15 steps of 0.25 m, an agent replans every few ticks). Beyond it the field
+/// reads infinity, as where there is no path.
+pub const FIELD_MARGIN_M: f64 = 6.0;
+
+/// Stops the march from the goal once it has passed the robot's cell by the
+/// margin.
+struct PastRobot {
+    margin_cells: f32,
+    stop_at_cells: Option<f32>,
+}
+
+impl Watch for PastRobot {
+    fn frozen(&mut self, _: usize, dist_cells: f32) {
+        self.stop_at_cells = Some(dist_cells + self.margin_cells);
+    }
+
+    fn done(&mut self, lower_bound_cells: f32) -> bool {
+        self.stop_at_cells.is_some_and(|s| lower_bound_cells >= s)
+    }
+}
 
 /// A planned path to one goal.
 #[derive(Debug, Clone)]
@@ -50,8 +76,18 @@ impl GoalFollower {
         goal: WorldPoint,
         tolerance_m: f64,
     ) -> Self {
-        let field = goal_cell(g, passable, labels, from, goal)
-            .map(|cell| fmm.solve_costed(g, passable, slowness, &[cell]));
+        let robot = g.index(g.cell_of(from));
+        let mut watched = vec![false; g.len()];
+        if let Some(i) = robot {
+            watched[i] = true;
+        }
+        let field = goal_cell(g, passable, labels, from, goal).map(|cell| {
+            let mut watch = PastRobot {
+                margin_cells: (FIELD_MARGIN_M / g.resolution_m) as f32,
+                stop_at_cells: None,
+            };
+            fmm.solve_costed_watched(g, passable, slowness, &[cell], &watched, &mut watch)
+        });
         Self {
             goal,
             geometry: *g,
@@ -174,5 +210,39 @@ mod tests {
             f.action(Pose2::new(1.0, 0.6, 0.0), &sealed, &sealed, 0.18, &motion),
             Action::TurnLeft
         );
+    }
+
+    #[test]
+    fn the_field_reaches_past_the_robot_by_the_margin_and_matches_the_full_march() {
+        // A 30 m open corridor at 5 cm; goal near one end, robot 3 m from it.
+        let g = GridGeometry::new(600, 40, 0.05, WorldPoint::default());
+        let passable = vec![true; g.len()];
+        let slowness = vec![1.0f32; g.len()];
+        let mut fmm = FastMarching::new();
+        let goal = g.center_of(crate::Cell::new(20, 20));
+        let from = g.center_of(crate::Cell::new(80, 20));
+        let f = GoalFollower::plan(&mut fmm, &g, &passable, &slowness, from, goal, 0.3);
+        let full = fmm.solve_costed(&g, &passable, &slowness, &[crate::Cell::new(20, 20)]);
+        let field = f.field.as_ref().expect("a path");
+        let reach = f.distance_cells(from) + (FIELD_MARGIN_M / g.resolution_m) as f32;
+        let mut marched = 0;
+        for (a, b) in field.as_cells().iter().zip(full.as_cells()) {
+            if a.is_finite() {
+                assert_eq!(a, b, "a marched cell holds the full march's value");
+                marched += 1;
+            } else {
+                assert!(
+                    *b >= reach - 1.0,
+                    "only cells beyond the margin are left out: {b}"
+                );
+            }
+        }
+        assert!(
+            marched < g.len() / 2,
+            "the march stopped early ({marched} cells)"
+        );
+        assert!(f
+            .distance_cells(g.center_of(crate::Cell::new(590, 20)))
+            .is_infinite());
     }
 }

@@ -10,6 +10,11 @@
 //!   cells both reach.
 //! * Scan integration in cell updates per second, against a naive fixed-step
 //!   ray marcher (quarter-cell steps) doing the same work.
+//! * The planner's per-decision analysis (costmap, frontier clusters, the
+//!   distance from every robot to every cluster) on the joint maps of a real
+//!   episode (large world, 4 robots, CoScan), marching each robot's field
+//!   only until every cluster's distance is settled, against the same
+//!   analysis with full marches.
 //! * Simulation throughput in robot-steps per second on one core (action,
 //!   collision check, 90° / 3 m depth scan, scan fused into the robot's map),
 //!   against the same step with the naive marcher.
@@ -43,6 +48,10 @@ pub struct MappingReport {
     pub naive_cell_updates_per_sec: f64,
     pub sim_robot_steps_per_sec: f64,
     pub naive_sim_robot_steps_per_sec: f64,
+    /// Decisions of the episode the analysis was timed on.
+    pub analysis_decisions: usize,
+    pub analysis_ms_mean: f64,
+    pub analysis_full_march_ms_mean: f64,
 }
 
 /// The (upper) median of the timings.
@@ -94,6 +103,8 @@ pub fn run(work_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<MappingRep
 
     progress("scan integration ...");
     let (integrate, naive) = integration_rates(&world);
+    progress("per-decision analysis ...");
+    let (decisions, analysis_ms, full_ms) = analysis_times()?;
     progress("simulation throughput ...");
     let (sim_rate, naive_sim_rate) = sim_rates(world);
     Ok(MappingReport {
@@ -108,7 +119,58 @@ pub fn run(work_dir: &Path, progress: &mut dyn FnMut(&str)) -> Result<MappingRep
         naive_cell_updates_per_sec: naive,
         sim_robot_steps_per_sec: sim_rate,
         naive_sim_robot_steps_per_sec: naive_sim_rate,
+        analysis_decisions: decisions,
+        analysis_ms_mean: analysis_ms,
+        analysis_full_march_ms_mean: full_ms,
     })
+}
+
+/// Mean time of one decision's analysis over the joint maps of a CoScan
+/// episode (large procedural world 7, 4 robots, seed 0), with marches that
+/// stop once the clusters' distances are settled and with full marches; both
+/// must give the same distances (checked). Returns `(decisions, ms, ms)`.
+fn analysis_times() -> Result<(usize, f64, f64), String> {
+    use aim_mapping::analysis::{analyze_with, March};
+    let world = Arc::new(World::procedural(SizeClass::Large, 7).map_err(|e| e.to_string())?);
+    let cfg = crate::EnvConfig::default();
+    let mut env =
+        crate::ExplorationEnv::reset_sampled(world, 4, 0, cfg).map_err(|e| e.to_string())?;
+    let mut planner = aim_planners::classical("coscan", aim_planners::PlannerConfig::default())
+        .map_err(|e| e.to_string())?;
+    let mut states = Vec::new();
+    while !env.is_done() {
+        let view = env.view(false);
+        states.push((
+            view.joint.clone(),
+            view.robots.iter().map(|p| p.position()).collect::<Vec<_>>(),
+        ));
+        let goals: Vec<WorldPoint> = planner.decide(&view).iter().map(|g| g.target).collect();
+        env.step(&goals).map_err(|e| e.to_string())?;
+    }
+    let mut fmm = FastMarching::new();
+    let mut time = |march: March| {
+        let t = Instant::now();
+        let out: Vec<_> = states
+            .iter()
+            .map(|(joint, robots)| {
+                analyze_with(joint, robots, &cfg.analysis, &mut fmm, None, march).distance_m
+            })
+            .collect();
+        (
+            t.elapsed().as_secs_f64() * 1e3 / states.len().max(1) as f64,
+            out,
+        )
+    };
+    // Warm up, then time each twice and keep the faster.
+    let _ = time(March::Full);
+    let (a1, settled) = time(March::UntilSettled);
+    let (f1, full) = time(March::Full);
+    let (a2, _) = time(March::UntilSettled);
+    let (f2, _) = time(March::Full);
+    if settled != full {
+        return Err("the settled analysis differs from the full march".into());
+    }
+    Ok((states.len(), a1.min(a2), f1.min(f2)))
 }
 
 /// The FMM benchmark map: 480 x 480 cells, free except for walls on a 40-cell
@@ -334,6 +396,7 @@ pub fn markdown(r: &MappingReport) -> String {
          | FMM 480 x 480 with walls ({} cells reached), ms (baseline scikit-fmm) | {:.2} | {} | {}x faster |\n\
          | FMM max abs difference on {} free cells, cells | {} | | |\n\
          | scan integration, M cell updates/s (baseline naive ray march) | {:.1} | {:.1} | {:.1}x |\n\
+         | planner analysis per decision (large world, 4 robots, mean of {} decisions), ms (baseline full marches) | {:.2} | {:.2} | {:.1}x faster |\n\
          | simulation, robot-steps/s on one core, 90° 3 m scan (baseline naive ray march) | {:.0} | {:.0} | {:.1}x |\n\n{}\n",
         r.fmm_reached,
         r.fmm_ms,
@@ -344,6 +407,10 @@ pub fn markdown(r: &MappingReport) -> String {
         r.integrate_cell_updates_per_sec / 1e6,
         r.naive_cell_updates_per_sec / 1e6,
         r.integrate_cell_updates_per_sec / r.naive_cell_updates_per_sec,
+        r.analysis_decisions,
+        r.analysis_ms_mean,
+        r.analysis_full_march_ms_mean,
+        r.analysis_full_march_ms_mean / r.analysis_ms_mean,
         r.sim_robot_steps_per_sec,
         r.naive_sim_robot_steps_per_sec,
         r.sim_robot_steps_per_sec / r.naive_sim_robot_steps_per_sec,
