@@ -17,7 +17,7 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 2.0)]
         burst_secs: f64,
     },
-    /// FMM vs scikit-fmm, scan integration and simulation throughput.
+    /// FMM vs scikit-fmm, scan integration, the per-decision analysis and simulation throughput.
     Mapping {
         /// Where the scikit-fmm venv and scratch files go.
         #[arg(long, default_value = "target")]
@@ -50,7 +50,7 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// N simulated agents in one `aim sim` against one `aim planner`, per transport.
+    /// N simulated agents, split over `aim sim` processes, against one `aim planner`, per transport.
     Fleet(crate::fleet::FleetArgs),
     /// Missions in a loop against one planner, the sim and the planner killed and restarted on a schedule; samples RSS, threads and open files of both.
     Soak(crate::soak::SoakArgs),

@@ -1,6 +1,8 @@
-//! `aim bench fleet`: one `aim sim` hosting N agents in real time against one
-//! `aim planner`, for each transport and N. Reports map updates sent (sim) vs
-//! delivered (planner), decision latency, planner CPU and peak RSS, and bytes per
+//! `aim bench fleet`: N agents in real time, hosted by one or more `aim sim`
+//! processes (same world, distinct robot ids), against one `aim planner`, for
+//! each transport and N. Reports map updates sent (sims) vs delivered
+//! (planner), the agents' achieved tick rate, decision latency (and its
+//! analysis and assignment parts), planner CPU and peak RSS, and bytes per
 //! second per robot.
 
 use std::path::{Path, PathBuf};
@@ -24,6 +26,10 @@ pub struct FleetArgs {
     transports: Vec<TransportKind>,
     #[arg(long, value_delimiter = ',', default_value = "8,32,64,128")]
     robots: Vec<usize>,
+    /// `aim sim` processes the agents are split over (0: one per 64 agents,
+    /// at most one per core).
+    #[arg(long, default_value_t = 0)]
+    sims: usize,
     /// Seconds of running per case.
     #[arg(long, default_value_t = 20)]
     secs: u64,
@@ -48,8 +54,9 @@ fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
 pub fn run(args: FleetArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.work_dir)?;
     let exe = std::env::current_exe()?;
-    println!("| transport | robots | map updates sent | delivered | lost | agent ticks/s (of {}) | decision p50 ms | p99 ms | planner CPU % | planner peak RSS MiB | bytes/s per robot |", args.rate_hz);
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    println!("| transport | robots | sims | map updates sent | delivered | lost | agent ticks/s (of {}) | decision p50 ms | p99 ms | analysis p99 ms | assignment p99 ms | planner CPU % | planner peak RSS MiB | bytes/s per robot |", args.rate_hz);
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &kind in &args.transports {
         for &n in &args.robots {
             eprintln!(
@@ -70,25 +77,14 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                 planner: aim_server::ServiceConfig::default(),
                 viewer: aim_server::ViewerConfig::default(),
             };
-            let sim_cfg = SimProcessConfig {
-                fleet: "bench".into(),
-                transport: connect,
-                world: WorldSpec {
-                    size_class: aim_mapping::generator::SizeClass::Large,
-                    ..WorldSpec::default()
-                },
-                sim: BridgeConfig {
-                    robots: n,
-                    rate_hz: args.rate_hz,
-                    ..BridgeConfig::default()
-                },
+            let sims = match args.sims {
+                0 => n.div_ceil(64).clamp(1, cores),
+                k => k.min(n.max(1)),
             };
-            let (pc, sc) = (dir.join("planner.toml"), dir.join("sim.toml"));
-            let (pr, sr) = (dir.join("planner.json"), dir.join("sim.json"));
+            let pc = dir.join("planner.toml");
+            let pr = dir.join("planner.json");
             std::fs::write(&pc, toml::to_string(&planner_cfg)?)?;
-            std::fs::write(&sc, toml::to_string(&sim_cfg)?)?;
             let _ = std::fs::remove_file(&pr);
-            let _ = std::fs::remove_file(&sr);
             let mut cmd = Command::new(&exe);
             cmd.arg("planner")
                 .arg("--config")
@@ -99,29 +95,66 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
             let mut planner = ChildGuard::spawn(cmd, "aim planner", &dir.join("planner.log"))?
                 .with_grace(Duration::from_secs(20));
             std::thread::sleep(Duration::from_secs(1));
-            let mut cmd = Command::new(&exe);
-            cmd.arg("sim")
-                .arg("--config")
-                .arg(&sc)
-                .arg("--report")
-                .arg(&sr)
-                .env("AIM_LOG", "warn");
-            let mut sim = ChildGuard::spawn(cmd, "aim sim", &dir.join("sim.log"))?
-                .with_grace(Duration::from_secs(20));
+            let mut sim_procs = Vec::new();
+            let mut sim_reports = Vec::new();
+            for k in 0..sims {
+                // Agents split as evenly as they go; one world, distinct ids
+                // and starts.
+                let robots = n / sims + usize::from(k < n % sims);
+                let sim_cfg = SimProcessConfig {
+                    fleet: "bench".into(),
+                    transport: connect.clone(),
+                    world: WorldSpec {
+                        size_class: aim_mapping::generator::SizeClass::Large,
+                        ..WorldSpec::default()
+                    },
+                    sim: BridgeConfig {
+                        robots,
+                        rate_hz: args.rate_hz,
+                        seed: k as u64,
+                        robot_prefix: if sims == 1 {
+                            "robot".into()
+                        } else {
+                            format!("s{k}-robot")
+                        },
+                        ..BridgeConfig::default()
+                    },
+                };
+                let sc = dir.join(format!("sim{k}.toml"));
+                let sr = dir.join(format!("sim{k}.json"));
+                std::fs::write(&sc, toml::to_string(&sim_cfg)?)?;
+                let _ = std::fs::remove_file(&sr);
+                let mut cmd = Command::new(&exe);
+                cmd.arg("sim")
+                    .arg("--config")
+                    .arg(&sc)
+                    .arg("--report")
+                    .arg(&sr)
+                    .env("AIM_LOG", "warn");
+                sim_procs.push(
+                    ChildGuard::spawn(cmd, "aim sim", &dir.join(format!("sim{k}.log")))?
+                        .with_grace(Duration::from_secs(20)),
+                );
+                sim_reports.push(sr);
+            }
             let (cpu0, _) = cpu_and_peak_rss(planner.id());
             let start = Instant::now();
             std::thread::sleep(Duration::from_secs(args.secs));
             let (cpu1, rss) = cpu_and_peak_rss(planner.id());
             let elapsed = start.elapsed().as_secs_f64();
             // Stop the senders first, let the last messages arrive, then the planner.
-            sim.stop();
+            for sim in &mut sim_procs {
+                sim.stop();
+            }
             std::thread::sleep(Duration::from_secs(2));
             planner.stop();
-            let (p, s) = match (read_json(&pr), read_json(&sr)) {
+            let sim_json: anyhow::Result<Vec<_>> =
+                sim_reports.iter().map(|r| read_json(r)).collect();
+            let (p, s) = match (read_json(&pr), sim_json) {
                 (Ok(p), Ok(s)) => (p, s),
                 (p, s) => {
                     println!(
-                        "| {} | {n} | failed: {:?} {:?} | | | | | | | | |",
+                        "| {} | {n} | {sims} | failed: {:?} {:?} | | | | | | | | | | |",
                         kind.name(),
                         p.err(),
                         s.err()
@@ -129,19 +162,23 @@ pub fn run(args: FleetArgs) -> anyhow::Result<()> {
                     continue;
                 }
             };
-            let sent = s["map_updates_sent"].as_u64().unwrap_or(0);
+            let total = |key: &str| s.iter().map(|r| r[key].as_u64().unwrap_or(0)).sum::<u64>();
+            let sent = total("map_updates_sent");
             // Ticks each agent made, over the run (start-up included): below
-            // the rate, the sim fell behind.
-            let ticks = s["poses_sent"].as_u64().unwrap_or(0) as f64 / n as f64 / elapsed;
+            // the rate, the sims fell behind.
+            let ticks = total("poses_sent") as f64 / n as f64 / elapsed;
             let delivered = p["received"]["agent.map"]["messages"].as_u64().unwrap_or(0);
             let bytes = p["received"]["agent.map"]["bytes"].as_u64().unwrap_or(0)
                 + p["received"]["agent.pose"]["bytes"].as_u64().unwrap_or(0);
+            let ms = |key: &str| p[key].as_f64().unwrap_or(0.0);
             println!(
-                "| {} | {n} | {sent} | {delivered} | {} | {ticks:.1} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
+                "| {} | {n} | {sims} | {sent} | {delivered} | {} | {ticks:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
                 kind.name(),
                 sent.saturating_sub(delivered),
-                p["decision_ms_p50"].as_f64().unwrap_or(0.0),
-                p["decision_ms_p99"].as_f64().unwrap_or(0.0),
+                ms("decision_ms_p50"),
+                ms("decision_ms_p99"),
+                ms("analysis_ms_p99"),
+                ms("assign_ms_p99"),
                 100.0 * (cpu1 - cpu0) / elapsed,
                 rss,
                 bytes as f64 / elapsed / n as f64,

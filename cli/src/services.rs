@@ -95,6 +95,8 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
         "planner service stopped"
     );
     let [p50, p99] = report.decision_ms_percentiles([0.5, 0.99]);
+    let analysis = report.analysis_ms_percentiles([0.5, 0.99]);
+    let assign = report.assign_ms_percentiles([0.5, 0.99]);
     let received: serde_json::Map<String, serde_json::Value> = report
         .counters
         .received
@@ -113,6 +115,10 @@ pub fn planner(arg: ConfigArg) -> anyhow::Result<()> {
             "complete": report.complete,
             "decision_ms_p50": p50,
             "decision_ms_p99": p99,
+            "analysis_ms_p50": analysis[0],
+            "analysis_ms_p99": analysis[1],
+            "assign_ms_p50": assign[0],
+            "assign_ms_p99": assign[1],
             "received": received,
             "rejected": report.counters.rejected_total(),
             "rejected_by_kind": report.counters.rejected,

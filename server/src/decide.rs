@@ -35,6 +35,8 @@ pub(crate) struct Decided {
     pub(crate) complete: bool,
     /// Analysis, planner and review, milliseconds.
     pub(crate) ms: f64,
+    /// Of which the analysis (costmap, clusters, distances), milliseconds.
+    pub(crate) analysis_ms: f64,
 }
 
 impl DecisionCycle {
@@ -104,6 +106,7 @@ impl DecisionCycle {
         let analysis = self
             .supervisor
             .observe(map, &positions, step, analysis, &mut self.fmm);
+        let analysis_ms = t.elapsed().as_secs_f64() * 1e3;
         self.frontier_clusters = analysis.clusters.len() as u32;
         self.frontier_centres = analysis
             .clusters
@@ -157,6 +160,7 @@ impl DecisionCycle {
             goals,
             complete,
             ms,
+            analysis_ms,
         })
     }
 }

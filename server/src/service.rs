@@ -39,14 +39,36 @@ pub struct ServiceReport {
     pub counters: Counters,
     /// The last [`LATENCY_WINDOW`] decision latencies, milliseconds.
     decision_ms: std::collections::VecDeque<f64>,
+    /// The analysis part of each of those decisions, milliseconds.
+    analysis_ms: std::collections::VecDeque<f64>,
 }
 
 impl ServiceReport {
-    fn record_decision_ms(&mut self, ms: f64) {
+    fn record_decision(&mut self, ms: f64, analysis_ms: f64) {
         if self.decision_ms.len() == LATENCY_WINDOW {
             self.decision_ms.pop_front();
+            self.analysis_ms.pop_front();
         }
         self.decision_ms.push_back(ms);
+        self.analysis_ms.push_back(analysis_ms);
+    }
+
+    /// Percentiles of the window's analysis times (the frontier analysis of
+    /// each decision), milliseconds.
+    pub fn analysis_ms_percentiles<const N: usize>(&self, ps: [f64; N]) -> [f64; N] {
+        aim_stats::percentiles(self.analysis_ms.iter().copied(), ps)
+    }
+
+    /// Percentiles of the window's assignment times (planner and review: the
+    /// decision less its analysis), milliseconds.
+    pub fn assign_ms_percentiles<const N: usize>(&self, ps: [f64; N]) -> [f64; N] {
+        aim_stats::percentiles(
+            self.decision_ms
+                .iter()
+                .zip(&self.analysis_ms)
+                .map(|(d, a)| (d - a).max(0.0)),
+            ps,
+        )
     }
 
     /// A percentile (0..1) of the last [`LATENCY_WINDOW`] decision latencies,
@@ -483,7 +505,7 @@ impl Service<'_> {
         else {
             return Ok(());
         };
-        self.report.record_decision_ms(decided.ms);
+        self.report.record_decision(decided.ms, decided.analysis_ms);
         self.report.complete = decided.complete;
         if decided.complete && self.control.exploration_done_ns == 0 {
             self.control.exploration_done_ns = now_ns();
@@ -519,7 +541,7 @@ mod tests {
         assert_eq!(r.decision_ms_percentile(0.5), 0.0, "0 before any decision");
         let n = LATENCY_WINDOW + 904;
         for ms in 0..n {
-            r.record_decision_ms(ms as f64);
+            r.record_decision(ms as f64, 0.0);
         }
         assert_eq!(r.decision_ms.len(), LATENCY_WINDOW);
         assert_eq!(
