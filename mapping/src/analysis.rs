@@ -299,9 +299,10 @@ mod tests {
                 }
                 let robots: Vec<WorldPoint> = points.iter().map(|c| g.center_of(*c)).collect();
                 let analysis = analyze(&joint, &robots, &cfg, &mut fmm);
-                let full = full_march_distances(&joint, &robots, &cfg, &analysis.clusters);
+                let full = analyze_with(&joint, &robots, &cfg, &mut fmm, None, March::Full);
+                assert_eq!(analysis.clusters, full.clusters);
                 assert_eq!(
-                    analysis.distance_m, full,
+                    analysis.distance_m, full.distance_m,
                     "{class} seed {seed}, {revealed} discs"
                 );
                 compared += analysis.clusters.len() * robots.len();
