@@ -363,7 +363,8 @@ impl Agent {
                 .local
                 .extract(region)
                 .map_err(|e| AgentError::Backend(e.to_string()))?;
-            let msg = encode::map_update(
+            // Cells go from the patch straight into the transport's buffer.
+            let msg = encode::map_update_message(
                 &self.id,
                 MapUpdateParts {
                     seq: self.seq,
@@ -374,7 +375,8 @@ impl Agent {
                     encoding: pb::CellEncoding::RleRosI8,
                 },
             );
-            put_message(self.map_pub.as_ref(), &msg)?;
+            self.map_pub
+                .put_with(msg.encoded_len(), &mut |buf| msg.encode_raw(buf))?;
             self.counters.map_updates_sent += 1;
             self.map_seq = self.seq;
             self.pending = None;

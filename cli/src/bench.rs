@@ -61,6 +61,13 @@ pub enum BenchCommand {
         config: PathBuf,
         #[arg(long)]
         key: String,
+        #[arg(long, default_value = "raw")]
+        codec: String,
+        #[arg(long, default_value_t = 64)]
+        payload: usize,
+        /// The iceoryx2 floor: iceoryx2's API alone.
+        #[arg(long)]
+        iceoryx2_floor: bool,
     },
 }
 
@@ -79,6 +86,7 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
                 kinds,
                 latency_samples: samples,
                 throughput_secs: burst_secs,
+                codecs: vec!["map".into()],
                 ..Default::default()
             };
             let exe = std::env::current_exe().context("locating the aim binary")?;
@@ -86,7 +94,7 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
                 "bench transport: {} cases, two processes each ...",
                 options.kinds.len() * options.payloads.len()
             );
-            let rows = aim_transport::bench::run(&exe, &options)?;
+            let rows = aim_transport::bench::run(&exe, &options, &codec)?;
             print!("{}", aim_transport::bench::markdown_table(&rows));
             Ok(())
         }
@@ -141,12 +149,104 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        BenchCommand::TransportPeer { config, key } => {
+        BenchCommand::TransportPeer {
+            config,
+            key,
+            codec: name,
+            payload,
+            iceoryx2_floor,
+        } => {
             let text = std::fs::read_to_string(&config)
                 .with_context(|| format!("reading {}", config.display()))?;
             let cfg: aim_transport::TransportConfig = toml::from_str(&text)?;
-            aim_transport::bench::run_peer(&cfg, &key)?;
+            if iceoryx2_floor {
+                aim_transport::bench::run_floor_peer(&cfg, &key)?;
+            } else {
+                aim_transport::bench::run_peer(&cfg, &key, codec(&name, payload)?)?;
+            }
             Ok(())
         }
+    }
+}
+
+/// The codecs of `aim bench transport`: the transport's `raw` and the
+/// project's map path, `map`.
+fn codec(
+    name: &str,
+    payload: usize,
+) -> Result<Box<dyn aim_transport::bench::BenchCodec>, aim_transport::TransportError> {
+    match name {
+        "map" => Ok(Box::new(MapPathCodec::new(payload))),
+        other => aim_transport::bench::raw_codec(other, payload),
+    }
+}
+
+/// The project's map path: an agent's `MapUpdate` of a full frame, its cells
+/// encoded from a map patch straight into the transport's buffer (as the
+/// agents and the planner write theirs); the receiver decodes and validates it into cells (as
+/// the planner does with every update). One byte per cell (`ROS_I8`, not the
+/// agents' run-length default) so a square patch of about `payload` cells
+/// makes a message of about `payload` bytes. The phase rides in `seq`.
+struct MapPathCodec {
+    robot: aim_proto::RobotId,
+    geometry: aim_mapping::GridGeometry,
+    patch: aim_mapping::MapPatch,
+    limits: aim_proto::WireLimits,
+}
+
+impl MapPathCodec {
+    fn new(payload: usize) -> Self {
+        use aim_mapping::{CellRegion, CellState};
+        let side = ((payload as f64).sqrt() as u32).max(1);
+        let geometry =
+            aim_mapping::GridGeometry::new(side, side, 0.05, aim_mapping::WorldPoint::default());
+        let cells = (0..geometry.len())
+            .map(|i| match (i * 7919) % 10 {
+                0..=5 => CellState::Free,
+                6 => CellState::Occupied,
+                _ => CellState::Unknown,
+            })
+            .collect();
+        Self {
+            robot: aim_proto::RobotId::new("robot0".to_owned()).expect("a valid robot id"),
+            geometry,
+            patch: aim_mapping::MapPatch {
+                region: CellRegion::new(0, 0, side, side),
+                cells,
+            },
+            limits: aim_proto::WireLimits::default(),
+        }
+    }
+}
+
+impl aim_transport::bench::BenchCodec for MapPathCodec {
+    fn put(
+        &self,
+        publisher: &dyn aim_transport::Publisher,
+        phase: u8,
+        stamp_ns: u64,
+    ) -> Result<(), aim_transport::TransportError> {
+        let msg = aim_proto::encode::map_update_message(
+            &self.robot,
+            aim_proto::encode::MapUpdateParts {
+                seq: u64::from(phase),
+                stamp_ns,
+                geometry: &self.geometry,
+                patch: &self.patch,
+                full_frame: true,
+                encoding: aim_proto::pb::CellEncoding::RosI8,
+            },
+        );
+        publisher.put_with(msg.encoded_len(), &mut |buf| msg.encode_raw(buf))
+    }
+
+    fn latency_gap(&self) -> std::time::Duration {
+        // Building and decoding a full frame takes far longer than a raw copy.
+        std::time::Duration::from_millis(3)
+    }
+
+    fn read(&self, payload: &[u8]) -> Option<(u8, u64, usize)> {
+        let delta = aim_proto::validate::map_update(payload, &self.limits).ok()?;
+        Some((delta.seq as u8, delta.stamp_ns, payload.len()))
     }
 }

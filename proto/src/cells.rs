@@ -14,22 +14,69 @@ pub fn encode_cells(cells: &[CellState], encoding: CellEncoding) -> Vec<u8> {
 
 pub fn encode_cells_into(cells: &[CellState], encoding: CellEncoding, out: &mut Vec<u8>) {
     out.clear();
+    out.reserve(encoded_cells_len(cells, encoding));
+    write_cells(cells, encoding, out);
+}
+
+/// Bytes [`write_cells`] writes for `cells`.
+pub fn encoded_cells_len(cells: &[CellState], encoding: CellEncoding) -> usize {
+    match encoding {
+        CellEncoding::RleRosI8 => runs(cells)
+            .map(|(run, _)| prost::encoding::encoded_len_varint(run) + 1)
+            .sum(),
+        CellEncoding::RosI8 | CellEncoding::Unspecified => cells.len(),
+    }
+}
+
+/// Writes the encoded cells straight into `out` (a loaned transport buffer,
+/// say), through a small staging block rather than one call per byte.
+pub fn write_cells(
+    cells: &[CellState],
+    encoding: CellEncoding,
+    out: &mut impl prost::bytes::BufMut,
+) {
+    const BLOCK: usize = 4096;
+    let mut block = [0u8; BLOCK];
     match encoding {
         CellEncoding::RleRosI8 => {
-            let mut iter = cells.iter().peekable();
-            while let Some(&first) = iter.next() {
-                let mut run: u64 = 1;
-                while iter.next_if_eq(&&first).is_some() {
-                    run += 1;
+            let mut used = 0;
+            for (run, state) in runs(cells) {
+                if used + 11 > BLOCK {
+                    out.put_slice(&block[..used]);
+                    used = 0;
                 }
-                write_varint(out, run);
-                out.push(first.to_ros() as u8);
+                let mut v = run;
+                while v >= 0x80 {
+                    block[used] = (v as u8) | 0x80;
+                    used += 1;
+                    v >>= 7;
+                }
+                block[used] = v as u8;
+                block[used + 1] = state.to_ros() as u8;
+                used += 2;
             }
+            out.put_slice(&block[..used]);
         }
         CellEncoding::RosI8 | CellEncoding::Unspecified => {
-            out.extend(cells.iter().map(|c| c.to_ros() as u8));
+            for chunk in cells.chunks(BLOCK) {
+                for (b, c) in block.iter_mut().zip(chunk) {
+                    *b = c.to_ros() as u8;
+                }
+                out.put_slice(&block[..chunk.len()]);
+            }
         }
     }
+}
+
+/// Runs of equal cells: `(length, state)`.
+fn runs(cells: &[CellState]) -> impl Iterator<Item = (u64, CellState)> + '_ {
+    let mut rest = cells;
+    std::iter::from_fn(move || {
+        let (&first, _) = rest.split_first()?;
+        let len = rest.iter().take_while(|&&c| c == first).count();
+        rest = &rest[len..];
+        Some((len as u64, first))
+    })
 }
 
 /// Decodes `bytes` into exactly `expected` cells.
@@ -50,7 +97,22 @@ pub fn decode_cells(
                     got: bytes.len() as u64,
                 });
             }
-            bytes.iter().map(|&b| value(b)).collect()
+            // Validate first (one branch-free pass), then convert: faster
+            // than collecting a `Result` per cell.
+            if let Some(&bad) = bytes
+                .iter()
+                .find(|&&b| CellState::from_ros(b as i8).is_none())
+            {
+                return Err(WireError::CellValue(bad as i8));
+            }
+            Ok(bytes
+                .iter()
+                .map(|&b| match b {
+                    0 => CellState::Free,
+                    100 => CellState::Occupied,
+                    _ => CellState::Unknown,
+                })
+                .collect())
         }
         CellEncoding::RleRosI8 => {
             let mut cells = Vec::with_capacity(expected.min(1 << 24) as usize);
@@ -84,14 +146,6 @@ pub fn decode_cells(
             Ok(cells)
         }
     }
-}
-
-fn write_varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
 }
 
 fn read_varint(bytes: &[u8], pos: &mut usize) -> Result<u64, WireError> {

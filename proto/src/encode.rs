@@ -2,7 +2,11 @@
 
 use aim_mapping::{CellRegion, GridGeometry, MapPatch, Pose2};
 
-use crate::cells::encode_cells;
+use aim_mapping::CellState;
+use prost::encoding::{encode_key, encode_varint, encoded_len_varint, key_len, WireType};
+use prost::Message;
+
+use crate::cells::{encode_cells, encoded_cells_len, write_cells};
 use crate::pb;
 use crate::{GoalSet, RobotId};
 
@@ -73,6 +77,112 @@ pub fn joint_map_update(parts: MapUpdateParts<'_>) -> pb::JointMapUpdate {
         grid: Some(grid_info(parts.geometry)),
         patch: Some(cell_patch(parts.patch, parts.encoding)),
         full_frame: parts.full_frame,
+    }
+}
+
+/// A map message (`MapUpdate` or `JointMapUpdate`) written straight into the
+/// transport's buffer: the header fields through prost, then the patch with
+/// its cells encoded from the map patch into the buffer, with no encoded copy
+/// of the cells in between ([`map_update`] builds that copy first). The bytes
+/// decode to the same message (the patch field comes last, which protobuf
+/// allows).
+pub struct PatchMessage<'a, M> {
+    /// The message without its patch.
+    head: M,
+    /// Field number of the patch in `M`.
+    patch_field: u32,
+    /// The patch without its cells.
+    patch_head: pb::CellPatch,
+    cells: &'a [CellState],
+    encoding: pb::CellEncoding,
+    cells_len: usize,
+}
+
+/// `CellPatch.cells`.
+const CELLS_FIELD: u32 = 6;
+
+impl<M: Message> PatchMessage<'_, M> {
+    fn patch_len(&self) -> usize {
+        self.patch_head.encoded_len()
+            + key_len(CELLS_FIELD)
+            + encoded_len_varint(self.cells_len as u64)
+            + self.cells_len
+    }
+
+    pub fn encoded_len(&self) -> usize {
+        let patch = self.patch_len();
+        self.head.encoded_len()
+            + key_len(self.patch_field)
+            + encoded_len_varint(patch as u64)
+            + patch
+    }
+
+    /// Writes exactly [`PatchMessage::encoded_len`] bytes.
+    pub fn encode_raw(&self, buf: &mut impl prost::bytes::BufMut) {
+        self.head.encode_raw(buf);
+        encode_key(self.patch_field, WireType::LengthDelimited, buf);
+        encode_varint(self.patch_len() as u64, buf);
+        self.patch_head.encode_raw(buf);
+        encode_key(CELLS_FIELD, WireType::LengthDelimited, buf);
+        encode_varint(self.cells_len as u64, buf);
+        write_cells(self.cells, self.encoding, buf);
+    }
+}
+
+fn patch_head(patch: &MapPatch, encoding: pb::CellEncoding) -> pb::CellPatch {
+    let CellRegion {
+        x,
+        y,
+        width,
+        height,
+    } = patch.region;
+    pb::CellPatch {
+        x,
+        y,
+        width,
+        height,
+        encoding: encoding as i32,
+        cells: Vec::new(),
+    }
+}
+
+/// [`map_update`], written straight into the transport's buffer.
+pub fn map_update_message<'a>(
+    robot: &RobotId,
+    parts: MapUpdateParts<'a>,
+) -> PatchMessage<'a, pb::MapUpdate> {
+    PatchMessage {
+        head: pb::MapUpdate {
+            robot_id: robot.to_string(),
+            seq: parts.seq,
+            stamp_ns: parts.stamp_ns,
+            grid: Some(grid_info(parts.geometry)),
+            patch: None,
+            full_frame: parts.full_frame,
+        },
+        patch_field: 5,
+        patch_head: patch_head(parts.patch, parts.encoding),
+        cells: &parts.patch.cells,
+        encoding: parts.encoding,
+        cells_len: encoded_cells_len(&parts.patch.cells, parts.encoding),
+    }
+}
+
+/// [`joint_map_update`], written straight into the transport's buffer.
+pub fn joint_map_update_message(parts: MapUpdateParts<'_>) -> PatchMessage<'_, pb::JointMapUpdate> {
+    PatchMessage {
+        head: pb::JointMapUpdate {
+            seq: parts.seq,
+            stamp_ns: parts.stamp_ns,
+            grid: Some(grid_info(parts.geometry)),
+            patch: None,
+            full_frame: parts.full_frame,
+        },
+        patch_field: 4,
+        patch_head: patch_head(parts.patch, parts.encoding),
+        cells: &parts.patch.cells,
+        encoding: parts.encoding,
+        cells_len: encoded_cells_len(&parts.patch.cells, parts.encoding),
     }
 }
 

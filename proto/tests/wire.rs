@@ -61,6 +61,71 @@ fn map_update_round_trip_in_both_encodings() {
     }
 }
 
+/// Writes a [`encode::PatchMessage`] into a buffer of exactly its length.
+fn written<M: Message>(msg: &encode::PatchMessage<'_, M>) -> Vec<u8> {
+    let mut out = Vec::with_capacity(msg.encoded_len());
+    msg.encode_raw(&mut out);
+    assert_eq!(out.len(), msg.encoded_len(), "encoded_len is exact");
+    out
+}
+
+#[test]
+fn map_messages_written_in_place_decode_to_the_built_messages() {
+    let g = geometry();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    // Runs of every length (RLE varints of one and two bytes), an empty patch,
+    // a full frame.
+    let runs: Vec<CellState> = (0..g.len())
+        .map(|i| [CellState::Unknown, CellState::Free, CellState::Occupied][(i / 97 + i / 300) % 3])
+        .collect();
+    let noisy: Vec<CellState> = (0..g.len())
+        .map(|_| [CellState::Unknown, CellState::Free, CellState::Occupied][rng.random_range(0..3)])
+        .collect();
+    let patches = [
+        patch(),
+        MapPatch {
+            region: CellRegion::new(0, 0, 0, 0),
+            cells: Vec::new(),
+        },
+        MapPatch {
+            region: CellRegion::new(0, 0, g.width, g.height),
+            cells: runs,
+        },
+        MapPatch {
+            region: CellRegion::new(0, 0, g.width, g.height),
+            cells: noisy,
+        },
+    ];
+    for p in &patches {
+        for enc in [CellEncoding::RosI8, CellEncoding::RleRosI8] {
+            let parts = || MapUpdateParts {
+                seq: 7,
+                stamp_ns: 99,
+                geometry: &g,
+                patch: p,
+                full_frame: p.region.len() == g.len(),
+                encoding: enc,
+            };
+            let bytes = written(&encode::map_update_message(&rid("r1"), parts()));
+            let built = encode::map_update(&rid("r1"), parts());
+            assert_eq!(
+                pb::MapUpdate::decode(bytes.as_slice()).expect("decodes"),
+                built
+            );
+            let joint = written(&encode::joint_map_update_message(parts()));
+            let built = encode::joint_map_update(parts());
+            assert_eq!(
+                pb::JointMapUpdate::decode(joint.as_slice()).expect("decodes"),
+                built
+            );
+            if !p.cells.is_empty() {
+                let got = validate::map_update(&bytes, &WireLimits::default()).expect("valid");
+                assert_eq!(&got.patch, p);
+            }
+        }
+    }
+}
+
 #[test]
 fn joint_map_full_frame_round_trip() {
     let g = geometry();

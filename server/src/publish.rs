@@ -96,7 +96,8 @@ impl JointMapPublisher {
         };
         if let Ok(patch) = map.extract(region) {
             self.seq += 1;
-            let msg = encode::joint_map_update(MapUpdateParts {
+            // Cells go from the patch straight into the transport's buffer.
+            let msg = encode::joint_map_update_message(MapUpdateParts {
                 seq: self.seq,
                 stamp_ns: now_ns(),
                 geometry: map.geometry(),
@@ -104,7 +105,9 @@ impl JointMapPublisher {
                 full_frame: full,
                 encoding: pb::CellEncoding::RleRosI8,
             });
-            put(pubs.map.as_ref(), Topic::PlannerMap, &msg, counters)?;
+            let len = msg.encoded_len();
+            pubs.map.put_with(len, &mut |buf| msg.encode_raw(buf))?;
+            counters.sent(Topic::PlannerMap, len);
             let _ = copy.write_patch(&patch);
             self.publications += 1;
         }
