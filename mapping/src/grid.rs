@@ -18,7 +18,7 @@ impl CellState {
     }
 
     /// ROS `nav_msgs/OccupancyGrid` value: -1 unknown, 0 free, 100 occupied.
-    pub fn to_ros(self) -> i8 {
+    pub const fn to_ros(self) -> i8 {
         match self {
             CellState::Unknown => -1,
             CellState::Free => 0,

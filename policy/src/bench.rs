@@ -213,10 +213,13 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
             ));
         }
     }
-    let mut sides = vec![NetConfig::default().raster_cells];
+    // The paper's raster, half of it, and the shipped model's.
+    let paper_side = NetConfig::default().raster_cells;
+    let mut sides = vec![paper_side, paper_side / 2];
     if let Some(m) = &opts.model {
         sides.push(m.meta.net.raster_cells);
     }
+    sides.dedup();
     progress("SCNet forward in candle ...");
     let candle: Vec<(f64, f64)> = sides
         .iter()

@@ -5,6 +5,22 @@ use aim_mapping::CellState;
 use crate::pb::CellEncoding;
 use crate::WireError;
 
+/// The ROS byte of each [`CellState`] (by discriminant).
+const ROS_BYTE: [u8; 3] = [
+    CellState::Unknown.to_ros() as u8,
+    CellState::Free.to_ros() as u8,
+    CellState::Occupied.to_ros() as u8,
+];
+
+/// The cell of each ROS byte, and whether the byte is valid at all.
+const FROM_ROS: [(CellState, bool); 256] = {
+    let mut t = [(CellState::Unknown, false); 256];
+    t[CellState::Unknown.to_ros() as u8 as usize] = (CellState::Unknown, true);
+    t[CellState::Free.to_ros() as u8 as usize] = (CellState::Free, true);
+    t[CellState::Occupied.to_ros() as u8 as usize] = (CellState::Occupied, true);
+    t
+};
+
 /// Encodes cells with the given encoding. `Unspecified` encodes as ROS_I8.
 pub fn encode_cells(cells: &[CellState], encoding: CellEncoding) -> Vec<u8> {
     let mut out = Vec::new();
@@ -59,8 +75,8 @@ pub fn write_cells(
         }
         CellEncoding::RosI8 | CellEncoding::Unspecified => {
             for chunk in cells.chunks(BLOCK) {
-                for (b, c) in block.iter_mut().zip(chunk) {
-                    *b = c.to_ros() as u8;
+                for (b, &c) in block.iter_mut().zip(chunk) {
+                    *b = ROS_BYTE[c as usize];
                 }
                 out.put_slice(&block[..chunk.len()]);
             }
@@ -97,22 +113,26 @@ pub fn decode_cells(
                     got: bytes.len() as u64,
                 });
             }
-            // Validate first (one branch-free pass), then convert: faster
-            // than collecting a `Result` per cell.
-            if let Some(&bad) = bytes
+            // Table lookups with validity folded into the same pass: far
+            // faster than collecting a `Result` per cell.
+            let mut valid = true;
+            let cells: Vec<CellState> = bytes
                 .iter()
-                .find(|&&b| CellState::from_ros(b as i8).is_none())
-            {
+                .map(|&b| {
+                    let (c, ok) = FROM_ROS[b as usize];
+                    valid &= ok;
+                    c
+                })
+                .collect();
+            if !valid {
+                let bad = bytes
+                    .iter()
+                    .find(|&&b| !FROM_ROS[b as usize].1)
+                    .copied()
+                    .unwrap_or(0);
                 return Err(WireError::CellValue(bad as i8));
             }
-            Ok(bytes
-                .iter()
-                .map(|&b| match b {
-                    0 => CellState::Free,
-                    100 => CellState::Occupied,
-                    _ => CellState::Unknown,
-                })
-                .collect())
+            Ok(cells)
         }
         CellEncoding::RleRosI8 => {
             let mut cells = Vec::with_capacity(expected.min(1 << 24) as usize);
