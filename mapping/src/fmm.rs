@@ -195,36 +195,23 @@ impl FastMarching {
     /// Pads the window's part of `slowness` into the solver (values below 1
     /// or not finite read 1).
     fn load_slowness(&mut self, geometry: &GridGeometry, slowness: &[f32]) {
-        let win = self.window;
-        let w = geometry.width as usize;
-        self.slowness.clear();
-        self.slowness.resize(win.len(), 1.0);
-        for wy in 0..win.h {
-            let from = (win.y0 + wy) * w + win.x0;
-            let row = slowness
-                .get(from..(from + win.w).min(slowness.len()))
-                .unwrap_or(&[]);
-            let start = win.padded(wy, 0);
-            for (d, &s) in self.slowness[start..start + row.len()].iter_mut().zip(row) {
-                *d = if s.is_finite() { s.max(1.0) } else { 1.0 };
+        let mut padded = std::mem::take(&mut self.slowness);
+        self.window.pad(geometry, slowness, 1.0, &mut padded, |s| {
+            if s.is_finite() {
+                s.max(1.0)
+            } else {
+                1.0
             }
-        }
+        });
+        self.slowness = padded;
     }
 
     /// Pads the window's part of the `watched` mask into the solver.
     fn load_watched(&mut self, geometry: &GridGeometry, watched: &[bool]) {
-        let win = self.window;
-        let w = geometry.width as usize;
-        self.watched.clear();
-        self.watched.resize(win.len(), false);
-        for wy in 0..win.h {
-            let from = (win.y0 + wy) * w + win.x0;
-            let row = watched
-                .get(from..(from + win.w).min(watched.len()))
-                .unwrap_or(&[]);
-            let start = win.padded(wy, 0);
-            self.watched[start..start + row.len()].copy_from_slice(row);
-        }
+        let mut padded = std::mem::take(&mut self.watched);
+        self.window
+            .pad(geometry, watched, false, &mut padded, |w| w);
+        self.watched = padded;
     }
 
     fn run<W: Watch>(
@@ -399,6 +386,32 @@ impl Window {
             y0,
             w: x1 - x0,
             h: y1 - y0,
+        }
+    }
+
+    /// Copies the window's part of the grid-sized `values` into `padded`
+    /// (resized to the padded window, `fill` elsewhere), through `map`;
+    /// values beyond the end of `values` stay `fill`.
+    fn pad<T: Copy>(
+        &self,
+        geometry: &GridGeometry,
+        values: &[T],
+        fill: T,
+        padded: &mut Vec<T>,
+        map: impl Fn(T) -> T,
+    ) {
+        let w = geometry.width as usize;
+        padded.clear();
+        padded.resize(self.len(), fill);
+        for wy in 0..self.h {
+            let from = (self.y0 + wy) * w + self.x0;
+            let row = values
+                .get(from..(from + self.w).min(values.len()))
+                .unwrap_or(&[]);
+            let start = self.padded(wy, 0);
+            for (d, &v) in padded[start..start + row.len()].iter_mut().zip(row) {
+                *d = map(v);
+            }
         }
     }
 

@@ -21,19 +21,9 @@ pub fn grid_info(g: &GridGeometry) -> pb::GridInfo {
 }
 
 pub fn cell_patch(patch: &MapPatch, encoding: pb::CellEncoding) -> pb::CellPatch {
-    let CellRegion {
-        x,
-        y,
-        width,
-        height,
-    } = patch.region;
     pb::CellPatch {
-        x,
-        y,
-        width,
-        height,
-        encoding: encoding as i32,
         cells: encode_cells(&patch.cells, encoding),
+        ..patch_head(patch, encoding)
     }
 }
 

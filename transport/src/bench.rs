@@ -391,23 +391,33 @@ fn publish_side(
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+    send_phases(options, codec.latency_gap(), &mut |phase| {
+        codec.put(publisher.as_ref(), phase, monotonic_ns())
+    })
+}
+
+/// The publisher's side of every case: 50 warm-up and the paced latency
+/// messages (`gap` apart, so nothing queues), a back-to-back burst, the end
+/// marker. Returns the messages sent.
+fn send_phases(
+    options: &BenchOptions,
+    gap: Duration,
+    send: &mut dyn FnMut(u8) -> Result<(), TransportError>,
+) -> Result<u64, TransportError> {
     let mut sent = 0u64;
-    let mut send = |phase: u8| -> Result<(), TransportError> {
-        codec.put(publisher.as_ref(), phase, monotonic_ns())?;
-        sent += 1;
-        Ok(())
-    };
-    // Warm-up, then paced messages for latency (no queueing), then a burst.
     for _ in 0..50 + options.latency_samples {
         send(PHASE_LATENCY)?;
-        spin_for(codec.latency_gap());
+        sent += 1;
+        spin_for(gap);
     }
     let burst_end = Instant::now() + Duration::from_secs_f64(options.throughput_secs);
     while Instant::now() < burst_end {
         send(PHASE_THROUGHPUT)?;
+        sent += 1;
     }
     std::thread::sleep(Duration::from_millis(200));
     send(PHASE_END)?;
+    sent += 1;
     std::thread::sleep(Duration::from_millis(300));
     Ok(sent)
 }

@@ -9,10 +9,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use super::BenchOptions;
-use super::{
-    spin_for, LatencyRecorder, PeerReport, HEADER, PHASE_END, PHASE_LATENCY, PHASE_THROUGHPUT,
-};
+use super::{send_phases, BenchOptions, LatencyRecorder, PeerReport, HEADER};
 use crate::TransportError;
 
 type Svc = ipc_threadsafe::Service;
@@ -80,35 +77,20 @@ pub(super) fn publish(
         .map(|i| (i * 7) as u8)
         .collect();
     let len = payload.max(HEADER);
-    let mut sent = 0u64;
-    let mut send = |phase: u8| -> Result<(), TransportError> {
+    send_phases(options, Duration::from_micros(300), &mut |phase| {
         let stamp = super::monotonic_ns();
         let mut sample = publisher
             .loan_slice_uninit(len)
             .map_err(|e| err("iceoryx2 loan", e))?;
-        let mem = sample.payload_mut();
-        let mut buf = crate::WriteBuf::from_uninit(mem);
+        let mut buf = crate::WriteBuf::from_uninit(sample.payload_mut());
         buf.write(&[phase]);
         buf.write(&stamp.to_le_bytes());
         buf.write(&body);
         // SAFETY: the header and body fill the whole slice (len bytes).
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| err("iceoryx2 send", e))?;
-        sent += 1;
         Ok(())
-    };
-    for _ in 0..50 + options.latency_samples {
-        send(PHASE_LATENCY)?;
-        spin_for(Duration::from_micros(300));
-    }
-    let burst_end = Instant::now() + Duration::from_secs_f64(options.throughput_secs);
-    while Instant::now() < burst_end {
-        send(PHASE_THROUGHPUT)?;
-    }
-    std::thread::sleep(Duration::from_millis(200));
-    send(PHASE_END)?;
-    std::thread::sleep(Duration::from_millis(300));
-    Ok(sent)
+    })
 }
 
 /// The receiving side: spins on `receive`, prints `READY` then the report.
