@@ -37,6 +37,9 @@ pub struct LatencyRow {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ForwardRow {
     pub side: usize,
+    /// Medians of candle's stages over the timed runs: per layer
+    /// (convolution, bias add, ReLU), milliseconds.
+    pub candle_stages_ms: Vec<(f64, f64, f64)>,
     pub candle_p50_ms: f64,
     pub candle_p99_ms: f64,
     pub torch_p50_ms: Option<f64>,
@@ -105,7 +108,13 @@ fn decision_latency(
     }
 }
 
-fn candle_forward(side: usize, runs: usize) -> Result<(f64, f64), PolicyError> {
+/// p50 and p99 of candle's SCNet forward at `side`, and the median time of
+/// each stage (per layer: convolution, bias add, ReLU) over as many
+/// step-by-step forwards.
+fn candle_forward(
+    side: usize,
+    runs: usize,
+) -> Result<(f64, f64, Vec<(f64, f64, f64)>), PolicyError> {
     let net = NetConfig {
         raster_cells: side,
         funet_pool: 1,
@@ -125,7 +134,24 @@ fn candle_forward(side: usize, runs: usize) -> Result<(f64, f64), PolicyError> {
         std::hint::black_box(p.net.features(&x)?);
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(percentiles(times))
+    let (p50, p99) = percentiles(times);
+    let staged: Vec<_> = (0..runs)
+        .map(|_| p.net.features_timed(&x).map(|(_, t)| t))
+        .collect::<Result<_, _>>()?;
+    let median = |f: &dyn Fn(&crate::nets::encoders::ForwardTimes) -> f64| {
+        percentiles(staged.iter().map(f).collect()).0
+    };
+    let layers = staged.first().map_or(0, |t| t.conv_ms.len());
+    let stages = (0..layers)
+        .map(|l| {
+            (
+                median(&|t| t.conv_ms[l]),
+                median(&|t| t.bias_ms[l]),
+                median(&|t| t.relu_ms[l]),
+            )
+        })
+        .collect();
+    Ok((p50, p99, stages))
 }
 
 /// Creates the venv with PyTorch if needed and runs the baseline script.
@@ -221,7 +247,7 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
     }
     sides.dedup();
     progress("SCNet forward in candle ...");
-    let candle: Vec<(f64, f64)> = sides
+    let candle: Vec<(f64, f64, Vec<(f64, f64, f64)>)> = sides
         .iter()
         .map(|&s| candle_forward(s, opts.forwards))
         .collect::<Result<_, _>>()?;
@@ -235,6 +261,7 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
     let forwards = (0..sides.len())
         .map(|i| ForwardRow {
             side: sides[i],
+            candle_stages_ms: candle[i].2.clone(),
             candle_p50_ms: candle[i].0,
             candle_p99_ms: candle[i].1,
             torch_p50_ms: torch_rows[i].map(|t| t.0),
@@ -293,6 +320,27 @@ pub fn markdown(r: &BenchReport) -> String {
             t(f.torch_p50_ms),
             t(f.torch_p99_ms),
             ratio
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nWhere candle's SCNet forward spends its time (medians of step-by-step forwards, ms; per layer: convolution / bias add / ReLU):\n"
+    );
+    let _ = writeln!(s, "| input | layer 1 | layer 2 | layer 3 | layer 4 | layer 5 | conv total | bias + ReLU total |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---:|---:|");
+    for f in &r.forwards {
+        let cells: Vec<String> = f
+            .candle_stages_ms
+            .iter()
+            .map(|(c, b, r)| format!("{c:.2} / {b:.2} / {r:.2}"))
+            .collect();
+        let conv: f64 = f.candle_stages_ms.iter().map(|t| t.0).sum();
+        let rest: f64 = f.candle_stages_ms.iter().map(|t| t.1 + t.2).sum();
+        let _ = writeln!(
+            s,
+            "| 5 x {0} x {0} | {1} | {conv:.2} | {rest:.2} |",
+            f.side,
+            cells.join(" | ")
         );
     }
     if let Some(e) = &r.torch_error {

@@ -166,6 +166,14 @@ impl AimNet {
         self.scnet.forward(rasters)
     }
 
+    /// [`AimNet::features`] with the time of every stage (`aim bench policy`).
+    pub fn features_timed(
+        &self,
+        rasters: &Tensor,
+    ) -> Result<(Tensor, crate::nets::encoders::ForwardTimes)> {
+        self.scnet.forward_timed(rasters)
+    }
+
     /// State value `[B]`: FUNet(F - F_hat) with the privileged features, or
     /// FUNet(F) without (the `--no-privileged` ablation and deployment).
     pub fn value(&self, features: &Tensor, privileged: Option<&Tensor>) -> Result<Tensor> {

@@ -112,6 +112,51 @@ impl Module for ScNet {
     }
 }
 
+/// Where one SCNet forward spends its time, milliseconds (`aim bench policy`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ForwardTimes {
+    /// Per layer: the convolution alone (no bias).
+    pub conv_ms: Vec<f64>,
+    /// Per layer: the bias add.
+    pub bias_ms: Vec<f64>,
+    /// Per layer: the ReLU (0 for the last layer, which has none).
+    pub relu_ms: Vec<f64>,
+}
+
+impl ScNet {
+    /// [`Module::forward`] step by step, timing the convolution, the bias add
+    /// and the ReLU of every layer (the same result).
+    pub fn forward_timed(&self, xs: &Tensor) -> Result<(Tensor, ForwardTimes)> {
+        use std::time::Instant;
+        let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
+        let mut times = ForwardTimes::default();
+        let mut x = xs.clone();
+        for (i, c) in self.convs.iter().enumerate() {
+            let cfg = c.config();
+            let t = Instant::now();
+            x = x.conv2d(
+                c.weight(),
+                cfg.padding,
+                cfg.stride,
+                cfg.dilation,
+                cfg.groups,
+            )?;
+            times.conv_ms.push(ms(t));
+            let t = Instant::now();
+            if let Some(b) = c.bias() {
+                x = x.broadcast_add(&b.reshape((1, b.dims1()?, 1, 1))?)?;
+            }
+            times.bias_ms.push(ms(t));
+            let t = Instant::now();
+            if i + 1 < self.convs.len() {
+                x = x.relu()?;
+            }
+            times.relu_ms.push(ms(t));
+        }
+        Ok((x, times))
+    }
+}
+
 /// Feature utilisation network: average-pool the feature difference to
 /// `funet_pool x funet_pool`, flatten, 3-layer MLP to the state value.
 #[derive(Debug, Clone)]
@@ -212,5 +257,30 @@ impl NodeEncoder {
 impl Module for NodeEncoder {
     fn forward(&self, xs: &Tensor) -> Result<Tensor> {
         self.mlp.forward(xs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device};
+    use candle_nn::VarMap;
+
+    #[test]
+    fn the_timed_forward_is_the_forward() -> Result<()> {
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let cfg = NetConfig {
+            raster_cells: 32,
+            ..NetConfig::default()
+        };
+        let net = ScNet::new(&cfg, vb)?;
+        let x = Tensor::rand(0f32, 1f32, (1, MAP_CHANNELS, 32, 32), &Device::Cpu)?;
+        let plain = net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+        let (timed, times) = net.forward_timed(&x)?;
+        assert_eq!(timed.flatten_all()?.to_vec1::<f32>()?, plain);
+        assert_eq!(times.conv_ms.len(), 5);
+        assert!(times.conv_ms.iter().all(|t| t.is_finite() && *t >= 0.0));
+        Ok(())
     }
 }
