@@ -108,13 +108,18 @@ fn decision_latency(
     }
 }
 
+/// Candle's SCNet forward at one side.
+struct CandleTimes {
+    p50_ms: f64,
+    p99_ms: f64,
+    /// Per layer: median convolution, bias add and ReLU, milliseconds.
+    stages_ms: Vec<(f64, f64, f64)>,
+}
+
 /// p50 and p99 of candle's SCNet forward at `side`, and the median time of
 /// each stage (per layer: convolution, bias add, ReLU) over as many
 /// step-by-step forwards.
-fn candle_forward(
-    side: usize,
-    runs: usize,
-) -> Result<(f64, f64, Vec<(f64, f64, f64)>), PolicyError> {
+fn candle_forward(side: usize, runs: usize) -> Result<CandleTimes, PolicyError> {
     let net = NetConfig {
         raster_cells: side,
         funet_pool: 1,
@@ -151,7 +156,11 @@ fn candle_forward(
             )
         })
         .collect();
-    Ok((p50, p99, stages))
+    Ok(CandleTimes {
+        p50_ms: p50,
+        p99_ms: p99,
+        stages_ms: stages,
+    })
 }
 
 /// Creates the venv with PyTorch if needed and runs the baseline script.
@@ -247,7 +256,7 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
     }
     sides.dedup();
     progress("SCNet forward in candle ...");
-    let candle: Vec<(f64, f64, Vec<(f64, f64, f64)>)> = sides
+    let candle: Vec<CandleTimes> = sides
         .iter()
         .map(|&s| candle_forward(s, opts.forwards))
         .collect::<Result<_, _>>()?;
@@ -261,9 +270,9 @@ pub fn run(opts: &BenchOptions, progress: &dyn Fn(&str)) -> Result<BenchReport, 
     let forwards = (0..sides.len())
         .map(|i| ForwardRow {
             side: sides[i],
-            candle_stages_ms: candle[i].2.clone(),
-            candle_p50_ms: candle[i].0,
-            candle_p99_ms: candle[i].1,
+            candle_stages_ms: candle[i].stages_ms.clone(),
+            candle_p50_ms: candle[i].p50_ms,
+            candle_p99_ms: candle[i].p99_ms,
             torch_p50_ms: torch_rows[i].map(|t| t.0),
             torch_p99_ms: torch_rows[i].map(|t| t.1),
         })
