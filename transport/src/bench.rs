@@ -332,6 +332,7 @@ fn run_case(
 }
 
 /// An iceoryx2 service name for the floor rows (no Zenoh-style key rules).
+#[cfg(feature = "iceoryx2")]
 fn floor_service(key: &str) -> String {
     format!("aim-floor/{key}")
 }
