@@ -51,21 +51,37 @@ pub struct MapUpdateParts<'a> {
 
 pub fn map_update(robot: &RobotId, parts: MapUpdateParts<'_>) -> pb::MapUpdate {
     pb::MapUpdate {
-        robot_id: robot.to_string(),
-        seq: parts.seq,
-        stamp_ns: parts.stamp_ns,
-        grid: Some(grid_info(parts.geometry)),
         patch: Some(cell_patch(parts.patch, parts.encoding)),
-        full_frame: parts.full_frame,
+        ..map_update_head(robot, &parts)
     }
 }
 
 pub fn joint_map_update(parts: MapUpdateParts<'_>) -> pb::JointMapUpdate {
     pb::JointMapUpdate {
+        patch: Some(cell_patch(parts.patch, parts.encoding)),
+        ..joint_map_update_head(&parts)
+    }
+}
+
+/// A `MapUpdate` without its patch.
+fn map_update_head(robot: &RobotId, parts: &MapUpdateParts<'_>) -> pb::MapUpdate {
+    pb::MapUpdate {
+        robot_id: robot.to_string(),
         seq: parts.seq,
         stamp_ns: parts.stamp_ns,
         grid: Some(grid_info(parts.geometry)),
-        patch: Some(cell_patch(parts.patch, parts.encoding)),
+        patch: None,
+        full_frame: parts.full_frame,
+    }
+}
+
+/// A `JointMapUpdate` without its patch.
+fn joint_map_update_head(parts: &MapUpdateParts<'_>) -> pb::JointMapUpdate {
+    pb::JointMapUpdate {
+        seq: parts.seq,
+        stamp_ns: parts.stamp_ns,
+        grid: Some(grid_info(parts.geometry)),
+        patch: None,
         full_frame: parts.full_frame,
     }
 }
@@ -91,7 +107,20 @@ pub struct PatchMessage<'a, M> {
 /// `CellPatch.cells`.
 const CELLS_FIELD: u32 = 6;
 
-impl<M: Message> PatchMessage<'_, M> {
+impl<'a, M: Message> PatchMessage<'a, M> {
+    /// `head` (the message without its patch) with `parts`' patch as field
+    /// `patch_field`.
+    fn new(head: M, patch_field: u32, parts: MapUpdateParts<'a>) -> Self {
+        Self {
+            head,
+            patch_field,
+            patch_head: patch_head(parts.patch, parts.encoding),
+            cells: &parts.patch.cells,
+            encoding: parts.encoding,
+            cells_len: encoded_cells_len(&parts.patch.cells, parts.encoding),
+        }
+    }
+
     fn patch_len(&self) -> usize {
         self.patch_head.encoded_len()
             + key_len(CELLS_FIELD)
@@ -141,39 +170,12 @@ pub fn map_update_message<'a>(
     robot: &RobotId,
     parts: MapUpdateParts<'a>,
 ) -> PatchMessage<'a, pb::MapUpdate> {
-    PatchMessage {
-        head: pb::MapUpdate {
-            robot_id: robot.to_string(),
-            seq: parts.seq,
-            stamp_ns: parts.stamp_ns,
-            grid: Some(grid_info(parts.geometry)),
-            patch: None,
-            full_frame: parts.full_frame,
-        },
-        patch_field: 5,
-        patch_head: patch_head(parts.patch, parts.encoding),
-        cells: &parts.patch.cells,
-        encoding: parts.encoding,
-        cells_len: encoded_cells_len(&parts.patch.cells, parts.encoding),
-    }
+    PatchMessage::new(map_update_head(robot, &parts), 5, parts)
 }
 
 /// [`joint_map_update`], written straight into the transport's buffer.
 pub fn joint_map_update_message(parts: MapUpdateParts<'_>) -> PatchMessage<'_, pb::JointMapUpdate> {
-    PatchMessage {
-        head: pb::JointMapUpdate {
-            seq: parts.seq,
-            stamp_ns: parts.stamp_ns,
-            grid: Some(grid_info(parts.geometry)),
-            patch: None,
-            full_frame: parts.full_frame,
-        },
-        patch_field: 4,
-        patch_head: patch_head(parts.patch, parts.encoding),
-        cells: &parts.patch.cells,
-        encoding: parts.encoding,
-        cells_len: encoded_cells_len(&parts.patch.cells, parts.encoding),
-    }
+    PatchMessage::new(joint_map_update_head(&parts), 4, parts)
 }
 
 pub fn goal_assignment(set: &GoalSet) -> pb::GoalAssignment {
