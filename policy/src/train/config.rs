@@ -75,6 +75,15 @@ pub struct TrainConfig {
     /// soft targets are formed: a deviation must save more than that to be
     /// labelled better (a single rollout's few-step wins are mostly noise).
     pub base_margin_steps: f64,
+    /// What DAgger fits to the teacher's rollout scores.
+    pub dagger_target: DaggerTarget,
+    /// [`DaggerTarget::ExpectedSteps`]: one nat of logit difference per this
+    /// many steps of rollout difference.
+    pub expected_scale_steps: f64,
+    /// [`DaggerTarget::ExpectedSteps`]: rollout differences to the robot's
+    /// mean are clipped to this many steps (a rollout that failed to reach
+    /// 95 % scores thousands).
+    pub expected_clip_steps: f64,
     /// Labelled decisions kept for training (the DAgger aggregate; the
     /// oldest are dropped first; a resumed run starts it empty).
     pub replay_capacity: usize,
@@ -101,6 +110,25 @@ pub struct TrainConfig {
     /// at this temperature (below 1: closer to the greedy policy that is
     /// deployed; the PPO loss uses the same sharpened distribution).
     pub sample_temperature: f64,
+}
+
+/// What DAgger fits to the teacher's rollout scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DaggerTarget {
+    /// Cross-entropy against a softmax of minus each robot's rollout scores
+    /// (`soft_target_steps`): the network learns how often a candidate is
+    /// the best on the true map.
+    #[default]
+    SoftArgmin,
+    /// Least squares between each robot's logit differences and minus its
+    /// rollout-score differences (`expected_scale_steps`, clipped at
+    /// `expected_clip_steps`), plus the cross-entropy of the candidate set:
+    /// the network learns the expected steps of each candidate given what
+    /// it sees, so its greedy choice is the one-step improvement on the base
+    /// planner under the learner's own uncertainty, not the choice a
+    /// clairvoyant teacher makes most often.
+    ExpectedSteps,
 }
 
 /// PPO's reward.
@@ -193,6 +221,9 @@ impl Default for TrainConfig {
             label_share: 0.5,
             soft_target_steps: 4.0,
             base_margin_steps: 0.0,
+            dagger_target: DaggerTarget::SoftArgmin,
+            expected_scale_steps: 8.0,
+            expected_clip_steps: 48.0,
             replay_capacity: 20_000,
             dagger_epochs: 4,
             dagger_lr: 1e-3,
@@ -304,6 +335,11 @@ impl TrainConfig {
             }
             if !(self.base_margin_steps.is_finite() && self.base_margin_steps >= 0.0) {
                 return bad("base_margin_steps must be zero or positive");
+            }
+            if !(self.expected_scale_steps.is_finite() && self.expected_scale_steps > 0.0)
+                || !(self.expected_clip_steps.is_finite() && self.expected_clip_steps > 0.0)
+            {
+                return bad("expected_scale_steps and expected_clip_steps must be positive");
             }
             if self.replay_capacity < self.minibatch || self.dagger_epochs == 0 {
                 return bad("replay_capacity must hold a minibatch, dagger_epochs be positive");

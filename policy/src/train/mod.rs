@@ -14,7 +14,7 @@ pub mod curves;
 pub mod rollout;
 pub mod update;
 
-pub use config::{Companion, Reward, TrainConfig};
+pub use config::{Companion, DaggerTarget, Reward, TrainConfig};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -455,12 +455,12 @@ impl Trainer<'_> {
                 let batch: Vec<&Transition> = (0..cfg.minibatch.min(self.replay.len()))
                     .map(|_| &self.replay[rng.random_range(0..self.replay.len())])
                     .collect();
-                let (loss, l) = update::dagger_loss(&self.policy.net, &batch)?;
+                let (loss, l) = update::dagger_loss(&self.policy.net, &batch, cfg)?;
                 update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 done += 1;
                 for (k, c) in self.companions.iter_mut().enumerate() {
-                    let (loss, l) = update::dagger_loss(&c.policy.net, &batch)?;
+                    let (loss, l) = update::dagger_loss(&c.policy.net, &batch, cfg)?;
                     let vars = c.policy.varmap.all_vars();
                     update::step(&mut c.opt, &vars, &loss, cfg.grad_clip)?;
                     companion_loss[k] += l.policy;

@@ -27,6 +27,10 @@ pub struct Transition {
     /// DAgger: the teacher's soft target per robot, `(frontier node,
     /// probability)` (empty: no label for that robot).
     pub soft_targets: Vec<Vec<(usize, f32)>>,
+    /// DAgger: the teacher's rollout score per robot and candidate,
+    /// `(frontier node, steps to 95 % coverage)`, the base margin applied
+    /// (empty: no label for that robot).
+    pub scores: Vec<Vec<(usize, f32)>>,
 }
 
 impl Transition {
@@ -141,6 +145,7 @@ pub fn run(
             steps: outcome.steps_taken,
             done: outcome.done || stop,
             soft_targets: Vec::new(),
+            scores: Vec::new(),
         });
         if stop {
             break;
@@ -161,20 +166,20 @@ pub struct TargetShape {
     pub base_margin_steps: f64,
 }
 
-/// The teacher's scores as soft targets over the network's frontier nodes:
-/// candidate j gets weight `exp(-(s_j - s_min) / temperature)`, the base
-/// proposal's score lowered by the margin first; candidates outside the
-/// network's frontier set are dropped.
-pub fn soft_targets(
+/// The teacher's rollout scores per robot over the network's frontier nodes,
+/// `(node, steps)`: the base proposal's score lowered by the margin;
+/// candidates outside the network's frontier set and failed rollouts are
+/// dropped.
+pub fn candidate_scores(
     advice: &Advice,
     input: &PolicyInput,
     shape: TargetShape,
-) -> Vec<Vec<(usize, f32)>> {
+) -> Vec<Vec<(usize, f64)>> {
     advice
         .robots
         .iter()
         .map(|robot| {
-            let scored: Vec<(usize, f64)> = robot
+            robot
                 .scores
                 .iter()
                 .filter(|(_, s)| s.is_finite())
@@ -192,7 +197,17 @@ pub fn soft_targets(
                         .position(|&k| k == c)
                         .map(|j| (j, s))
                 })
-                .collect();
+                .collect()
+        })
+        .collect()
+}
+
+/// Soft targets from [`candidate_scores`]: candidate j gets weight
+/// `exp(-(s_j - s_min) / temperature)`, normalised per robot.
+pub fn soft_targets(scores: &[Vec<(usize, f64)>], shape: TargetShape) -> Vec<Vec<(usize, f32)>> {
+    scores
+        .iter()
+        .map(|scored| {
             let Some(best) = scored.iter().map(|&(_, s)| s).min_by(f64::total_cmp) else {
                 return Vec::new();
             };
@@ -237,7 +252,8 @@ pub fn run_dagger(
             let advice = teacher.advise(&env);
             labels += 1;
             gain += advice.base_score - advice.score;
-            let soft = soft_targets(&advice, &input, shape);
+            let scores = candidate_scores(&advice, &input, shape);
+            let soft = soft_targets(&scores, shape);
             if soft.iter().any(|t| !t.is_empty()) {
                 transitions.push(Transition {
                     input,
@@ -247,6 +263,10 @@ pub fn run_dagger(
                     steps: 0,
                     done: false,
                     soft_targets: soft,
+                    scores: scores
+                        .into_iter()
+                        .map(|row| row.into_iter().map(|(j, s)| (j, s as f32)).collect())
+                        .collect(),
                 });
             }
         }

@@ -6,7 +6,7 @@ use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
 use candle_nn::Optimizer;
 
 use super::rollout::Transition;
-use super::TrainConfig;
+use super::{DaggerTarget, TrainConfig};
 use crate::config::MAP_CHANNELS;
 use crate::model::AimNet;
 use crate::planner::{action_log_prob, choice_entropy, temper};
@@ -188,41 +188,54 @@ pub fn minibatch_loss(
     Ok((total, losses))
 }
 
-/// DAgger's loss on a minibatch of labelled transitions: the cross-entropy
-/// of each labelled robot's assignment distribution against the teacher's
-/// soft target, averaged over labelled robots, then over transitions.
-pub fn dagger_loss(net: &AimNet, batch: &[&Transition]) -> Result<(Tensor, Losses)> {
+/// DAgger's loss on a minibatch of labelled transitions, per
+/// [`TrainConfig::dagger_target`], averaged over labelled robots, then over
+/// transitions; the entropy of the labelled robots' distributions is
+/// reported beside it.
+pub fn dagger_loss(
+    net: &AimNet,
+    batch: &[&Transition],
+    cfg: &TrainConfig,
+) -> Result<(Tensor, Losses)> {
     let features = if net.config().map_features {
         let partial: Vec<&[f32]> = batch.iter().map(|t| t.input.raster.as_slice()).collect();
         Some(net.features(&net.rasters(&partial, MAP_CHANNELS)?)?)
     } else {
         None
     };
+    let dev = net.device();
     let mut terms = Vec::new();
     let mut entropies = Vec::new();
     for (i, t) in batch.iter().enumerate() {
         let (nr, nf) = (t.input.robot_count(), t.input.frontier_count());
-        let labelled = t.soft_targets.iter().filter(|s| !s.is_empty()).count();
+        let labelled = t.scores.iter().filter(|s| !s.is_empty()).count();
         if labelled == 0 || nf == 0 {
             continue;
         }
         let f = features.as_ref().map(|f| f.get(i)).transpose()?;
         let lp = net.assignment(&t.input, f.as_ref())?;
-        let mut q = vec![0.0f32; nr * nf];
         let mut rows = vec![0.0f32; nr];
-        for (r, target) in t.soft_targets.iter().enumerate().take(nr) {
-            for &(j, p) in target {
-                q[r * nf + j] = p;
-            }
-            rows[r] = f32::from(u8::from(!target.is_empty()));
+        for (r, s) in t.scores.iter().enumerate().take(nr) {
+            rows[r] = f32::from(u8::from(!s.is_empty()));
         }
-        let q = Tensor::from_vec(q, (nr, nf), net.device())?;
-        let rows = Tensor::from_vec(rows, (nr, 1), net.device())?;
-        terms.push(((q * &lp)?.sum_all()? / -(labelled as f64))?);
+        let rows = Tensor::from_vec(rows, (nr, 1), dev)?;
+        let term = match cfg.dagger_target {
+            DaggerTarget::SoftArgmin => {
+                let q = dense(&t.soft_targets, nr, nf, dev)?;
+                ((q * &lp)?.sum_all()? / -(labelled as f64))?
+            }
+            DaggerTarget::ExpectedSteps => expected_steps_term(
+                &lp,
+                &t.scores,
+                cfg.expected_scale_steps,
+                cfg.expected_clip_steps,
+            )?,
+        };
+        terms.push(term);
         let h = (lp.exp()? * &lp)?.broadcast_mul(&rows)?.sum_all()?.neg()?;
         entropies.push(h);
     }
-    let zero = Tensor::zeros((), candle_core::DType::F32, net.device())?;
+    let zero = Tensor::zeros((), candle_core::DType::F32, dev)?;
     let loss = mean(&terms, &zero)?;
     let entropy = mean(&entropies, &zero)?;
     let losses = Losses {
@@ -231,6 +244,79 @@ pub fn dagger_loss(net: &AimNet, batch: &[&Transition]) -> Result<(Tensor, Losse
         ..Losses::default()
     };
     Ok((loss, losses))
+}
+
+/// `(node, value)` lists per robot as a dense `[nr, nf]` matrix (0 elsewhere).
+fn dense(
+    per_robot: &[Vec<(usize, f32)>],
+    nr: usize,
+    nf: usize,
+    dev: &candle_core::Device,
+) -> Result<Tensor> {
+    let mut m = vec![0.0f32; nr * nf];
+    for (r, row) in per_robot.iter().enumerate().take(nr) {
+        for &(j, v) in row {
+            if j < nf {
+                m[r * nf + j] = v;
+            }
+        }
+    }
+    Tensor::from_vec(m, (nr, nf), dev)
+}
+
+/// [`DaggerTarget::ExpectedSteps`] for one decision, averaged over its
+/// labelled robots: per robot with candidate set C and log-probabilities
+/// `lp`, the mean over C of
+/// `((lp_j - mean_C lp) - t_j)^2` with `t_j = -clip(s_j - mean_C s) / scale`,
+/// plus `-log sum_C exp(lp_j)` (the teacher only ever chooses within C).
+/// Least squares makes the logit differences the conditional mean of the
+/// rollout differences given the network's input.
+pub fn expected_steps_term(
+    lp: &Tensor,
+    scores: &[Vec<(usize, f32)>],
+    scale_steps: f64,
+    clip_steps: f64,
+) -> Result<Tensor> {
+    let (nr, nf) = lp.dims2()?;
+    let dev = lp.device();
+    let mut member = vec![0.0f32; nr * nf];
+    let mut target = vec![0.0f32; nr * nf];
+    let mut inv_count = vec![0.0f32; nr];
+    let mut labelled = 0usize;
+    for (r, row) in scores.iter().enumerate().take(nr) {
+        let row: Vec<(usize, f32)> = row.iter().copied().filter(|&(j, _)| j < nf).collect();
+        if row.is_empty() {
+            continue;
+        }
+        labelled += 1;
+        let mean = row.iter().map(|&(_, s)| f64::from(s)).sum::<f64>() / row.len() as f64;
+        for &(j, s) in &row {
+            member[r * nf + j] = 1.0;
+            let d = (f64::from(s) - mean).clamp(-clip_steps, clip_steps);
+            target[r * nf + j] = (-d / scale_steps) as f32;
+        }
+        inv_count[r] = 1.0 / row.len() as f32;
+    }
+    if labelled == 0 {
+        return Tensor::zeros((), lp.dtype(), dev);
+    }
+    let member = Tensor::from_vec(member, (nr, nf), dev)?;
+    let target = Tensor::from_vec(target, (nr, nf), dev)?;
+    let inv_count = Tensor::from_vec(inv_count, (nr, 1), dev)?;
+    let in_set = (lp * &member)?;
+    let row_mean = in_set.sum_keepdim(1)?.broadcast_mul(&inv_count)?;
+    let centred = (lp.broadcast_sub(&row_mean)? * &member)?;
+    let squares = (centred - target)?
+        .sqr()?
+        .sum_keepdim(1)?
+        .broadcast_mul(&inv_count)?
+        .sum_all()?;
+    // Rows without a label have no members: their mass term is skipped by
+    // giving them mass 1 (log 1 = 0).
+    let labelled_rows = inv_count.gt(0.0)?.to_dtype(lp.dtype())?;
+    let mass = ((lp.exp()? * &member)?.sum_keepdim(1)? + labelled_rows.affine(-1.0, 1.0)?)?;
+    let mass_term = mass.clamp(1e-12, 1.0)?.log()?.sum_all()?.neg()?;
+    (squares + mass_term)? / labelled as f64
 }
 
 /// Backward, clip the global gradient norm to `max_norm`, step.
@@ -255,4 +341,92 @@ pub fn step(opt: &mut candle_nn::AdamW, vars: &[Var], loss: &Tensor, max_norm: f
         opt.step(&grads)?;
     }
     Ok(norm)
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor, Var};
+    use candle_nn::Optimizer;
+
+    use super::expected_steps_term;
+
+    /// Log-probabilities of one robot over three frontiers from logits.
+    fn log_probs(logits: &Tensor) -> Tensor {
+        candle_nn::ops::log_softmax(logits, 1).unwrap()
+    }
+
+    #[test]
+    fn logits_that_match_the_score_differences_cost_only_the_outside_mass() {
+        let dev = Device::Cpu;
+        // Candidates 0 and 1 (2 nats apart = 16 steps at 8 steps a nat),
+        // frontier 2 outside the set and far down.
+        let logits = Tensor::new(&[[1.0f32, -1.0, -30.0]], &dev).unwrap();
+        let scores = vec![vec![(0, 100.0f32), (1, 116.0)]];
+        let loss = expected_steps_term(&log_probs(&logits), &scores, 8.0, 48.0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(loss.abs() < 1e-4, "{loss}");
+        // The same differences with mass outside the set cost more.
+        let leaky = Tensor::new(&[[1.0f32, -1.0, 1.0]], &dev).unwrap();
+        let leak = expected_steps_term(&log_probs(&leaky), &scores, 8.0, 48.0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(leak > 0.3, "{leak}");
+        // Unlabelled robots add nothing.
+        let two = Tensor::new(&[[1.0f32, -1.0, -30.0], [5.0, 0.0, 0.0]], &dev).unwrap();
+        let with_unlabelled = expected_steps_term(
+            &log_probs(&two),
+            &[scores[0].clone(), Vec::new()],
+            8.0,
+            48.0,
+        )
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+        assert!((with_unlabelled - loss).abs() < 1e-5);
+    }
+
+    #[test]
+    fn fitted_on_noisy_labels_the_logits_learn_the_expected_steps() {
+        // Candidate 0 is best in three worlds of four by 4 steps and worse
+        // in the fourth by 40: most often best, but 7 steps worse on average.
+        // A soft-argmin target would prefer it; the expected-steps fit must
+        // not.
+        let dev = Device::Cpu;
+        let logits =
+            Var::from_tensor(&Tensor::zeros((1, 3), candle_core::DType::F32, &dev).unwrap())
+                .unwrap();
+        let mut opt = candle_nn::AdamW::new(
+            vec![logits.clone()],
+            candle_nn::ParamsAdamW {
+                lr: 0.05,
+                weight_decay: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let labels = [
+            vec![(0, 96.0f32), (1, 100.0)],
+            vec![(0, 96.0), (1, 100.0)],
+            vec![(0, 96.0), (1, 100.0)],
+            vec![(0, 140.0), (1, 100.0)],
+        ];
+        for step in 0..3000 {
+            let scores = vec![labels[step % 4].clone()];
+            let loss =
+                expected_steps_term(&log_probs(logits.as_tensor()), &scores, 8.0, 48.0).unwrap();
+            opt.backward_step(&loss).unwrap();
+        }
+        let l = logits.as_tensor().to_vec2::<f32>().unwrap()[0].clone();
+        // Expected difference s0 - s1 = (3 * -4 + 40) / 4 = +7 steps, so
+        // logit 0 - logit 1 = -7 / 8 nats (up to the optimiser's noise).
+        let d = l[0] - l[1];
+        assert!((d + 7.0 / 8.0).abs() < 0.1, "logit difference {d}");
+        assert!(
+            l[2] < l[0].min(l[1]),
+            "the outside frontier stays down: {l:?}"
+        );
+    }
 }
