@@ -336,9 +336,8 @@ impl TrainConfig {
             if !(self.base_margin_steps.is_finite() && self.base_margin_steps >= 0.0) {
                 return bad("base_margin_steps must be zero or positive");
             }
-            if !(self.expected_scale_steps.is_finite() && self.expected_scale_steps > 0.0)
-                || !(self.expected_clip_steps.is_finite() && self.expected_clip_steps > 0.0)
-            {
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            if !positive(self.expected_scale_steps) || !positive(self.expected_clip_steps) {
                 return bad("expected_scale_steps and expected_clip_steps must be positive");
             }
             if self.replay_capacity < self.minibatch || self.dagger_epochs == 0 {
