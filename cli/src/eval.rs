@@ -9,9 +9,10 @@ use clap::Args;
 #[derive(Args)]
 pub struct EvalArgs {
     /// Comma-separated planners (default: the classical ones, plus aim and
-    /// ncm when their models are shipped). `rollout-<classical>` adds the
-    /// rollout teacher on that base planner, a privileged reference that
-    /// reads the simulator's ground truth (slow: many rollouts per decision).
+    /// ncm when their models are shipped). `rollout-<planner>` adds the
+    /// rollout teacher on that base planner (classical or learned), a
+    /// privileged reference that reads the simulator's ground truth (slow:
+    /// many rollouts per decision).
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
     /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;

@@ -87,7 +87,7 @@ pub fn evaluate(
     for p in &opts.planners {
         match p.strip_prefix(TEACHER_PREFIX) {
             Some(base) => {
-                RolloutTeacher::new(TeacherConfig::on(base), opts.planner)?;
+                RolloutTeacher::with_factory(TeacherConfig::on(base), opts.planner, factory)?;
             }
             None => {
                 factory.create(p, opts.planner)?;
@@ -118,7 +118,8 @@ pub fn evaluate(
             let name = &opts.planners[pi];
             let r = match name.strip_prefix(TEACHER_PREFIX) {
                 Some(base) => {
-                    let teacher = RolloutTeacher::new(TeacherConfig::on(base), config)?;
+                    let teacher =
+                        RolloutTeacher::with_factory(TeacherConfig::on(base), config, factory)?;
                     let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;
                     run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
                 }

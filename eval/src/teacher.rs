@@ -10,8 +10,12 @@
 //! proposal on ties, so the teacher is never worse than its base policy on the
 //! simulated continuation. It reads the simulator's state, so it is a training
 //! aid and a reference row in evaluations, never a deployable planner.
+//!
+//! The base is any planner a [`PlannerFactory`] makes: a classical one by
+//! default, or a learned one (rolling out the learner itself is one step of
+//! approximate policy iteration).
 
-use aim_planners::{Decision, Planner, PlannerConfig, PlannerError};
+use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory};
 use aim_sim::ExplorationEnv;
 use serde::{Deserialize, Serialize};
 
@@ -74,16 +78,33 @@ pub struct Advice {
     pub rollouts: usize,
 }
 
-pub struct RolloutTeacher {
+pub struct RolloutTeacher<'f> {
     cfg: TeacherConfig,
     planner: PlannerConfig,
+    factory: &'f dyn PlannerFactory,
 }
 
-impl RolloutTeacher {
+impl RolloutTeacher<'static> {
+    /// The teacher on a classical base planner.
     pub fn new(cfg: TeacherConfig, planner: PlannerConfig) -> Result<Self, PlannerError> {
+        RolloutTeacher::with_factory(cfg, planner, &aim_planners::Classical)
+    }
+}
+
+impl<'f> RolloutTeacher<'f> {
+    /// The teacher on the base planner `cfg.base` as `factory` makes it.
+    pub fn with_factory(
+        cfg: TeacherConfig,
+        planner: PlannerConfig,
+        factory: &'f dyn PlannerFactory,
+    ) -> Result<Self, PlannerError> {
         // Fail on an unknown base now, not inside a rollout.
-        aim_planners::classical(&cfg.base, planner)?;
-        Ok(Self { cfg, planner })
+        factory.create(&cfg.base, planner)?;
+        Ok(Self {
+            cfg,
+            planner,
+            factory,
+        })
     }
 
     pub fn config(&self) -> &TeacherConfig {
@@ -91,8 +112,9 @@ impl RolloutTeacher {
     }
 
     fn base(&self) -> Box<dyn Planner> {
-        aim_planners::classical(&self.cfg.base, self.planner)
-            .expect("the base planner was checked in RolloutTeacher::new")
+        self.factory
+            .create(&self.cfg.base, self.planner)
+            .expect("the base planner was checked in RolloutTeacher::with_factory")
     }
 
     /// Steps from `env`'s state, after one decision with `decision`, until the

@@ -75,15 +75,14 @@ impl Registry {
         for s in specs {
             r.insert(&s.label, Policy::load(&s.weights)?);
         }
+        // `rollout-<base>` is the evaluation harness's teacher row: it needs
+        // its base.
+        let wanted: Vec<&str> = wanted
+            .iter()
+            .map(|w| w.strip_prefix(aim_eval::TEACHER_PREFIX).unwrap_or(w))
+            .collect();
         for w in wanted {
-            // `rollout-<base>` is the evaluation harness's teacher row.
-            let teacher = w
-                .strip_prefix(aim_eval::TEACHER_PREFIX)
-                .is_some_and(|base| aim_planners::CLASSICAL.contains(&base));
-            if !teacher
-                && !r.models.contains_key(w)
-                && !aim_planners::CLASSICAL.contains(&w.as_str())
-            {
+            if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w) {
                 match shipped(w) {
                     Some(policy) => r.insert(w, policy?),
                     None => {

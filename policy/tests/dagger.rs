@@ -178,3 +178,130 @@ fn the_dagger_learning_rate_falls_on_a_cosine_from_first_to_last_round() {
         "a final rate above the first is refused"
     );
 }
+
+#[test]
+fn a_teacher_on_the_untrained_residual_learner_advises_as_the_teacher_on_its_base() {
+    // The untrained residual network is CoScan, so rolling it out must
+    // reproduce the classical teacher's every score and choice.
+    let mut cfg = TrainConfig::teacher();
+    cfg.net.map_features = false;
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let weights = scratch.path().join("learner.safetensors");
+    Policy::init(ModelMeta::new(cfg.net.clone()), 5)
+        .expect("init")
+        .save_with_meta(&weights, &ModelMeta::new(cfg.net.clone()))
+        .expect("save");
+    let registry = aim_policy::Registry::load(
+        &[aim_policy::ModelSpec {
+            label: "learner".into(),
+            weights,
+        }],
+        &[],
+    )
+    .expect("registry");
+    let pc = PlannerConfig {
+        seed: 4,
+        ..PlannerConfig::default()
+    };
+    let teacher_cfg = TeacherConfig {
+        candidates: 2,
+        rollout_steps: 60,
+        ..TeacherConfig::default()
+    };
+    let classical = RolloutTeacher::new(teacher_cfg.clone(), pc).expect("classical teacher");
+    let learned = RolloutTeacher::with_factory(
+        TeacherConfig {
+            base: "learner".into(),
+            ..teacher_cfg
+        },
+        pc,
+        &registry,
+    )
+    .expect("learned teacher");
+    let world = Arc::new(World::procedural(SizeClass::Small, 4).expect("world"));
+    let mut env = ExplorationEnv::reset_sampled(world, 3, 4, EnvConfig::default()).expect("env");
+    let mut compared = 0;
+    for _ in 0..2 {
+        let (a, b) = (classical.advise(&env), learned.advise(&env));
+        compared += a.robots.iter().filter(|r| r.scores.len() >= 2).count();
+        assert_eq!(a.decision, b.decision);
+        assert_eq!(a.base_score, b.base_score);
+        for (x, y) in a.robots.iter().zip(&b.robots) {
+            assert_eq!(x, y);
+        }
+        let goals: Vec<_> = a.decision.iter().map(|g| g.target).collect();
+        env.step(&goals).expect("step");
+    }
+    assert!(compared > 0, "some robot had alternatives to score");
+    // An unknown learned base is refused up front.
+    assert!(RolloutTeacher::with_factory(TeacherConfig::on("nobody"), pc, &registry).is_err());
+}
+
+#[test]
+fn a_run_can_start_from_a_model_and_be_taught_by_a_learner() {
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let mut cfg = TrainConfig::teacher();
+    cfg.net.map_features = false;
+    cfg.companions.clear();
+    cfg.maps = vec!["procedural:small:1".into()];
+    cfg.robots = vec![3];
+    cfg.max_steps = 120;
+    cfg.episodes_per_round = 2;
+    cfg.label_share = 1.0;
+    cfg.minibatch = 4;
+    cfg.dagger_rounds = 1;
+    cfg.checkpoint_every = 1;
+    cfg.teacher.candidates = 1;
+    cfg.teacher.rollout_steps = 40;
+    cfg.dagger_target = aim_policy::train::DaggerTarget::ExpectedSteps;
+    let opts = |dir: &std::path::Path| Options {
+        out: dir.to_path_buf(),
+        resume: false,
+        command: "test".into(),
+        commit: "test".into(),
+    };
+    let first_dir = scratch.path().join("first");
+    let first = train(&cfg, &opts(&first_dir), &mut |_| {}).expect("first run");
+    let first_weights = first_dir.join("model.safetensors");
+
+    // Zero rounds from an initial model: the checkpoint is that model.
+    let mut start = cfg.clone();
+    start.init_model = Some(first_weights.clone());
+    start.dagger_rounds = 0;
+    let copy_dir = scratch.path().join("copy");
+    let copy = train(&start, &opts(&copy_dir), &mut |_| {}).expect("copy run");
+    assert_eq!(copy.meta.dagger_rounds_done, 0);
+    let a = first.varmap.data().lock().expect("vars").clone();
+    let b = copy.varmap.data().lock().expect("vars").clone();
+    assert_eq!(a.len(), b.len());
+    for (name, v) in &a {
+        let w = b.get(name).expect("same variables");
+        let diff = (v.as_tensor() - w.as_tensor())
+            .and_then(|d| d.abs())
+            .and_then(|d| d.max_all())
+            .and_then(|d| d.to_scalar::<f32>())
+            .expect("compare");
+        assert_eq!(diff, 0.0, "{name} differs");
+    }
+
+    // One round taught by the first model as the teacher's base.
+    let mut taught = start.clone();
+    taught.dagger_rounds = 1;
+    taught.teacher.base = "first".into();
+    taught.teacher_model = Some(first_weights);
+    let mut rows = Vec::new();
+    let taught_dir = scratch.path().join("taught");
+    let p = train(&taught, &opts(&taught_dir), &mut |r| rows.push(r.clone())).expect("taught");
+    assert_eq!(p.meta.dagger_rounds_done, 1);
+    assert!(
+        rows[0].transitions > 0,
+        "the learner-based teacher labelled"
+    );
+    assert!(rows[0].policy_loss.is_finite());
+    // A base model that does not exist is a clear error, not a panic.
+    taught.teacher_model = Some(scratch.path().join("missing.safetensors"));
+    let err = train(&taught, &opts(&scratch.path().join("bad")), &mut |_| {})
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("missing"), "{err}");
+}

@@ -63,9 +63,17 @@ pub struct TrainConfig {
     /// Checkpoint every this many rounds (and at the end).
     pub checkpoint_every: usize,
     pub grad_clip: f64,
-    /// The DAgger teacher: multi-agent rollout of a classical base planner
-    /// on the simulator's ground truth.
+    /// The DAgger teacher: multi-agent rollout of a base planner on the
+    /// simulator's ground truth.
     pub teacher: TeacherConfig,
+    /// The teacher's base `teacher.base` is the learned planner with these
+    /// weights, not a classical planner: the teacher then improves on that
+    /// learner (one step of approximate policy iteration). Unset: classical.
+    pub teacher_model: Option<std::path::PathBuf>,
+    /// A new run starts the main network from these weights (the same
+    /// network config) instead of a random initialisation; round counts
+    /// start at 0. Ignored on `--resume`.
+    pub init_model: Option<std::path::PathBuf>,
     /// Share of the learner's decisions the teacher labels.
     pub label_share: f64,
     /// Soft-target temperature: a candidate whose rollout took this many
@@ -218,6 +226,8 @@ impl Default for TrainConfig {
             grad_clip: 1.0,
             dagger_rounds: 0,
             teacher: TeacherConfig::default(),
+            teacher_model: None,
+            init_model: None,
             label_share: 0.5,
             soft_target_steps: 4.0,
             base_margin_steps: 0.0,
@@ -324,9 +334,11 @@ impl TrainConfig {
                 return Err(PolicyError::Train(format!("{name} = {v} must be positive")));
             }
         }
-        if self.dagger_rounds > 0 {
+        if self.dagger_rounds > 0 && self.teacher_model.is_none() {
             aim_planners::classical(&self.teacher.base, aim_planners::PlannerConfig::default())
                 .map_err(|e| PolicyError::Train(format!("teacher.base: {e}")))?;
+        }
+        if self.dagger_rounds > 0 {
             if !(self.label_share > 0.0 && self.label_share <= 1.0) {
                 return bad("label_share must lie in (0, 1]");
             }

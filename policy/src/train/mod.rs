@@ -173,6 +173,9 @@ struct Trainer<'a> {
     replay: std::collections::VecDeque<Transition>,
     /// Networks trained on the same minibatches (`TrainConfig::companions`).
     companions: Vec<CompanionRun>,
+    /// Makes the teacher's base planner (classical, or the learned
+    /// `TrainConfig::teacher_model`).
+    teacher_base: Box<dyn aim_planners::PlannerFactory>,
 }
 
 /// A companion network being trained, saved in `<out>/<name>/`.
@@ -401,12 +404,13 @@ impl Trainer<'_> {
         let episodes: Vec<EpisodeLog> = jobs
             .into_par_iter()
             .map(|(world, robots, seed)| {
-                let teacher = aim_eval::RolloutTeacher::new(
+                let teacher = aim_eval::RolloutTeacher::with_factory(
                     cfg.teacher.clone(),
                     aim_planners::PlannerConfig {
                         seed,
                         ..Default::default()
                     },
+                    self.teacher_base.as_ref(),
                 )
                 .map_err(|e| PolicyError::Train(e.to_string()))?;
                 rollout::run_dagger(
@@ -581,7 +585,30 @@ pub fn train(
         let mut meta = ModelMeta::new(cfg.net.clone());
         meta.train = serde_json::to_value(cfg)?;
         std::fs::write(&csv_path, format!("{}\n", csv_header(cfg)))?;
-        (Policy::init(meta, cfg.seed)?, Vec::new())
+        let policy = match &cfg.init_model {
+            Some(path) => {
+                let start = Policy::load(path)?;
+                if start.meta.net != cfg.net {
+                    return Err(PolicyError::Train(format!(
+                        "init_model {} has a different network config than this run's",
+                        path.display()
+                    )));
+                }
+                Policy { meta, ..start }
+            }
+            None => Policy::init(meta, cfg.seed)?,
+        };
+        (policy, Vec::new())
+    };
+    let teacher_base: Box<dyn aim_planners::PlannerFactory> = match &cfg.teacher_model {
+        Some(path) => Box::new(crate::Registry::load(
+            &[crate::ModelSpec {
+                label: cfg.teacher.base.clone(),
+                weights: path.clone(),
+            }],
+            &[],
+        )?),
+        None => Box::new(aim_planners::Classical),
     };
     let mut meta = policy.meta.clone();
     // A resumed run records every command that trained it.
@@ -626,6 +653,7 @@ pub fn train(
         history,
         replay: std::collections::VecDeque::new(),
         companions,
+        teacher_base,
     };
     for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {
