@@ -45,3 +45,14 @@ fn the_registry_builds_every_shipped_planner() {
     }
     aim_eval::conformance::factory_makes_every_name_it_lists(&registry);
 }
+
+#[test]
+fn a_rollout_row_loads_its_learned_base_and_an_unknown_base_is_named() {
+    // `rollout-ncm` needs the shipped ncm as the teacher's base.
+    let registry = Registry::load(&[], &["rollout-ncm".into()]).expect("registry");
+    assert!(registry.names().contains(&"ncm".to_owned()));
+    let err = Registry::load(&[], &["rollout-warp-drive".into()])
+        .err()
+        .expect("an unknown base is refused");
+    assert!(err.to_string().contains("\"warp-drive\""), "{err}");
+}
