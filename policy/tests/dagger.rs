@@ -93,10 +93,9 @@ fn soft_targets_are_distributions_favouring_the_best_rollout() {
     assert!(labelled > 0);
 }
 
-#[test]
-fn a_dagger_run_trains_checkpoints_and_resumes() {
-    let scratch = tempfile::tempdir().expect("temp dir");
-    let dir = scratch.path().join("run");
+/// The teacher preset at the size of a test: one round of two short
+/// episodes on one small world, every decision labelled, one candidate.
+fn tiny_teacher_run() -> TrainConfig {
     let mut cfg = TrainConfig::teacher();
     cfg.maps = vec!["procedural:small:1".into()];
     cfg.robots = vec![3];
@@ -108,6 +107,14 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
     cfg.checkpoint_every = 1;
     cfg.teacher.candidates = 1;
     cfg.teacher.rollout_steps = 40;
+    cfg
+}
+
+#[test]
+fn a_dagger_run_trains_checkpoints_and_resumes() {
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let dir = scratch.path().join("run");
+    let mut cfg = tiny_teacher_run();
     let opts = |resume| Options {
         out: dir.clone(),
         resume,
@@ -240,19 +247,9 @@ fn a_teacher_on_the_untrained_residual_learner_advises_as_the_teacher_on_its_bas
 #[test]
 fn a_run_can_start_from_a_model_and_be_taught_by_a_learner() {
     let scratch = tempfile::tempdir().expect("temp dir");
-    let mut cfg = TrainConfig::teacher();
+    let mut cfg = tiny_teacher_run();
     cfg.net.map_features = false;
     cfg.companions.clear();
-    cfg.maps = vec!["procedural:small:1".into()];
-    cfg.robots = vec![3];
-    cfg.max_steps = 120;
-    cfg.episodes_per_round = 2;
-    cfg.label_share = 1.0;
-    cfg.minibatch = 4;
-    cfg.dagger_rounds = 1;
-    cfg.checkpoint_every = 1;
-    cfg.teacher.candidates = 1;
-    cfg.teacher.rollout_steps = 40;
     cfg.dagger_target = aim_policy::train::DaggerTarget::ExpectedSteps;
     let opts = |dir: &std::path::Path| Options {
         out: dir.to_path_buf(),
