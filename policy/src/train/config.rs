@@ -68,7 +68,9 @@ pub struct TrainConfig {
     pub teacher: TeacherConfig,
     /// The teacher's base `teacher.base` is the learned planner with these
     /// weights, not a classical planner: the teacher then improves on that
-    /// learner (one step of approximate policy iteration). Unset: classical.
+    /// learner (one step of approximate policy iteration); `teacher.base` is
+    /// then the model's label (a label that is also a classical planner's
+    /// name means the model). Unset: a classical base.
     pub teacher_model: Option<std::path::PathBuf>,
     /// A new run starts the main network from these weights (the same
     /// network config) instead of a random initialisation; round counts
