@@ -7,7 +7,7 @@ use std::sync::Arc;
 use aim_eval::{RolloutTeacher, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
-use aim_policy::train::rollout::{candidate_scores, soft_targets, TargetShape};
+use aim_policy::train::rollout::{candidate_scores, soft_targets};
 use aim_policy::train::{train, Options, TrainConfig};
 use aim_policy::{AimPlanner, ModelMeta, Policy};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
@@ -38,18 +38,10 @@ fn soft_targets_are_distributions_favouring_the_best_rollout() {
         let view = env.view(false);
         let input = learner.prepare(&view);
         let advice = teacher.advise(&env);
-        let raw = TargetShape {
-            temperature_steps: 4.0,
-            base_margin_steps: 0.0,
-        };
-        let targets = soft_targets(&candidate_scores(&advice, &input, raw), raw);
+        let targets = soft_targets(&candidate_scores(&advice, &input, 0.0), 4.0);
         // With a margin larger than any rollout, every robot's target is
         // its base proposal (where the network sees the proposal at all).
-        let loyal_shape = TargetShape {
-            base_margin_steps: 1e6,
-            ..raw
-        };
-        let loyal = soft_targets(&candidate_scores(&advice, &input, loyal_shape), loyal_shape);
+        let loyal = soft_targets(&candidate_scores(&advice, &input, 1e6), 4.0);
         for (robot, target) in advice.robots.iter().zip(&loyal) {
             let Some(p) = robot.proposal else { continue };
             let Some(j) = input.candidates.iter().position(|&k| k == p) else {

@@ -420,10 +420,7 @@ impl Trainer<'_> {
                     Arc::clone(&self.policy),
                     &teacher,
                     cfg.label_share,
-                    rollout::TargetShape {
-                        temperature_steps: cfg.soft_target_steps,
-                        base_margin_steps: cfg.base_margin_steps,
-                    },
+                    cfg.base_margin_steps,
                     env_cfg,
                 )
             })

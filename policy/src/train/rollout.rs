@@ -24,9 +24,6 @@ pub struct Transition {
     pub steps: u32,
     /// The episode ended after this decision.
     pub done: bool,
-    /// DAgger: the teacher's soft target per robot, `(frontier node,
-    /// probability)` (empty: no label for that robot).
-    pub soft_targets: Vec<Vec<(usize, f32)>>,
     /// DAgger: the teacher's rollout score per robot and candidate,
     /// `(frontier node, steps to 95 % coverage)`, the base margin applied
     /// (empty: no label for that robot).
@@ -144,7 +141,6 @@ pub fn run(
             new_area_m2: outcome.new_area_m2,
             steps: outcome.steps_taken,
             done: outcome.done || stop,
-            soft_targets: Vec::new(),
             scores: Vec::new(),
         });
         if stop {
@@ -154,27 +150,16 @@ pub fn run(
     Ok(EpisodeLog::of(&env, transitions, 0, 0.0))
 }
 
-/// How the teacher's rollout scores become soft targets.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TargetShape {
-    /// A candidate whose rollout took this many more steps than the best
-    /// gets 1/e of its weight.
-    pub temperature_steps: f64,
-    /// The base planner's proposal scores this many steps better than its
-    /// rollout did: a deviation is labelled better only when it saves more
-    /// than this (single rollouts are noisy; 0 = the raw scores).
-    pub base_margin_steps: f64,
-}
-
 /// The teacher's rollout scores per robot over the network's frontier nodes,
-/// `(node, steps)`: the base proposal's score lowered by the margin;
-/// candidates outside the network's frontier set and failed rollouts are
-/// dropped.
+/// `(node, steps)`: the base proposal's score lowered by `base_margin_steps`
+/// (single rollouts are noisy: a deviation is then labelled better only when
+/// it saves more than that; 0 = the raw scores); candidates outside the
+/// network's frontier set and failed rollouts are dropped.
 pub fn candidate_scores(
     advice: &Advice,
     input: &PolicyInput,
-    shape: TargetShape,
-) -> Vec<Vec<(usize, f64)>> {
+    base_margin_steps: f64,
+) -> Vec<Vec<(usize, f32)>> {
     advice
         .robots
         .iter()
@@ -185,7 +170,7 @@ pub fn candidate_scores(
                 .filter(|(_, s)| s.is_finite())
                 .map(|&(c, s)| {
                     if Some(c) == robot.proposal {
-                        (c, s - shape.base_margin_steps)
+                        (c, s - base_margin_steps)
                     } else {
                         (c, s)
                     }
@@ -195,7 +180,7 @@ pub fn candidate_scores(
                         .candidates
                         .iter()
                         .position(|&k| k == c)
-                        .map(|j| (j, s))
+                        .map(|j| (j, s as f32))
                 })
                 .collect()
         })
@@ -203,17 +188,20 @@ pub fn candidate_scores(
 }
 
 /// Soft targets from [`candidate_scores`]: candidate j gets weight
-/// `exp(-(s_j - s_min) / temperature)`, normalised per robot.
-pub fn soft_targets(scores: &[Vec<(usize, f64)>], shape: TargetShape) -> Vec<Vec<(usize, f32)>> {
+/// `exp(-(s_j - s_min) / temperature_steps)`, normalised per robot.
+pub fn soft_targets(
+    scores: &[Vec<(usize, f32)>],
+    temperature_steps: f64,
+) -> Vec<Vec<(usize, f32)>> {
     scores
         .iter()
         .map(|scored| {
-            let Some(best) = scored.iter().map(|&(_, s)| s).min_by(f64::total_cmp) else {
+            let Some(best) = scored.iter().map(|&(_, s)| s).min_by(f32::total_cmp) else {
                 return Vec::new();
             };
             let weights: Vec<f64> = scored
                 .iter()
-                .map(|&(_, s)| (-(s - best) / shape.temperature_steps.max(1e-6)).exp())
+                .map(|&(_, s)| (-f64::from(s - best) / temperature_steps.max(1e-6)).exp())
                 .collect();
             let total: f64 = weights.iter().sum();
             scored
@@ -227,7 +215,8 @@ pub fn soft_targets(scores: &[Vec<(usize, f64)>], shape: TargetShape) -> Vec<Vec
 
 /// A DAgger episode: the learner drives (greedy), and at a share
 /// `label_share` of its decisions the rollout teacher labels the state with
-/// soft targets. Only labelled decisions are returned as transitions.
+/// its candidates' scores ([`candidate_scores`]). Only labelled decisions are
+/// returned as transitions.
 #[allow(clippy::too_many_arguments)]
 pub fn run_dagger(
     world: Arc<World>,
@@ -236,7 +225,7 @@ pub fn run_dagger(
     policy: Arc<Policy>,
     teacher: &RolloutTeacher,
     label_share: f64,
-    shape: TargetShape,
+    base_margin_steps: f64,
     env_cfg: EnvConfig,
 ) -> Result<EpisodeLog, PolicyError> {
     let (mut env, mut learner) = start(world, robots, seed, policy, env_cfg)?;
@@ -252,9 +241,8 @@ pub fn run_dagger(
             let advice = teacher.advise(&env);
             labels += 1;
             gain += advice.base_score - advice.score;
-            let scores = candidate_scores(&advice, &input, shape);
-            let soft = soft_targets(&scores, shape);
-            if soft.iter().any(|t| !t.is_empty()) {
+            let scores = candidate_scores(&advice, &input, base_margin_steps);
+            if scores.iter().any(|t| !t.is_empty()) {
                 transitions.push(Transition {
                     input,
                     actions,
@@ -262,11 +250,7 @@ pub fn run_dagger(
                     new_area_m2: 0.0,
                     steps: 0,
                     done: false,
-                    soft_targets: soft,
-                    scores: scores
-                        .into_iter()
-                        .map(|row| row.into_iter().map(|(j, s)| (j, s as f32)).collect())
-                        .collect(),
+                    scores,
                 });
             }
         }

@@ -221,7 +221,8 @@ pub fn dagger_loss(
         let rows = Tensor::from_vec(rows, (nr, 1), dev)?;
         let term = match cfg.dagger_target {
             DaggerTarget::SoftArgmin => {
-                let q = dense(&t.soft_targets, nr, nf, dev)?;
+                let soft = super::rollout::soft_targets(&t.scores, cfg.soft_target_steps);
+                let q = dense(&soft, nr, nf, dev)?;
                 ((q * &lp)?.sum_all()? / -(labelled as f64))?
             }
             DaggerTarget::ExpectedSteps => expected_steps_term(
