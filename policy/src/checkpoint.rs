@@ -81,18 +81,16 @@ impl Policy {
         for (name, var) in vars {
             let dims = var.dims().to_vec();
             let n: usize = dims.iter().product();
-            let values: Vec<f32> = if name.ends_with("log_distance_weight")
-                || name.ends_with("dustbin")
-                || name.starts_with("residual.")
-            {
-                continue;
-            } else if dims.len() == 1 {
-                vec![0.0; n]
-            } else {
-                let fan_in: usize = dims[1..].iter().product();
-                let bound = (3.0f32 / fan_in as f32).sqrt();
-                (0..n).map(|_| rng.random_range(-bound..bound)).collect()
-            };
+            let values: Vec<f32> =
+                if name.ends_with("log_distance_weight") || name.starts_with("residual.") {
+                    continue;
+                } else if dims.len() == 1 {
+                    vec![0.0; n]
+                } else {
+                    let fan_in: usize = dims[1..].iter().product();
+                    let bound = (3.0f32 / fan_in as f32).sqrt();
+                    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+                };
             var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
         }
         Ok(Self { net, varmap, meta })

@@ -43,6 +43,13 @@ pub struct NetConfig {
     /// planner and training learns corrections (`None`: the paper's network
     /// alone).
     pub residual_base: Option<String>,
+    /// The robot and frontier self-attention layers score a pair with
+    /// phi([k_j || q_i || d_ij]) on the straight-line distance between the
+    /// two nodes, as the cross layers do, instead of the dot product alone:
+    /// the frontier graph then sees how its frontiers group (the structure
+    /// CoScan's k-means and mTSP's tours use). `false`: the paper's
+    /// dot-product self-attention (every model trained before session 12).
+    pub pairwise_distances: bool,
 }
 
 impl Default for NetConfig {
@@ -59,6 +66,7 @@ impl Default for NetConfig {
             distance_scale_m: 20.0,
             map_features: true,
             residual_base: None,
+            pairwise_distances: false,
         }
     }
 }

@@ -49,6 +49,12 @@ pub struct PolicyInput {
     pub robot_past: Vec<f32>,
     /// `[frontier][past goal]` flat.
     pub frontier_past: Vec<f32>,
+    /// Straight-line distances / scale inside the robot set, `[robot][robot]`
+    /// flat; empty unless [`NetConfig::pairwise_distances`].
+    pub robot_robot: Vec<f32>,
+    /// Between the frontier centres, `[frontier][frontier]` flat; empty unless
+    /// [`NetConfig::pairwise_distances`].
+    pub frontier_frontier: Vec<f32>,
     /// View cluster index of each frontier node.
     pub candidates: Vec<usize>,
     /// 1 where the residual base planner sends the robot to the frontier,
@@ -302,7 +308,16 @@ pub fn build_input(
             base_choice[r * nf + j] = 1.0;
         }
     }
+    let within = |points: &[WorldPoint]| {
+        if cfg.pairwise_distances {
+            pairwise(points, points)
+        } else {
+            Vec::new()
+        }
+    };
     PolicyInput {
+        robot_robot: within(&robot_points),
+        frontier_frontier: within(&centres),
         base_choice,
         raster,
         privileged,

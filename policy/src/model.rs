@@ -12,10 +12,33 @@ use crate::nets::{
     log_sinkhorn, Affinity, CrossAttention, FuNet, MiNet, NodeEncoder, ScNet, SelfAttention,
 };
 
+/// A self-attention layer of the robot or frontier graph: the paper's dot
+/// product, or (`NetConfig::pairwise_distances`) the distance-aware edge score
+/// of the cross layers applied to the set and itself.
+#[derive(Debug, Clone)]
+enum SelfLayer {
+    Dot(SelfAttention),
+    Distance(CrossAttention),
+}
+
+impl SelfLayer {
+    /// `distance` is the set's `[n * n]` pairwise distances (unused by `Dot`).
+    fn forward(&self, nodes: &Tensor, distance: &[f32]) -> Result<Tensor> {
+        match self {
+            Self::Dot(layer) => layer.forward(nodes),
+            Self::Distance(layer) => {
+                let n = nodes.dim(0)?;
+                let d = Tensor::from_slice(distance, (n, n), nodes.device())?;
+                Ok(layer.forward(nodes, nodes, &d, None)?.0)
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct SelfLayers {
-    robots: Vec<SelfAttention>,
-    frontiers: Vec<SelfAttention>,
+    robots: Vec<SelfLayer>,
+    frontiers: Vec<SelfLayer>,
     past_robots: Vec<SelfAttention>,
     past_goals: Vec<SelfAttention>,
 }
@@ -33,8 +56,6 @@ pub struct AimNet {
     past_goal_to_frontier: CrossAttention,
     robot_to_frontier: CrossAttention,
     affinity: Affinity,
-    /// Sinkhorn's dustbin score (a learned scalar).
-    dustbin: Tensor,
     residual: Option<Residual>,
 }
 
@@ -116,6 +137,18 @@ impl AimNet {
                 .map(|l| SelfAttention::new(node, w, vb.pp(format!("self_{name}.{l}"))))
                 .collect()
         };
+        let set_layers = |name: &str| -> Result<Vec<SelfLayer>> {
+            (0..cfg.self_layers)
+                .map(|l| {
+                    let vb = vb.pp(format!("self_{name}.{l}"));
+                    Ok(if cfg.pairwise_distances {
+                        SelfLayer::Distance(CrossAttention::new(node, w, vb)?)
+                    } else {
+                        SelfLayer::Dot(SelfAttention::new(node, w, vb)?)
+                    })
+                })
+                .collect()
+        };
         Ok(Self {
             cfg: cfg.clone(),
             device: vb.device().clone(),
@@ -124,8 +157,8 @@ impl AimNet {
             minet: MiNet::new(vb.pp("mi"))?,
             encoder: NodeEncoder::new(cfg, vb.pp("node_encoder"))?,
             selfs: SelfLayers {
-                robots: layers("robots")?,
-                frontiers: layers("frontiers")?,
+                robots: set_layers("robots")?,
+                frontiers: set_layers("frontiers")?,
                 past_robots: layers("past_robots")?,
                 past_goals: layers("past_goals")?,
             },
@@ -138,7 +171,6 @@ impl AimNet {
             } else {
                 None
             },
-            dustbin: vb.get_with_hints(1, "sinkhorn.dustbin", candle_nn::Init::Const(0.0))?,
         })
     }
 
@@ -215,8 +247,8 @@ impl AimNet {
         let mut past_robots = self.node_features(&input.past_robots, features)?;
         let mut past_goals = self.node_features(&input.past_goals, features)?;
         for l in 0..self.cfg.self_layers {
-            robots = self.selfs.robots[l].forward(&robots)?;
-            frontiers = self.selfs.frontiers[l].forward(&frontiers)?;
+            robots = self.selfs.robots[l].forward(&robots, &input.robot_robot)?;
+            frontiers = self.selfs.frontiers[l].forward(&frontiers, &input.frontier_frontier)?;
             past_robots = self.selfs.past_robots[l].forward(&past_robots)?;
             past_goals = self.selfs.past_goals[l].forward(&past_goals)?;
         }
@@ -243,7 +275,7 @@ impl AimNet {
             Some(&mask.t()?.contiguous()?),
         )?;
         let affinity = self.affinity.forward(&robots, &frontiers, &d_rf, &mask)?;
-        let network = log_sinkhorn(&affinity, &self.dustbin, self.cfg.sinkhorn_iterations)?;
+        let network = log_sinkhorn(&affinity, self.cfg.sinkhorn_iterations)?;
         match &self.residual {
             Some(residual) => {
                 let base = Tensor::from_slice(&input.base_choice, (nr, nf), dev)?;

@@ -21,6 +21,14 @@ fn small_net() -> NetConfig {
     }
 }
 
+/// The small network with distance-aware robot and frontier self-attention.
+fn pairwise_net() -> NetConfig {
+    NetConfig {
+        pairwise_distances: true,
+        ..small_net()
+    }
+}
+
 fn policy(cfg: NetConfig) -> Policy {
     Policy::init(ModelMeta::new(cfg), 7).expect("init")
 }
@@ -38,6 +46,22 @@ fn node(rng: &mut impl Rng, robot: bool, side: f64) -> Node {
         ],
         raster_xy: (x, y),
     }
+}
+
+/// Pairwise raster-pixel distances inside a node set, `[n * n]` (empty when
+/// the network does not use them).
+fn within(nodes: &[Node], cfg: &NetConfig) -> Vec<f32> {
+    if !cfg.pairwise_distances {
+        return Vec::new();
+    }
+    let d = |a: &Node, b: &Node| {
+        let (dx, dy) = (a.raster_xy.0 - b.raster_xy.0, a.raster_xy.1 - b.raster_xy.1);
+        (dx.hypot(dy) / cfg.raster_cells as f64) as f32
+    };
+    nodes
+        .iter()
+        .flat_map(|a| nodes.iter().map(move |b| d(a, b)))
+        .collect()
 }
 
 fn random_input(seed: u64, nr: usize, nf: usize, cfg: &NetConfig) -> PolicyInput {
@@ -62,6 +86,8 @@ fn random_input(seed: u64, nr: usize, nf: usize, cfg: &NetConfig) -> PolicyInput
         frontier_past: (0..nf * past_goals.len()).map(|_| rng.random()).collect(),
         candidates: (0..nf).collect(),
         base_choice: vec![0.0; nr * nf],
+        robot_robot: within(&robots, cfg),
+        frontier_frontier: within(&frontiers, cfg),
         robots,
         frontiers,
         past_robots,
@@ -103,6 +129,27 @@ fn output_shapes() {
     );
     let a = assignment(&p, &inputs[0]);
     assert_eq!((a.len(), a[0].len()), (3, 5));
+
+    // A distance-aware network reads the pairwise distances; an input built
+    // without them is an error, not a panic.
+    let pw = pairwise_net();
+    let q = policy(pw.clone());
+    let input = random_input(4, 3, 5, &pw);
+    assert_eq!(input.frontier_frontier.len(), 25);
+    assert_eq!(assignment(&q, &input).len(), 3);
+    let mut without = input.clone();
+    without.frontier_frontier.clear();
+    let f = q
+        .net
+        .features(
+            &q.net
+                .rasters(&[&input.raster], MAP_CHANNELS)
+                .expect("raster"),
+        )
+        .expect("scnet")
+        .squeeze(0)
+        .expect("squeeze");
+    assert!(q.net.assignment(&without, Some(&f)).is_err());
 }
 
 #[test]
@@ -111,11 +158,7 @@ fn sinkhorn_marginals() {
     for (nr, nf) in [(4, 4), (3, 7), (5, 2)] {
         let a: Vec<f32> = (0..nr * nf).map(|_| rng.random_range(-3.0..3.0)).collect();
         let a = Tensor::from_vec(a, (nr, nf), &Device::Cpu).expect("tensor");
-        let bin = Tensor::new(&[0.5f32], &Device::Cpu).expect("bin");
-        let p = log_sinkhorn(&a, &bin, 300)
-            .expect("sinkhorn")
-            .exp()
-            .expect("exp");
+        let p = log_sinkhorn(&a, 300).expect("sinkhorn").exp().expect("exp");
         let rows: Vec<f32> = p.sum(1).expect("rows").to_vec1().expect("v");
         let cols: Vec<f32> = p.sum(0).expect("cols").to_vec1().expect("v");
         for r in rows {
@@ -145,8 +188,7 @@ fn sinkhorn_marginals() {
     a[3] = 5.0;
     a[10 + 7] = 5.0;
     let a = Tensor::from_vec(a, (2, 10), &Device::Cpu).expect("tensor");
-    let bin = Tensor::new(&[0.0f32], &Device::Cpu).expect("bin");
-    let p: Vec<Vec<f32>> = log_sinkhorn(&a, &bin, 50)
+    let p: Vec<Vec<f32>> = log_sinkhorn(&a, 50)
         .expect("sinkhorn")
         .exp()
         .expect("exp")
@@ -157,7 +199,11 @@ fn sinkhorn_marginals() {
 
 #[test]
 fn permuting_robots_or_frontiers_permutes_the_assignment() {
-    let cfg = small_net();
+    permutation_equivariance(small_net());
+    permutation_equivariance(pairwise_net());
+}
+
+fn permutation_equivariance(cfg: NetConfig) {
     let p = policy(cfg.clone());
     let (nr, nf) = (4, 6);
     let input = random_input(11, nr, nf, &cfg);
@@ -181,6 +227,7 @@ fn permuting_robots_or_frontiers_permutes_the_assignment() {
             .robot_past
             .extend_from_slice(&input.robot_past[r * npr..(r + 1) * npr]);
     }
+    by_robot.robot_robot = within(&by_robot.robots, &cfg);
     let permuted = assignment(&p, &by_robot);
     for (k, &r) in robot_perm.iter().enumerate() {
         for j in 0..nf {
@@ -208,6 +255,7 @@ fn permuting_robots_or_frontiers_permutes_the_assignment() {
             by_frontier.reachable[r * nf + k] = input.reachable[r * nf + f];
         }
     }
+    by_frontier.frontier_frontier = within(&by_frontier.frontiers, &cfg);
     let permuted = assignment(&p, &by_frontier);
     for r in 0..nr {
         for (k, &f) in frontier_perm.iter().enumerate() {
@@ -221,8 +269,13 @@ fn permuting_robots_or_frontiers_permutes_the_assignment() {
 
 #[test]
 fn one_training_loss_reaches_every_parameter() {
+    gradient_reaches_every_parameter(small_net());
+    gradient_reaches_every_parameter(pairwise_net());
+}
+
+fn gradient_reaches_every_parameter(net: NetConfig) {
     let train = TrainConfig {
-        net: small_net(),
+        net,
         ..TrainConfig::cpu()
     };
     let p = Arc::new(policy(train.net.clone()));

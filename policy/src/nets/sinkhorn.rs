@@ -10,16 +10,18 @@ use candle_core::{Result, Tensor};
 /// - every frontier column carries mass `b = max(1, n_r / n_f)` (a frontier
 ///   is taken at most once, or shared evenly when robots outnumber
 ///   frontiers);
-/// - a dustbin row (score `dustbin`, a learned scalar) carries the remaining
-///   `n_f * b - n_r`: the frontiers nobody takes. Without it, uniform column
-///   marginals over many frontiers would cap every robot's probability for a
-///   single frontier at `n_r / n_f`.
+/// - a dustbin row carries the remaining `n_f * b - n_r`: the frontiers
+///   nobody takes. Without it, uniform column marginals over many frontiers
+///   would cap every robot's probability for a single frontier at
+///   `n_r / n_f`. The row's score is a constant: any constant (a learned
+///   scalar included, as until session 12) is erased by the first row
+///   normalisation, so it would carry no information and get no gradient.
 ///
 /// Rows and columns are normalised alternately in the log domain for
 /// `iterations` rounds; the result ends on a row normalisation, so every
 /// robot row is a probability distribution. Returns the robots' log
 /// probabilities, `[n_r, n_f]` (the dustbin row dropped).
-pub fn log_sinkhorn(affinity: &Tensor, dustbin: &Tensor, iterations: usize) -> Result<Tensor> {
+pub fn log_sinkhorn(affinity: &Tensor, iterations: usize) -> Result<Tensor> {
     let (nr, nf) = affinity.dims2()?;
     if nr == 0 || nf == 0 {
         return Ok(affinity.clone());
@@ -28,8 +30,8 @@ pub fn log_sinkhorn(affinity: &Tensor, dustbin: &Tensor, iterations: usize) -> R
     let spare = nf as f64 * col_mass - nr as f64;
     let with_bin = spare > 1e-6;
     let mut p = if with_bin {
-        let bin = dustbin.reshape((1, 1))?.broadcast_as((1, nf))?;
-        Tensor::cat(&[affinity, &bin.contiguous()?], 0)?
+        let bin = Tensor::zeros((1, nf), affinity.dtype(), affinity.device())?;
+        Tensor::cat(&[affinity, &bin], 0)?
     } else {
         affinity.clone()
     };
