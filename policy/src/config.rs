@@ -9,8 +9,10 @@ use crate::PolicyError;
 pub const SCNET_STRIDE: usize = 8;
 /// Input channels: obstacle, explored free, robots, frontier, trajectory.
 pub const MAP_CHANNELS: usize = 5;
-/// Node class one-hot (robot, frontier) + geometry (x, y, extra).
-pub const NODE_INPUT: usize = 5;
+/// Node class one-hot (robot, frontier) + geometry (x, y, extra) + the
+/// frontier's information gain (read only with
+/// [`NetConfig::frontier_gain_radius_m`], see [`NetConfig::node_inputs`]).
+pub const NODE_INPUT: usize = 6;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -50,6 +52,11 @@ pub struct NetConfig {
     /// CoScan's k-means and mTSP's tours use). `false`: the paper's
     /// dot-product self-attention (every model trained before session 12).
     pub pairwise_distances: bool,
+    /// Each frontier node also carries its information gain: ln(1 + the
+    /// unknown area within this radius of its centre, m^2) / 5, the quantity
+    /// the `utility` planner maximises (`None`: the paper's node geometry,
+    /// every model trained before session 12).
+    pub frontier_gain_radius_m: Option<f64>,
 }
 
 impl Default for NetConfig {
@@ -67,6 +74,7 @@ impl Default for NetConfig {
             map_features: true,
             residual_base: None,
             pairwise_distances: false,
+            frontier_gain_radius_m: None,
         }
     }
 }
@@ -79,6 +87,11 @@ impl NetConfig {
             raster_cells: 64,
             ..Self::default()
         }
+    }
+
+    /// How many of a node's [`NODE_INPUT`] values the network reads.
+    pub fn node_inputs(&self) -> usize {
+        NODE_INPUT - usize::from(self.frontier_gain_radius_m.is_none())
     }
 
     pub fn feature_cells(&self) -> usize {
@@ -111,6 +124,11 @@ impl NetConfig {
         if let Some(base) = &self.residual_base {
             aim_planners::classical(base, aim_planners::PlannerConfig::default())
                 .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
+        }
+        if let Some(r) = self.frontier_gain_radius_m {
+            if !(r.is_finite() && r > 0.0) {
+                return bad(format!("frontier_gain_radius_m = {r} must be positive"));
+            }
         }
         if self.max_frontiers == 0 {
             return bad("max_frontiers must be positive".into());

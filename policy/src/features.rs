@@ -8,6 +8,7 @@
 use std::collections::VecDeque;
 
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
+use aim_planners::utility::information_gain;
 use aim_planners::{Decision, PlannerView};
 
 use crate::config::{NetConfig, MAP_CHANNELS, NODE_INPUT};
@@ -18,6 +19,9 @@ pub const FREE: usize = 1;
 pub const ROBOT: usize = 2;
 pub const FRONTIER: usize = 3;
 pub const TRAJECTORY: usize = 4;
+
+/// Where a node's input holds the frontier's information gain.
+pub const GAIN: usize = 5;
 
 /// One graph node: class one-hot + geometry, and where it sits on the raster
 /// (continuous pixel coordinates).
@@ -151,7 +155,7 @@ fn mark_map(raster: &mut [f32], r: &Raster, grid: &OccupancyGrid) {
 fn node(class_robot: bool, (x, y): (f32, f32), extra: f32, raster_xy: (f64, f64)) -> Node {
     let class = if class_robot { [1.0, 0.0] } else { [0.0, 1.0] };
     Node {
-        input: [class[0], class[1], x, y, extra],
+        input: [class[0], class[1], x, y, extra, 0.0],
         raster_xy,
     }
 }
@@ -247,7 +251,12 @@ pub fn build_input(
         .zip(&centres)
         .map(|(&c, &p)| {
             let size = (1.0 + view.clusters[c].size() as f32).ln() / 5.0;
-            node(false, r.normalised(p), size, r.xy(p))
+            let mut n = node(false, r.normalised(p), size, r.xy(p));
+            if let Some(radius_m) = cfg.frontier_gain_radius_m {
+                let area_m2 = information_gain(view, c, radius_m) as f64 * g.resolution_m.powi(2);
+                n.input[GAIN] = ((1.0 + area_m2).ln() / 5.0) as f32;
+            }
+            n
         })
         .collect();
     let mut robot_frontier = Vec::with_capacity(robots.len() * frontiers.len());

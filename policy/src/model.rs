@@ -100,9 +100,13 @@ impl Residual {
     }
 }
 
-fn nodes_tensor(nodes: &[Node], device: &Device) -> Result<Tensor> {
-    let flat: Vec<f32> = nodes.iter().flat_map(|n| n.input).collect();
-    Tensor::from_vec(flat, (nodes.len(), crate::config::NODE_INPUT), device)
+/// `[n, width]`: the first `width` inputs of every node.
+fn nodes_tensor(nodes: &[Node], width: usize, device: &Device) -> Result<Tensor> {
+    let flat: Vec<f32> = nodes
+        .iter()
+        .flat_map(|n| n.input[..width].iter().copied())
+        .collect();
+    Tensor::from_vec(flat, (nodes.len(), width), device)
 }
 
 /// Bilinear interpolation weights of `nodes` on a `side x side` feature grid
@@ -221,7 +225,9 @@ impl AimNet {
 
     fn node_features(&self, nodes: &[Node], features: Option<&Tensor>) -> Result<Tensor> {
         let c = self.cfg.feature_channels;
-        let encoded = self.encoder.forward(&nodes_tensor(nodes, &self.device)?)?;
+        let encoded =
+            self.encoder
+                .forward(&nodes_tensor(nodes, self.cfg.node_inputs(), &self.device)?)?;
         let rep = match (features, self.cfg.map_features) {
             (Some(f), true) => {
                 let side = self.cfg.feature_cells();

@@ -21,10 +21,12 @@ fn small_net() -> NetConfig {
     }
 }
 
-/// The small network with distance-aware robot and frontier self-attention.
+/// The small network with the session-12 inputs: distance-aware robot and
+/// frontier self-attention, and the frontiers' information gain.
 fn pairwise_net() -> NetConfig {
     NetConfig {
         pairwise_distances: true,
+        frontier_gain_radius_m: Some(3.0),
         ..small_net()
     }
 }
@@ -43,6 +45,7 @@ fn node(rng: &mut impl Rng, robot: bool, side: f64) -> Node {
             (x / side) as f32,
             (y / side) as f32,
             rng.random(),
+            if robot { 0.0 } else { rng.random() },
         ],
         raster_xy: (x, y),
     }

@@ -9,10 +9,23 @@ use aim_policy::{AimPlanner, ModelMeta, NetConfig, Policy};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 
 fn planner(map_features: bool) -> AimPlanner {
-    let net = NetConfig {
+    planner_with(NetConfig {
         map_features,
         ..NetConfig::cpu()
-    };
+    })
+}
+
+/// Both session-12 inputs on: distance-aware self-attention and the
+/// frontiers' information gain.
+fn extended() -> NetConfig {
+    NetConfig {
+        pairwise_distances: true,
+        frontier_gain_radius_m: Some(3.0),
+        ..NetConfig::cpu()
+    }
+}
+
+fn planner_with(net: NetConfig) -> AimPlanner {
     AimPlanner::new(
         Arc::new(Policy::init(ModelMeta::new(net), 1).expect("init")),
         PlannerConfig::default(),
@@ -22,9 +35,14 @@ fn planner(map_features: bool) -> AimPlanner {
 #[test]
 fn goals_are_cluster_centres_for_any_fleet_size() {
     let world = Arc::new(World::procedural(SizeClass::Medium, 4).expect("world"));
-    for map_features in [true, false] {
+    let nets = [true, false].map(|map_features| NetConfig {
+        map_features,
+        ..NetConfig::cpu()
+    });
+    for net in nets.into_iter().chain([extended()]) {
         for robots in [1, 3, 5, 16] {
-            let mut p = planner(map_features);
+            let map_features = net.map_features;
+            let mut p = planner_with(net.clone());
             assert_eq!(p.name(), if map_features { "aim" } else { "ncm" });
             let cfg = EnvConfig {
                 max_steps: 150,
@@ -61,6 +79,52 @@ fn goals_are_cluster_centres_for_any_fleet_size() {
             assert!(decisions > 0);
         }
     }
+}
+
+/// The extended inputs hold what their docs say: straight-line distances
+/// inside the robot and frontier sets, and each frontier's unknown area.
+#[test]
+fn pairwise_distances_and_frontier_gain_are_measured_on_the_view() {
+    let world = Arc::new(World::procedural(SizeClass::Medium, 4).expect("world"));
+    let env =
+        ExplorationEnv::reset_sampled(Arc::clone(&world), 3, 9, EnvConfig::default()).expect("env");
+    let view = env.view(false);
+    let net = extended();
+    let input = planner_with(net.clone()).prepare(&view);
+    let (nr, nf) = (input.robot_count(), input.frontier_count());
+    assert!(nf > 1, "the first view has several frontiers");
+    let scale = net.distance_scale_m;
+    let robots: Vec<_> = view.robots.iter().map(|p| p.position()).collect();
+    for i in 0..nr {
+        for j in 0..nr {
+            let want = robots[i].distance_m(robots[j]) / scale;
+            assert!((f64::from(input.robot_robot[i * nr + j]) - want).abs() < 1e-5);
+        }
+    }
+    let res = view.joint.geometry().resolution_m;
+    for (j, &c) in input.candidates.iter().enumerate() {
+        for (k, &d) in input.candidates.iter().enumerate() {
+            let want = view.cluster_centre(c).distance_m(view.cluster_centre(d)) / scale;
+            assert!((f64::from(input.frontier_frontier[j * nf + k]) - want).abs() < 1e-5);
+        }
+        let area_m2 = aim_planners::utility::information_gain(&view, c, 3.0) as f64 * res * res;
+        let gain = f64::from(input.frontiers[j].input[aim_policy::features::GAIN]);
+        assert!((gain - (1.0 + area_m2).ln() / 5.0).abs() < 1e-5);
+    }
+    assert!(
+        input
+            .frontiers
+            .iter()
+            .any(|n| n.input[aim_policy::features::GAIN] > 0.0),
+        "the first frontiers border unknown space"
+    );
+    // The paper's network does not compute them.
+    let plain = planner(false).prepare(&view);
+    assert!(plain.robot_robot.is_empty() && plain.frontier_frontier.is_empty());
+    assert!(plain
+        .frontiers
+        .iter()
+        .all(|n| n.input[aim_policy::features::GAIN] == 0.0));
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use candle_core::{Module, Result, Tensor, D};
 use candle_nn::{conv2d, linear, linear_no_bias, Conv2d, Conv2dConfig, Linear, VarBuilder};
 
-use crate::config::{NetConfig, MAP_CHANNELS, NODE_INPUT};
+use crate::config::{NetConfig, MAP_CHANNELS};
 
 /// Linear layers with ReLU between them (none after the last).
 #[derive(Debug, Clone)]
@@ -249,7 +249,7 @@ impl NodeEncoder {
     pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
         let c = cfg.feature_channels;
         Ok(Self {
-            mlp: Mlp::new(&[NODE_INPUT, c, c], vb.pp("mlp"))?,
+            mlp: Mlp::new(&[cfg.node_inputs(), c, c], vb.pp("mlp"))?,
         })
     }
 }
