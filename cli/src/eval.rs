@@ -12,7 +12,9 @@ pub struct EvalArgs {
     /// ncm when their models are shipped). `rollout-<planner>` adds the
     /// rollout teacher on that base planner (classical or learned), a
     /// privileged reference that reads the simulator's ground truth (slow:
-    /// many rollouts per decision).
+    /// many rollouts per decision); `lookahead-<planner>` the same search in
+    /// the world the robots imagine from their map (unknown space free),
+    /// reading nothing privileged.
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
     /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;

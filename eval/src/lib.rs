@@ -14,7 +14,9 @@ pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
-pub use teacher::{Advice, RolloutTeacher, TeacherConfig};
+pub use teacher::{
+    row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, TEACHER_PREFIX,
+};
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -35,10 +37,6 @@ pub struct EvalOptions {
     pub env: EnvConfig,
     pub planner: PlannerConfig,
 }
-
-/// `aim eval --planners rollout-<base>`: the rollout teacher on that base
-/// planner, a privileged reference row (it reads the simulator's state).
-pub const TEACHER_PREFIX: &str = "rollout-";
 
 /// A planner's name and a picture of its first episode.
 pub type Picture = (String, Canvas);
@@ -85,9 +83,9 @@ pub fn evaluate(
         }
     }
     for p in &opts.planners {
-        match p.strip_prefix(TEACHER_PREFIX) {
-            Some(base) => {
-                RolloutTeacher::with_factory(TeacherConfig::on(base), opts.planner, factory)?;
+        match TeacherConfig::for_row(p) {
+            Some(teacher) => {
+                RolloutTeacher::with_factory(teacher, opts.planner, factory)?;
             }
             None => {
                 factory.create(p, opts.planner)?;
@@ -116,10 +114,9 @@ pub fn evaluate(
                 ..opts.planner
             };
             let name = &opts.planners[pi];
-            let r = match name.strip_prefix(TEACHER_PREFIX) {
-                Some(base) => {
-                    let teacher =
-                        RolloutTeacher::with_factory(TeacherConfig::on(base), config, factory)?;
+            let r = match TeacherConfig::for_row(name) {
+                Some(teacher) => {
+                    let teacher = RolloutTeacher::with_factory(teacher, config, factory)?;
                     let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;
                     run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
                 }

@@ -14,6 +14,12 @@
 //! The base is any planner a [`PlannerFactory`] makes: a classical one by
 //! default, or a learned one (rolling out the learner itself is one step of
 //! approximate policy iteration).
+//!
+//! With [`RolloutWorld::Imagined`] the rollouts run in the world the robots
+//! can imagine from their joint map (unknown space free) instead of the
+//! ground truth: the same search on the planners' own information, so its
+//! choices are a function of what a learner sees (and it reads no privileged
+//! state: a slow but deployable planner).
 
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory};
 use aim_sim::ExplorationEnv;
@@ -21,6 +27,24 @@ use serde::{Deserialize, Serialize};
 
 /// Coverage at which a rollout ends (the T95 metric).
 pub const ROLLOUT_TARGET_COVERAGE: f64 = 0.95;
+
+/// Where the teacher's rollouts run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutWorld {
+    /// The simulator's ground truth (clairvoyant; `aim eval` row
+    /// `rollout-<base>`).
+    #[default]
+    Truth,
+    /// The joint map with unknown cells free ([`ExplorationEnv::imagined`];
+    /// row `lookahead-<base>`).
+    Imagined,
+}
+
+/// `aim eval` rows of the teacher: `rollout-<base>` on the ground truth.
+pub const TEACHER_PREFIX: &str = "rollout-";
+/// `lookahead-<base>`: the teacher in the imagined world.
+pub const LOOKAHEAD_PREFIX: &str = "lookahead-";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -33,6 +57,8 @@ pub struct TeacherConfig {
     /// A rollout stops after this many steps past the decision and is scored
     /// by its coverage shortfall (0: run to the episode's step limit).
     pub rollout_steps: u64,
+    /// Where the rollouts run.
+    pub world: RolloutWorld,
 }
 
 impl Default for TeacherConfig {
@@ -41,6 +67,7 @@ impl Default for TeacherConfig {
             base: "coscan".into(),
             candidates: 3,
             rollout_steps: 0,
+            world: RolloutWorld::Truth,
         }
     }
 }
@@ -53,6 +80,26 @@ impl TeacherConfig {
             ..Self::default()
         }
     }
+
+    /// The teacher an `aim eval` row names (`rollout-<base>`,
+    /// `lookahead-<base>`), or `None` for a plain planner.
+    pub fn for_row(name: &str) -> Option<Self> {
+        let world = if name.starts_with(TEACHER_PREFIX) {
+            RolloutWorld::Truth
+        } else {
+            RolloutWorld::Imagined
+        };
+        Some(Self {
+            world,
+            ..Self::on(row_base(name)?)
+        })
+    }
+}
+
+/// The base planner of a teacher row (`rollout-<base>`, `lookahead-<base>`).
+pub fn row_base(name: &str) -> Option<&str> {
+    name.strip_prefix(TEACHER_PREFIX)
+        .or_else(|| name.strip_prefix(LOOKAHEAD_PREFIX))
 }
 
 /// One robot's tried goals and their rollout scores.
@@ -121,6 +168,9 @@ impl<'f> RolloutTeacher<'f> {
     /// base planner reaches 95 % coverage; an episode that ends or hits the
     /// rollout cap below it scores its steps plus the shortfall times the step
     /// limit.
+    ///
+    /// `env` is where the rollout runs: [`RolloutTeacher::advise`] passes the
+    /// episode itself or its imagined twin, as the config says.
     pub fn rollout(&self, env: &ExplorationEnv, decision: &Decision) -> f64 {
         let mut sim = env.clone();
         let start = sim.step_count();
@@ -155,6 +205,24 @@ impl<'f> RolloutTeacher<'f> {
     pub fn advise(&self, env: &ExplorationEnv) -> Advice {
         let view = env.view(false);
         let mut decision = self.base().decide(&view);
+        let imagined = match self.cfg.world {
+            RolloutWorld::Truth => None,
+            // Robots always stand on known free cells, so this only fails on
+            // a corrupt state; the base proposal is then the advice.
+            RolloutWorld::Imagined => match env.imagined() {
+                Ok(e) => Some(e),
+                Err(_) => {
+                    return Advice {
+                        robots: Vec::new(),
+                        base_score: f64::INFINITY,
+                        score: f64::INFINITY,
+                        rollouts: 0,
+                        decision,
+                    }
+                }
+            },
+        };
+        let env = imagined.as_ref().unwrap_or(env);
         let base_score = self.rollout(env, &decision);
         let mut best = base_score;
         let mut rollouts = 1;

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use aim_eval::{RolloutTeacher, TeacherConfig};
+use aim_eval::{RolloutTeacher, RolloutWorld, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
 use aim_sim::{EnvConfig, ExplorationEnv, World};
@@ -120,4 +120,73 @@ fn an_unknown_base_planner_is_an_error() {
         ..TeacherConfig::default()
     };
     assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
+}
+
+/// The lookahead teacher's world is the joint map with unknown space free,
+/// and its advice depends on nothing the robots have not seen: two worlds
+/// that differ only in an unseen cell get the same imagined world and the
+/// same advice.
+#[test]
+fn the_lookahead_teacher_reads_only_what_the_robots_know() {
+    use aim_mapping::CellState;
+    let world = World::procedural(SizeClass::Medium, 1).expect("world");
+    let starts = world.sample_starts(3, 11).expect("starts");
+    let cfg = EnvConfig {
+        max_steps: 600,
+        ..EnvConfig::default()
+    };
+    let a = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
+    let joint = a.view(false).joint.clone();
+    // An unseen free cell of the truth, made an obstacle in a second world.
+    let unseen = world
+        .truth
+        .cells()
+        .iter()
+        .zip(joint.cells())
+        .rposition(|(&t, &j)| t == CellState::Free && j == CellState::Unknown)
+        .expect("an unseen free cell");
+    let mut truth = world.truth.clone();
+    truth.cells_mut()[unseen] = CellState::Occupied;
+    let other = Arc::new(World::new("other".into(), truth, None));
+    let b = ExplorationEnv::reset(other, &starts, 11, cfg).expect("env");
+    assert_eq!(b.view(false).joint, &joint, "the first scans see the same");
+
+    let (ia, ib) = (
+        a.imagined().expect("imagined"),
+        b.imagined().expect("imagined"),
+    );
+    for (i, (&t, &j)) in ia
+        .world()
+        .truth
+        .cells()
+        .iter()
+        .zip(joint.cells())
+        .enumerate()
+    {
+        let want = if j == CellState::Unknown {
+            CellState::Free
+        } else {
+            j
+        };
+        assert_eq!(t, want, "cell {i}");
+    }
+    assert_eq!(ia.world().truth, ib.world().truth);
+    assert_eq!(ia.view(false).clusters, a.view(false).clusters);
+    assert_eq!(ia.step_count(), a.step_count());
+    assert!(ia.coverage() > 0.0 && ia.coverage() < 0.95);
+
+    let lookahead = TeacherConfig::for_row("lookahead-coscan").expect("a teacher row");
+    assert_eq!(lookahead.world, RolloutWorld::Imagined);
+    assert_eq!(
+        TeacherConfig::for_row("rollout-coscan").map(|t| t.world),
+        Some(RolloutWorld::Truth)
+    );
+    assert!(TeacherConfig::for_row("coscan").is_none());
+    let teacher = RolloutTeacher::new(lookahead, planner_config()).expect("teacher");
+    let (da, db) = (teacher.advise(&a), teacher.advise(&b));
+    assert_eq!(da.decision, db.decision);
+    assert_eq!(da.score, db.score);
+    assert!(da.score.is_finite() && da.score <= da.base_score);
+    // It scores in the imagined world, not the truth.
+    assert_eq!(teacher.rollout(&ia, &da.decision), da.score);
 }

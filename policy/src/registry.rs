@@ -75,11 +75,11 @@ impl Registry {
         for s in specs {
             r.insert(&s.label, Policy::load(&s.weights)?);
         }
-        // `rollout-<base>` is the evaluation harness's teacher row: it needs
-        // its base.
+        // `rollout-<base>` and `lookahead-<base>` are the evaluation
+        // harness's teacher rows: they need their base.
         let wanted: Vec<&str> = wanted
             .iter()
-            .map(|w| w.strip_prefix(aim_eval::TEACHER_PREFIX).unwrap_or(w))
+            .map(|w| aim_eval::row_base(w).unwrap_or(w))
             .collect();
         for w in wanted {
             if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w) {

@@ -162,6 +162,46 @@ impl ExplorationEnv {
         &self.cfg
     }
 
+    /// This episode continued in the world its robots can imagine from what
+    /// they know: the joint map with every unknown cell free (optimism in the
+    /// face of uncertainty). Everything the robots know (maps, poses,
+    /// trajectories, goal history, frontiers) is kept; the ground truth, the
+    /// coverage denominator and T90 / T95 are the imagined world's, so
+    /// simulating on the result reads nothing the planners cannot see.
+    pub fn imagined(&self) -> Result<Self, SimError> {
+        let mut belief = self.joint.clone();
+        for c in belief.cells_mut() {
+            if *c == CellState::Unknown {
+                *c = CellState::Free;
+            }
+        }
+        let name = format!("{} (imagined)", self.world().name);
+        let world = Arc::new(World::new(name, belief, None));
+        let starts: Vec<Pose2> = self.sim.robots().iter().map(|r| r.pose).collect();
+        let (explorable, explorable_cells) = world.explorable(&starts);
+        let (reachable, reachable_cells) = world.reachable(&starts, self.cfg.analysis.footprint_m);
+        let known_free = |mask: &[bool]| {
+            self.joint
+                .cells()
+                .iter()
+                .zip(mask)
+                .filter(|(&c, &m)| m && c == CellState::Free)
+                .count()
+        };
+        let mut env = self.clone();
+        env.explored_cells = known_free(&explorable);
+        env.reached_explored_cells = known_free(&reachable);
+        env.explorable = explorable;
+        env.explorable_cells = explorable_cells;
+        env.reachable = reachable;
+        env.reachable_cells = reachable_cells;
+        env.sim = self.sim.in_world(world)?;
+        let coverage = env.coverage();
+        env.t90 = (coverage >= 0.90).then_some(env.step);
+        env.t95 = (coverage >= 0.95).then_some(env.step);
+        Ok(env)
+    }
+
     pub fn world(&self) -> &Arc<World> {
         self.sim.world()
     }
