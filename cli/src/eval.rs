@@ -13,7 +13,8 @@ pub struct EvalArgs {
     /// rollout teacher on that base planner (classical or learned), a
     /// privileged reference that reads the simulator's ground truth (slow:
     /// many rollouts per decision); `lookahead-<planner>` the same search in
-    /// the world the robots imagine from their map (unknown space free),
+    /// the world the robots imagine from their map (unknown space near the
+    /// frontiers free),
     /// reading nothing privileged.
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,

@@ -16,8 +16,8 @@
 //! approximate policy iteration).
 //!
 //! With [`RolloutWorld::Imagined`] the rollouts run in the world the robots
-//! can imagine from their joint map (unknown space free) instead of the
-//! ground truth: the same search on the planners' own information, so its
+//! can imagine from their joint map (unknown space near the frontiers free)
+//! instead of the ground truth: the same search on the planners' own information, so its
 //! choices are a function of what a learner sees (and it reads no privileged
 //! state: a slow but deployable planner).
 
@@ -36,8 +36,8 @@ pub enum RolloutWorld {
     /// `rollout-<base>`).
     #[default]
     Truth,
-    /// The joint map with unknown cells free ([`ExplorationEnv::imagined`];
-    /// row `lookahead-<base>`).
+    /// The joint map with unknown space near the frontiers free
+    /// ([`ExplorationEnv::imagined`]; row `lookahead-<base>`).
     Imagined,
 }
 
@@ -59,6 +59,9 @@ pub struct TeacherConfig {
     pub rollout_steps: u64,
     /// Where the rollouts run.
     pub world: RolloutWorld,
+    /// [`RolloutWorld::Imagined`]: unknown space this close to known free
+    /// space is imagined free, the rest obstacles, metres.
+    pub imagined_horizon_m: f64,
 }
 
 impl Default for TeacherConfig {
@@ -68,6 +71,7 @@ impl Default for TeacherConfig {
             candidates: 3,
             rollout_steps: 0,
             world: RolloutWorld::Truth,
+            imagined_horizon_m: 3.0,
         }
     }
 }
@@ -209,7 +213,7 @@ impl<'f> RolloutTeacher<'f> {
             RolloutWorld::Truth => None,
             // Robots always stand on known free cells, so this only fails on
             // a corrupt state; the base proposal is then the advice.
-            RolloutWorld::Imagined => match env.imagined() {
+            RolloutWorld::Imagined => match env.imagined(self.cfg.imagined_horizon_m) {
                 Ok(e) => Some(e),
                 Err(_) => {
                     return Advice {

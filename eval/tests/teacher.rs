@@ -151,25 +151,36 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     let b = ExplorationEnv::reset(other, &starts, 11, cfg).expect("env");
     assert_eq!(b.view(false).joint, &joint, "the first scans see the same");
 
+    let horizon_m = TeacherConfig::default().imagined_horizon_m;
     let (ia, ib) = (
-        a.imagined().expect("imagined"),
-        b.imagined().expect("imagined"),
+        a.imagined(horizon_m).expect("imagined"),
+        b.imagined(horizon_m).expect("imagined"),
     );
-    for (i, (&t, &j)) in ia
-        .world()
-        .truth
-        .cells()
-        .iter()
-        .zip(joint.cells())
-        .enumerate()
-    {
-        let want = if j == CellState::Unknown {
-            CellState::Free
-        } else {
-            j
-        };
-        assert_eq!(t, want, "cell {i}");
+    // Known cells as known; unknown ones free next to known free space,
+    // obstacles far from it.
+    let g = *joint.geometry();
+    let imagined = ia.world().truth.cells();
+    let near_free = |i: usize, cells: i32| {
+        let c = g.cell_at_index(i);
+        (-cells..=cells).any(|dy| {
+            (-cells..=cells)
+                .any(|dx| joint.get(aim_mapping::Cell::new(c.x + dx, c.y + dy)) == CellState::Free)
+        })
+    };
+    let (mut freed, mut walled) = (0, 0);
+    for (i, (&t, &j)) in imagined.iter().zip(joint.cells()).enumerate() {
+        if j != CellState::Unknown {
+            assert_eq!(t, j, "known cell {i}");
+        } else if near_free(i, 1) {
+            assert_eq!(t, CellState::Free, "unknown cell {i} next to free space");
+            freed += 1;
+        } else if !near_free(i, 2 * (horizon_m / g.resolution_m) as i32) {
+            assert_eq!(t, CellState::Occupied, "far unknown cell {i}");
+            walled += 1;
+        }
+        assert_ne!(t, CellState::Unknown);
     }
+    assert!(freed > 0 && walled > 0, "freed {freed}, walled {walled}");
     assert_eq!(ia.world().truth, ib.world().truth);
     assert_eq!(ia.view(false).clusters, a.view(false).clusters);
     assert_eq!(ia.step_count(), a.step_count());

@@ -163,18 +163,16 @@ impl ExplorationEnv {
     }
 
     /// This episode continued in the world its robots can imagine from what
-    /// they know: the joint map with every unknown cell free (optimism in the
-    /// face of uncertainty). Everything the robots know (maps, poses,
-    /// trajectories, goal history, frontiers) is kept; the ground truth, the
-    /// coverage denominator and T90 / T95 are the imagined world's, so
-    /// simulating on the result reads nothing the planners cannot see.
-    pub fn imagined(&self) -> Result<Self, SimError> {
-        let mut belief = self.joint.clone();
-        for c in belief.cells_mut() {
-            if *c == CellState::Unknown {
-                *c = CellState::Free;
-            }
-        }
+    /// they know: the joint map, with the unknown cells within `horizon_m` of
+    /// known free space (4-connected through unknown space) free and the
+    /// unknown cells beyond it obstacles (optimism near the frontiers; a grid
+    /// much larger than the building would otherwise be imagined open
+    /// space). Everything the robots know (maps, poses, trajectories, goal
+    /// history, frontiers) is kept; the ground truth, the coverage
+    /// denominator and T90 / T95 are the imagined world's, so simulating on
+    /// the result reads nothing the planners cannot see.
+    pub fn imagined(&self, horizon_m: f64) -> Result<Self, SimError> {
+        let belief = imagine(&self.joint, horizon_m);
         let name = format!("{} (imagined)", self.world().name);
         let world = Arc::new(World::new(name, belief, None));
         let starts: Vec<Pose2> = self.sim.robots().iter().map(|r| r.pose).collect();
@@ -481,4 +479,45 @@ impl EnvBatch {
             .map(|(env, g)| env.step(g))
             .collect()
     }
+}
+
+/// The joint map with the unknown cells within `horizon_m` of a known free
+/// cell (breadth first through unknown cells, 4-connected) free and the other
+/// unknown cells occupied.
+fn imagine(joint: &OccupancyGrid, horizon_m: f64) -> OccupancyGrid {
+    let g = *joint.geometry();
+    let depth_cells = (horizon_m.max(0.0) / g.resolution_m).round() as u32;
+    let mut belief = joint.clone();
+    let mut depth = vec![u32::MAX; g.len()];
+    let mut queue = std::collections::VecDeque::new();
+    for (i, &c) in joint.cells().iter().enumerate() {
+        if c == CellState::Free {
+            depth[i] = 0;
+            queue.push_back(i);
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        if depth[i] >= depth_cells {
+            continue;
+        }
+        let c = g.cell_at_index(i);
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            if let Some(n) = g.index(aim_mapping::Cell::new(c.x + dx, c.y + dy)) {
+                if depth[n] == u32::MAX && joint.cells()[n] == CellState::Unknown {
+                    depth[n] = depth[i] + 1;
+                    queue.push_back(n);
+                }
+            }
+        }
+    }
+    for (c, &d) in belief.cells_mut().iter_mut().zip(&depth) {
+        if *c == CellState::Unknown {
+            *c = if d == u32::MAX {
+                CellState::Occupied
+            } else {
+                CellState::Free
+            };
+        }
+    }
+    belief
 }
