@@ -13,9 +13,9 @@ pub struct EvalArgs {
     /// rollout teacher on that base planner (classical or learned), a
     /// privileged reference that reads the simulator's ground truth (slow:
     /// many rollouts per decision); `lookahead-<planner>` the same search in
-    /// the world the robots imagine from their map (unknown space near the
-    /// frontiers free),
-    /// reading nothing privileged.
+    /// the world the robots imagine from their map (unknown space within 3 m
+    /// of known free space free, the rest obstacles), reading nothing
+    /// privileged.
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
     /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;

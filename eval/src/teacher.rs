@@ -1,5 +1,5 @@
-//! The rollout teacher: multi-agent rollout (Bertsekas, 2021) with a classical
-//! planner as the base policy, on the simulator's ground truth.
+//! The rollout teacher: multi-agent rollout (Bertsekas, 2021) with a base
+//! planner as the base policy.
 //!
 //! At a decision the base planner proposes one goal per robot. Then robot by
 //! robot, each tries its `candidates` nearest reachable frontier clusters
@@ -8,18 +8,18 @@
 //! of the environment and letting the base planner drive from there to 95 %
 //! coverage. A robot keeps the candidate with the fewest steps, the base
 //! proposal on ties, so the teacher is never worse than its base policy on the
-//! simulated continuation. It reads the simulator's state, so it is a training
-//! aid and a reference row in evaluations, never a deployable planner.
+//! simulated continuation.
+//!
+//! Where the simulation runs is [`RolloutWorld`]: the simulator's ground
+//! truth (clairvoyant: a training aid and a privileged reference row, never a
+//! planner to deploy), or the world the robots imagine from their joint map
+//! (unknown space near known free space free): the same search on the
+//! planners' own information, so its choices are a function of what a
+//! learner sees.
 //!
 //! The base is any planner a [`PlannerFactory`] makes: a classical one by
 //! default, or a learned one (rolling out the learner itself is one step of
 //! approximate policy iteration).
-//!
-//! With [`RolloutWorld::Imagined`] the rollouts run in the world the robots
-//! can imagine from their joint map (unknown space near the frontiers free)
-//! instead of the ground truth: the same search on the planners' own information, so its
-//! choices are a function of what a learner sees (and it reads no privileged
-//! state: a slow but deployable planner).
 
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory};
 use aim_sim::ExplorationEnv;
@@ -60,7 +60,9 @@ pub struct TeacherConfig {
     /// Where the rollouts run.
     pub world: RolloutWorld,
     /// [`RolloutWorld::Imagined`]: unknown space this close to known free
-    /// space is imagined free, the rest obstacles, metres.
+    /// space (in 4-connected steps through unknown space) is imagined free,
+    /// the rest obstacles, metres (the default is the simulated sensor's
+    /// range).
     pub imagined_horizon_m: f64,
 }
 
@@ -71,7 +73,7 @@ impl Default for TeacherConfig {
             candidates: 3,
             rollout_steps: 0,
             world: RolloutWorld::Truth,
-            imagined_horizon_m: 3.0,
+            imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
         }
     }
 }
@@ -149,8 +151,15 @@ impl<'f> RolloutTeacher<'f> {
         planner: PlannerConfig,
         factory: &'f dyn PlannerFactory,
     ) -> Result<Self, PlannerError> {
-        // Fail on an unknown base now, not inside a rollout.
+        // Fail on an unknown base or a bad horizon now, not inside a rollout.
         factory.create(&cfg.base, planner)?;
+        let h = cfg.imagined_horizon_m;
+        if !(h.is_finite() && h >= 0.0) {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: format!("imagined_horizon_m = {h} must be finite and not negative"),
+            });
+        }
         Ok(Self {
             cfg,
             planner,
@@ -211,15 +220,15 @@ impl<'f> RolloutTeacher<'f> {
         let mut decision = self.base().decide(&view);
         let imagined = match self.cfg.world {
             RolloutWorld::Truth => None,
-            // Robots always stand on known free cells, so this only fails on
-            // a corrupt state; the base proposal is then the advice.
+            // Fails only when a believed pose is off the known free space
+            // (pose noise): the base proposal is then the advice, unscored.
             RolloutWorld::Imagined => match env.imagined(self.cfg.imagined_horizon_m) {
                 Ok(e) => Some(e),
                 Err(_) => {
                     return Advice {
                         robots: Vec::new(),
-                        base_score: f64::INFINITY,
-                        score: f64::INFINITY,
+                        base_score: 0.0,
+                        score: 0.0,
                         rollouts: 0,
                         decision,
                     }

@@ -122,10 +122,12 @@ fn an_unknown_base_planner_is_an_error() {
     assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
 }
 
-/// The lookahead teacher's world is the joint map with unknown space free,
-/// and its advice depends on nothing the robots have not seen: two worlds
-/// that differ only in an unseen cell get the same imagined world and the
-/// same advice.
+/// The lookahead teacher's world is the joint map with unknown space near
+/// known free space free and the rest obstacles, and its advice depends on
+/// nothing the robots have not seen: two worlds that differ only where no
+/// robot has looked (every unseen room beyond 4 m of the starts walled off in
+/// the second) get the same imagined world and the same advice, while the
+/// clairvoyant teacher tells them apart.
 #[test]
 fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     use aim_mapping::CellState;
@@ -137,19 +139,27 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     };
     let a = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
     let joint = a.view(false).joint.clone();
-    // An unseen free cell of the truth, made an obstacle in a second world.
-    let unseen = world
-        .truth
-        .cells()
-        .iter()
-        .zip(joint.cells())
-        .rposition(|(&t, &j)| t == CellState::Free && j == CellState::Unknown)
-        .expect("an unseen free cell");
+    let g = *joint.geometry();
+    let far = |i: usize| {
+        let p = g.center_of(g.cell_at_index(i));
+        starts.iter().all(|s| s.position().distance_m(p) > 4.0)
+    };
     let mut truth = world.truth.clone();
-    truth.cells_mut()[unseen] = CellState::Occupied;
+    let mut walled_off = 0;
+    for (i, (t, &j)) in truth.cells_mut().iter_mut().zip(joint.cells()).enumerate() {
+        if *t == CellState::Free && j == CellState::Unknown && far(i) {
+            *t = CellState::Occupied;
+            walled_off += 1;
+        }
+    }
+    assert!(
+        walled_off > 1000,
+        "{walled_off} unseen free cells walled off"
+    );
     let other = Arc::new(World::new("other".into(), truth, None));
     let b = ExplorationEnv::reset(other, &starts, 11, cfg).expect("env");
     assert_eq!(b.view(false).joint, &joint, "the first scans see the same");
+    assert!(a.coverage() < b.coverage(), "the truths differ");
 
     let horizon_m = TeacherConfig::default().imagined_horizon_m;
     let (ia, ib) = (
@@ -182,6 +192,10 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     }
     assert!(freed > 0 && walled > 0, "freed {freed}, walled {walled}");
     assert_eq!(ia.world().truth, ib.world().truth);
+    assert_eq!(ia.explorable(), ib.explorable());
+    assert_eq!(ia.coverage(), ib.coverage());
+    let privileged = ia.view(true).privileged.expect("privileged part");
+    assert_eq!(privileged.truth, &ia.world().truth);
     assert_eq!(ia.view(false).clusters, a.view(false).clusters);
     assert_eq!(ia.step_count(), a.step_count());
     assert!(ia.coverage() > 0.0 && ia.coverage() < 0.95);
@@ -200,4 +214,15 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     assert!(da.score.is_finite() && da.score <= da.base_score);
     // It scores in the imagined world, not the truth.
     assert_eq!(teacher.rollout(&ia, &da.decision), da.score);
+    // The control: the clairvoyant teacher's scores see the walls.
+    let clairvoyant =
+        RolloutTeacher::new(TeacherConfig::default(), planner_config()).expect("teacher");
+    assert_ne!(clairvoyant.advise(&a).score, clairvoyant.advise(&b).score);
+    // A bad horizon is refused when the teacher is made.
+    let bad = TeacherConfig {
+        imagined_horizon_m: f64::NAN,
+        ..TeacherConfig::for_row("lookahead-coscan").expect("row")
+    };
+    assert!(RolloutTeacher::new(bad, planner_config()).is_err());
+    assert!(a.imagined(-1.0).is_err());
 }

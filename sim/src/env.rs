@@ -164,36 +164,44 @@ impl ExplorationEnv {
 
     /// This episode continued in the world its robots can imagine from what
     /// they know: the joint map, with the unknown cells within `horizon_m` of
-    /// known free space (4-connected through unknown space) free and the
-    /// unknown cells beyond it obstacles (optimism near the frontiers; a grid
-    /// much larger than the building would otherwise be imagined open
-    /// space). Everything the robots know (maps, poses, trajectories, goal
-    /// history, frontiers) is kept; the ground truth, the coverage
-    /// denominator and T90 / T95 are the imagined world's, so simulating on
-    /// the result reads nothing the planners cannot see.
+    /// known free space (counted in 4-connected steps through unknown space)
+    /// free and the unknown cells beyond it obstacles (optimism near the
+    /// frontiers; a grid much larger than the building would otherwise be
+    /// imagined open space). The robots stand at their believed poses with
+    /// fresh noise streams (seeded by the step); their maps, trajectories,
+    /// goal history and frontiers are kept. The ground truth, the coverage
+    /// denominator, the coverage curve and T90 / T95 are the imagined
+    /// world's, so simulating on the result reads nothing the planners
+    /// cannot see. A negative or non-finite horizon, or a believed pose off
+    /// the known free space, is an error.
     pub fn imagined(&self, horizon_m: f64) -> Result<Self, SimError> {
+        if !(horizon_m.is_finite() && horizon_m >= 0.0) {
+            return Err(SimError::BadHorizon { horizon_m });
+        }
         let belief = imagine(&self.joint, horizon_m);
         let name = format!("{} (imagined)", self.world().name);
         let world = Arc::new(World::new(name, belief, None));
-        let starts: Vec<Pose2> = self.sim.robots().iter().map(|r| r.pose).collect();
-        let (explorable, explorable_cells) = world.explorable(&starts);
-        let (reachable, reachable_cells) = world.reachable(&starts, self.cfg.analysis.footprint_m);
-        let known_free = |mask: &[bool]| {
-            self.joint
-                .cells()
-                .iter()
-                .zip(mask)
-                .filter(|(&c, &m)| m && c == CellState::Free)
-                .count()
-        };
+        let sim = Simulator::new(
+            Arc::clone(&world),
+            &self.poses,
+            *self.sim.sensor(),
+            self.step,
+        )?;
+        let (explorable, explorable_cells) = world.explorable(&self.poses);
+        let (reachable, reachable_cells) =
+            world.reachable(&self.poses, self.cfg.analysis.footprint_m);
+        let cells = self.joint.cells();
+        let known_free =
+            |mask: &[bool]| crate::metrics::explored_cells(mask, |i| cells[i] == CellState::Free);
         let mut env = self.clone();
+        env.sim = sim;
         env.explored_cells = known_free(&explorable);
         env.reached_explored_cells = known_free(&reachable);
         env.explorable = explorable;
         env.explorable_cells = explorable_cells;
         env.reachable = reachable;
         env.reachable_cells = reachable_cells;
-        env.sim = self.sim.in_world(world)?;
+        env.coverage_curve.clear();
         let coverage = env.coverage();
         env.t90 = (coverage >= 0.90).then_some(env.step);
         env.t95 = (coverage >= 0.95).then_some(env.step);

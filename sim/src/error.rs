@@ -11,4 +11,6 @@ pub enum SimError {
     GoalCount { expected: usize, got: usize },
     #[error("goal for robot {robot} is not finite")]
     NonFiniteGoal { robot: usize },
+    #[error("imagined horizon {horizon_m} m must be finite and not negative")]
+    BadHorizon { horizon_m: f64 },
 }

@@ -44,12 +44,16 @@ pub fn coverage(
     if explorable_cells == 0 {
         return 1.0;
     }
-    let explored = explorable
+    explored_cells(explorable, is_free) as f64 / explorable_cells as f64
+}
+
+/// [`coverage`]'s numerator: explorable cells that are free in the map.
+pub fn explored_cells(explorable: &[bool], is_free: impl Fn(usize) -> bool) -> usize {
+    explorable
         .iter()
         .enumerate()
         .filter(|&(i, &e)| e && is_free(i))
-        .count();
-    explored as f64 / explorable_cells as f64
+        .count()
 }
 
 /// [`coverage`] of one map.

@@ -63,24 +63,6 @@ impl Simulator {
         &self.world
     }
 
-    /// The same robots (poses, odometry, random streams) in another world;
-    /// every robot must stand on a free cell of it.
-    pub fn in_world(&self, world: Arc<World>) -> Result<Self, SimError> {
-        for (index, r) in self.robots.iter().enumerate() {
-            if !world.is_free(r.pose.position()) {
-                return Err(SimError::BadStart {
-                    index,
-                    x_m: r.pose.x_m,
-                    y_m: r.pose.y_m,
-                });
-            }
-        }
-        Ok(Self {
-            world,
-            ..self.clone()
-        })
-    }
-
     pub fn robots(&self) -> &[RobotState] {
         &self.robots
     }
