@@ -41,6 +41,10 @@ pub struct EvalArgs {
     /// Step limit per episode.
     #[arg(long, default_value_t = 3000)]
     max_steps: u64,
+    /// `lookahead-<planner>` rows: unknown space this close to known free
+    /// space is imagined free, metres (default: the sensor range, 3 m).
+    #[arg(long)]
+    imagined_horizon_m: Option<f64>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,
 }
@@ -68,6 +72,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             ..EnvConfig::default()
         },
         planner: PlannerConfig::default(),
+        imagined_horizon_m: args.imagined_horizon_m,
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(

@@ -36,6 +36,20 @@ pub struct EvalOptions {
     pub seed: u64,
     pub env: EnvConfig,
     pub planner: PlannerConfig,
+    /// The horizon of `lookahead-<base>` rows' imagined world, metres
+    /// (`None`: [`TeacherConfig`]'s default).
+    pub imagined_horizon_m: Option<f64>,
+}
+
+impl EvalOptions {
+    /// The teacher a row names, with these options' horizon.
+    fn teacher(&self, row: &str) -> Option<TeacherConfig> {
+        let t = TeacherConfig::for_row(row)?;
+        Some(TeacherConfig {
+            imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
+            ..t
+        })
+    }
 }
 
 /// A planner's name and a picture of its first episode.
@@ -83,7 +97,7 @@ pub fn evaluate(
         }
     }
     for p in &opts.planners {
-        match TeacherConfig::for_row(p) {
+        match opts.teacher(p) {
             Some(teacher) => {
                 RolloutTeacher::with_factory(teacher, opts.planner, factory)?;
             }
@@ -114,7 +128,7 @@ pub fn evaluate(
                 ..opts.planner
             };
             let name = &opts.planners[pi];
-            let r = match TeacherConfig::for_row(name) {
+            let r = match opts.teacher(name) {
                 Some(teacher) => {
                     let teacher = RolloutTeacher::with_factory(teacher, config, factory)?;
                     let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;

@@ -25,6 +25,7 @@ fn same_seeds_give_the_same_csv() {
         seed: 7,
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
+        imagined_horizon_m: None,
     };
     let run = || {
         let records = aim_eval::evaluate(&opts, &aim_planners::Classical, &|_, _| {})

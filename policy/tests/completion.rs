@@ -47,6 +47,7 @@ fn run(
         seed,
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
+        imagined_horizon_m: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
     assert!(
