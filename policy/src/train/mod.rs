@@ -7,7 +7,9 @@
 //! of minibatch updates. Curves go to `curves.csv` and `curves.png`, the
 //! model to `model.safetensors` + `model.json` every `checkpoint_every`
 //! rounds; `resume` continues from that checkpoint (Adam's moment estimates
-//! restart).
+//! restart, and so does DAgger's replay of labelled decisions: a resumed run
+//! trains on the labels of the rounds after the resume only, so it is not
+//! the run it would have been uninterrupted).
 
 mod config;
 pub mod curves;
