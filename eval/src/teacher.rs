@@ -153,13 +153,12 @@ impl<'f> RolloutTeacher<'f> {
     ) -> Result<Self, PlannerError> {
         // Fail on an unknown base or a bad horizon now, not inside a rollout.
         factory.create(&cfg.base, planner)?;
-        let h = cfg.imagined_horizon_m;
-        if !(h.is_finite() && h >= 0.0) {
-            return Err(PlannerError::Failed {
+        aim_sim::check_imagined_horizon(cfg.imagined_horizon_m).map_err(|e| {
+            PlannerError::Failed {
                 planner: "rollout teacher",
-                reason: format!("imagined_horizon_m = {h} must be finite and not negative"),
-            });
-        }
+                reason: format!("imagined_horizon_m: {e}"),
+            }
+        })?;
         Ok(Self {
             cfg,
             planner,
@@ -220,8 +219,9 @@ impl<'f> RolloutTeacher<'f> {
         let mut decision = self.base().decide(&view);
         let imagined = match self.cfg.world {
             RolloutWorld::Truth => None,
-            // Fails only when a believed pose is off the known free space
-            // (pose noise): the base proposal is then the advice, unscored.
+            // The horizon was checked in `with_factory`, so this fails only
+            // when a believed pose is off the known free space (pose
+            // noise): the base proposal is then the advice, unscored.
             RolloutWorld::Imagined => match env.imagined(self.cfg.imagined_horizon_m) {
                 Ok(e) => Some(e),
                 Err(_) => {

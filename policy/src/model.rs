@@ -39,8 +39,8 @@ impl SelfLayer {
 struct SelfLayers {
     robots: Vec<SelfLayer>,
     frontiers: Vec<SelfLayer>,
-    past_robots: Vec<SelfAttention>,
-    past_goals: Vec<SelfAttention>,
+    past_robots: Vec<SelfLayer>,
+    past_goals: Vec<SelfLayer>,
 }
 
 #[derive(Debug, Clone)]
@@ -136,16 +136,13 @@ impl AimNet {
             .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
         let node = 2 * cfg.feature_channels;
         let w = cfg.attention_width;
-        let layers = |name: &str| -> Result<Vec<SelfAttention>> {
-            (0..cfg.self_layers)
-                .map(|l| SelfAttention::new(node, w, vb.pp(format!("self_{name}.{l}"))))
-                .collect()
-        };
-        let set_layers = |name: &str| -> Result<Vec<SelfLayer>> {
+        // `distances`: the set's layers are distance-aware (robots and
+        // frontiers with `pairwise_distances`; the history sets never).
+        let layers = |name: &str, distances: bool| -> Result<Vec<SelfLayer>> {
             (0..cfg.self_layers)
                 .map(|l| {
                     let vb = vb.pp(format!("self_{name}.{l}"));
-                    Ok(if cfg.pairwise_distances {
+                    Ok(if distances {
                         SelfLayer::Distance(CrossAttention::new(node, w, vb)?)
                     } else {
                         SelfLayer::Dot(SelfAttention::new(node, w, vb)?)
@@ -153,6 +150,7 @@ impl AimNet {
                 })
                 .collect()
         };
+        let pairwise = cfg.pairwise_distances;
         Ok(Self {
             cfg: cfg.clone(),
             device: vb.device().clone(),
@@ -161,10 +159,10 @@ impl AimNet {
             minet: MiNet::new(vb.pp("mi"))?,
             encoder: NodeEncoder::new(cfg, vb.pp("node_encoder"))?,
             selfs: SelfLayers {
-                robots: set_layers("robots")?,
-                frontiers: set_layers("frontiers")?,
-                past_robots: layers("past_robots")?,
-                past_goals: layers("past_goals")?,
+                robots: layers("robots", pairwise)?,
+                frontiers: layers("frontiers", pairwise)?,
+                past_robots: layers("past_robots", false)?,
+                past_goals: layers("past_goals", false)?,
             },
             past_robot_to_robot: CrossAttention::new(node, w, vb.pp("cross_past_robots"))?,
             past_goal_to_frontier: CrossAttention::new(node, w, vb.pp("cross_past_goals"))?,
@@ -255,8 +253,8 @@ impl AimNet {
         for l in 0..self.cfg.self_layers {
             robots = self.selfs.robots[l].forward(&robots, &input.robot_robot)?;
             frontiers = self.selfs.frontiers[l].forward(&frontiers, &input.frontier_frontier)?;
-            past_robots = self.selfs.past_robots[l].forward(&past_robots)?;
-            past_goals = self.selfs.past_goals[l].forward(&past_goals)?;
+            past_robots = self.selfs.past_robots[l].forward(&past_robots, &[])?;
+            past_goals = self.selfs.past_goals[l].forward(&past_goals, &[])?;
         }
         let (npr, npg) = (input.past_robots.len(), input.past_goals.len());
         let d_rp = Tensor::from_slice(&input.robot_past, (nr, npr), dev)?;

@@ -175,9 +175,7 @@ impl ExplorationEnv {
     /// cannot see. A negative or non-finite horizon, or a believed pose off
     /// the known free space, is an error.
     pub fn imagined(&self, horizon_m: f64) -> Result<Self, SimError> {
-        if !(horizon_m.is_finite() && horizon_m >= 0.0) {
-            return Err(SimError::BadHorizon { horizon_m });
-        }
+        check_imagined_horizon(horizon_m)?;
         let belief = imagine(&self.joint, horizon_m);
         let name = format!("{} (imagined)", self.world().name);
         let world = Arc::new(World::new(name, belief, None));
@@ -489,12 +487,22 @@ impl EnvBatch {
     }
 }
 
+/// The one rule for [`ExplorationEnv::imagined`]'s horizon: finite and not
+/// negative (callers that take a horizon in their config check it up front).
+pub fn check_imagined_horizon(horizon_m: f64) -> Result<(), SimError> {
+    if horizon_m.is_finite() && horizon_m >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::BadHorizon { horizon_m })
+    }
+}
+
 /// The joint map with the unknown cells within `horizon_m` of a known free
 /// cell (breadth first through unknown cells, 4-connected) free and the other
 /// unknown cells occupied.
 fn imagine(joint: &OccupancyGrid, horizon_m: f64) -> OccupancyGrid {
     let g = *joint.geometry();
-    let depth_cells = (horizon_m.max(0.0) / g.resolution_m).round() as u32;
+    let depth_cells = (horizon_m / g.resolution_m).round() as u32;
     let mut belief = joint.clone();
     let mut depth = vec![u32::MAX; g.len()];
     let mut queue = std::collections::VecDeque::new();

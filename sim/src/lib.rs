@@ -18,7 +18,7 @@ pub mod sensor;
 pub mod sim;
 pub mod world;
 
-pub use env::{EnvBatch, EnvConfig, ExplorationEnv, StepOutcome};
+pub use env::{check_imagined_horizon, EnvBatch, EnvConfig, ExplorationEnv, StepOutcome};
 pub use error::SimError;
 pub use horizon::HorizonTracker;
 pub use metrics::{coverage, map_coverage, EpisodeMetrics};
