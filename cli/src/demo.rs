@@ -217,7 +217,7 @@ fn demo_fleet(
 
 /// Secures the demo's loopback configs (planner listening, sim, observer):
 /// a fresh fleet CA in `dir`, a certificate each (planner, the sim speaking
-/// for `robots`, the observer as an operator), `tls/` endpoints and the
+/// for `robots`, the observer as an operator), `quic/` endpoints and the
 /// fleet's access control.
 fn secure(
     dir: &std::path::Path,
@@ -226,12 +226,13 @@ fn secure(
     [planner, sim, observer]: [&mut TransportConfig; 3],
 ) -> anyhow::Result<()> {
     let identities = demo_fleet(dir, fleet, robots, planner.kind)?;
-    let tls = |e: &String| e.replacen("tcp/", "tls/", 1);
+    let tls = |e: &String| e.replacen("tcp/", "quic/", 1);
     for (cfg, files) in [planner, sim, observer].into_iter().zip(identities) {
         cfg.zenoh.listen = cfg.zenoh.listen.iter().map(tls).collect();
         if cfg.zenoh.listen.is_empty() {
-            // Peers reach each other directly, over TLS on loopback only.
-            cfg.zenoh.listen = vec!["tls/127.0.0.1:0".into()];
+            // Peers reach each other directly, over mutual TLS in QUIC on
+            // loopback only.
+            cfg.zenoh.listen = vec!["quic/127.0.0.1:0".into()];
         }
         cfg.zenoh.connect = cfg.zenoh.connect.iter().map(tls).collect();
         cfg.zenoh.tls = Some(aim_transport::TlsFiles {

@@ -97,7 +97,7 @@ fn secured_configs_parse() {
         .zenoh
         .connect
         .iter()
-        .all(|e| e.starts_with("tls/")));
+        .all(|e| e.starts_with("quic/")));
 }
 
 #[test]

@@ -176,7 +176,7 @@ fn planner_router_and_robots_on_separate_hosts_explore_to_completion() {
             &certs,
             "router",
             "router",
-            "listen = [\"tls/10.201.1.1:7447\", \"tls/10.201.2.1:7447\"]",
+            "listen = [\"quic/10.201.1.1:7447\", \"quic/10.201.2.1:7447\"]",
         ),
     );
     let planner = write(
@@ -187,7 +187,7 @@ fn planner_router_and_robots_on_separate_hosts_explore_to_completion() {
                 &certs,
                 "planner",
                 "client",
-                "connect = [\"tls/10.201.1.1:7447\"]"
+                "connect = [\"quic/10.201.1.1:7447\"]"
             )
         ),
     );
@@ -195,7 +195,7 @@ fn planner_router_and_robots_on_separate_hosts_explore_to_completion() {
         dir.join("sim.toml"),
         format!(
             "fleet = \"lan\"\n{}[world]\nsize_class = \"medium\"\nworld_seed = 3\n[sim]\nrobots = 3\nrate_hz = 40.0\nseed = 2\n",
-            transport(&certs, "sim", "client", "connect = [\"tls/10.201.2.1:7447\"]")
+            transport(&certs, "sim", "client", "connect = [\"quic/10.201.2.1:7447\"]")
         ),
     );
     let planner_log = dir.join("planner.log");

@@ -113,7 +113,7 @@ fn forged_goals_from_a_certified_intruder_are_not_obeyed() {
             .expect("planner.toml");
     let mut cfg = TransportConfig::default();
     cfg.zenoh.connect = planner.transport.zenoh.listen.clone();
-    cfg.zenoh.listen = vec!["tls/127.0.0.1:0".into()];
+    cfg.zenoh.listen = vec!["quic/127.0.0.1:0".into()];
     cfg.zenoh.tls = Some(TlsFiles {
         ca: certs.join("ca.pem"),
         cert: certs.join("intruder.pem"),
@@ -121,16 +121,16 @@ fn forged_goals_from_a_certified_intruder_are_not_obeyed() {
         verify_name_on_connect: true,
     });
     let intruder = aim_transport::open(&cfg).expect("the intruder's session");
-    // A peer without a certificate, over plain TCP to the same port, hears
-    // nothing (if Zenoh lets it open a session at all).
+    // A peer that trusts the fleet's CA but has no certificate of its own,
+    // over QUIC to the same ports, hears nothing (if Zenoh lets it open a
+    // session at all).
     let heard = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut plain = TransportConfig::default();
-    plain.zenoh.connect = cfg
-        .zenoh
-        .connect
-        .iter()
-        .map(|e| e.replacen("tls/", "tcp/", 1))
-        .collect();
+    plain.zenoh.connect = cfg.zenoh.connect.clone();
+    plain.zenoh.config_json5 = Some(format!(
+        "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }} }}",
+        certs.join("ca.pem").display().to_string()
+    ));
     let eavesdropper = aim_transport::open(&plain).ok();
     let _eavesdrop = eavesdropper.as_ref().map(|t| {
         let heard = std::sync::Arc::clone(&heard);

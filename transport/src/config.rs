@@ -72,7 +72,8 @@ pub struct ZenohConfig {
     pub config_json5: Option<String>,
     /// `peer` or `client`; overrides the json5 `mode` when set.
     pub mode: Option<ZenohMode>,
-    /// Endpoints to connect to, e.g. `tcp/192.168.1.10:7447`, `quic/...`, `tls/...`.
+    /// Endpoints to connect to, e.g. `tcp/192.168.1.10:7447`, `quic/...`
+    /// (`tls/` is refused, see `tls`).
     pub connect: Vec<String>,
     /// Endpoints to listen on, e.g. `tcp/0.0.0.0:7447`.
     pub listen: Vec<String>,
@@ -97,9 +98,11 @@ pub struct ZenohConfig {
     /// retry in the background). Zenoh's own default for a client is to fail.
     pub retry_connect: bool,
     /// Mutual TLS (`[transport.zenoh.tls]`): this process's certificate and
-    /// the fleet CA; use `tls/` endpoints. Peers without a certificate from
-    /// the CA cannot connect. With TLS and no `listen` endpoints a peer
-    /// listens on `tls/[::]:0` (Zenoh's default would be plain TCP).
+    /// the fleet CA; use `quic/` endpoints (TLS 1.3 inside QUIC). Peers
+    /// without a certificate from the CA cannot connect. With TLS and no
+    /// `listen` endpoints a peer listens on `quic/[::]:0` (Zenoh's default
+    /// would be plain TCP). `tls/` endpoints are refused: Zenoh's TLS-over-TCP
+    /// link is unsound (eclipse-zenoh/zenoh#2557).
     pub tls: Option<TlsFiles>,
     /// A Zenoh `access_control` object (json5; `aim certs` writes one per
     /// fleet): who may publish and declare what, by certificate common name

@@ -20,6 +20,8 @@ pub enum TransportError {
         kind: &'static str,
         feature: &'static str,
     },
+    #[error("endpoint {endpoint:?}: Zenoh's tls/ link is unsound (eclipse-zenoh/zenoh#2557: it reads and writes one TLS stream from two tasks at once, which corrupts memory and aborts the process under traffic both ways); use quic/ instead: the same mutual TLS 1.3, certificates, [transport.zenoh.tls] table and access control")]
+    UnsoundEndpoint { endpoint: String },
     #[error("the transport is shut down")]
     Closed,
     #[error("this transport does not support {0}")]

@@ -67,8 +67,9 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
         set("listen/endpoints", list(&cfg.listen))?;
     } else if cfg.tls.is_some() && matches!(cfg.mode, None | Some(ZenohMode::Peer)) {
         // Zenoh's default for a peer is plain TCP on every interface; a
-        // secured process takes peer connections over mutual TLS only.
-        set("listen/endpoints", list(&["tls/[::]:0".to_owned()]))?;
+        // secured process takes peer connections over mutual TLS (in QUIC)
+        // only.
+        set("listen/endpoints", list(&["quic/[::]:0".to_owned()]))?;
     }
     set(
         "scouting/multicast/enabled",
@@ -156,7 +157,39 @@ pub fn zenoh_config(cfg: &ZenohConfig, shm: bool) -> Result<zenoh::Config, Trans
         })?;
         set("access_control", text)?;
     }
+    refuse_unsound_endpoints(&zc)?;
     Ok(zc)
+}
+
+/// Refuses `tls/` endpoints, whether they come from the TOML fields or a
+/// json5 file: zenoh-link-tls (1.10) aliases one rustls stream between its
+/// reading and its writing task (eclipse-zenoh/zenoh#2557), a data race that
+/// aborted this project's routers under load. `quic/` links carry the same
+/// mutual TLS on separate streams.
+fn refuse_unsound_endpoints(zc: &zenoh::Config) -> Result<(), TransportError> {
+    for key in ["listen/endpoints", "connect/endpoints"] {
+        // A list, or a list per mode ({router: [...], peer: [...]}).
+        let json = zc.get_json(key).map_err(zerr)?;
+        let value: serde_json::Value = serde_json::from_str(&json).map_err(zerr)?;
+        let mut endpoints = Vec::new();
+        collect_strings(&value, &mut endpoints);
+        if let Some(bad) = endpoints
+            .into_iter()
+            .find(|e| e.trim().to_ascii_lowercase().starts_with("tls/"))
+        {
+            return Err(TransportError::UnsoundEndpoint { endpoint: bad });
+        }
+    }
+    Ok(())
+}
+
+fn collect_strings(value: &serde_json::Value, out: &mut Vec<String>) {
+    match value {
+        serde_json::Value::String(s) => out.push(s.clone()),
+        serde_json::Value::Array(items) => items.iter().for_each(|v| collect_strings(v, out)),
+        serde_json::Value::Object(map) => map.values().for_each(|v| collect_strings(v, out)),
+        _ => {}
+    }
 }
 
 /// The most replies (and reply bytes) one `get` collects.
@@ -469,6 +502,32 @@ mod tests {
             ..ZenohConfig::default()
         };
         zenoh_config(&cfg, false)
+    }
+
+    #[test]
+    fn tls_endpoints_are_refused_wherever_they_come_from() {
+        let endpoint = |e: &str| ZenohConfig {
+            connect: vec![e.to_owned()],
+            ..ZenohConfig::default()
+        };
+        let refused = zenoh_config(&endpoint("tls/10.0.0.1:7447"), false);
+        assert!(
+            matches!(&refused, Err(TransportError::UnsoundEndpoint { endpoint }) if endpoint == "tls/10.0.0.1:7447"),
+            "{refused:?}"
+        );
+        assert!(refused.unwrap_err().to_string().contains("quic/"));
+        assert!(zenoh_config(&endpoint("quic/10.0.0.1:7447"), false).is_ok());
+        let json5 = ZenohConfig {
+            config_json5: Some(
+                r#"{ listen: { endpoints: { router: ["tcp/0.0.0.0:7447"], peer: ["TLS/0.0.0.0:0"] } } }"#
+                    .into(),
+            ),
+            ..ZenohConfig::default()
+        };
+        assert!(matches!(
+            zenoh_config(&json5, false),
+            Err(TransportError::UnsoundEndpoint { .. })
+        ));
     }
 
     #[test]
