@@ -162,6 +162,41 @@ impl Policy {
         Ok(())
     }
 
+    /// Copies into this network every variable `from` also has (same name
+    /// and shape) whose name starts with `prefix`; the number copied. A
+    /// variable of `from` this network lacks, or with another shape, is an
+    /// error.
+    pub fn copy_from(&self, from: &Policy, prefix: &str) -> Result<usize, PolicyError> {
+        let lock = |p: &'_ Policy| {
+            p.varmap
+                .data()
+                .lock()
+                .map(|v| {
+                    v.iter()
+                        .map(|(k, v)| (k.clone(), v.clone()))
+                        .collect::<std::collections::HashMap<_, _>>()
+                })
+                .map_err(|_| PolicyError::Config("variable map lock poisoned".into()))
+        };
+        let (to, source) = (lock(self)?, lock(from)?);
+        let mut copied = 0;
+        for (name, var) in source.iter().filter(|(k, _)| k.starts_with(prefix)) {
+            let target = to
+                .get(name)
+                .ok_or_else(|| PolicyError::Config(format!("this network lacks tensor {name}")))?;
+            if target.dims() != var.dims() {
+                return Err(PolicyError::Config(format!(
+                    "tensor {name} has shape {:?} here and {:?} in the source",
+                    target.dims(),
+                    var.dims()
+                )));
+            }
+            target.set(var.as_tensor())?;
+            copied += 1;
+        }
+        Ok(copied)
+    }
+
     pub fn parameter_count(&self) -> usize {
         self.varmap.all_vars().iter().map(|v| v.elem_count()).sum()
     }

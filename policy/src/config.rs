@@ -57,6 +57,12 @@ pub struct NetConfig {
     /// the `utility` planner maximises (`None`: the paper's node geometry,
     /// every model trained before session 12).
     pub frontier_gain_radius_m: Option<f64>,
+    /// The map features enter the node embeddings scaled by a learned gate
+    /// that starts at 0 (requires `map_features`): the untrained network is
+    /// then its NCM twin exactly, so it can start from an NCM model's weights
+    /// (`TrainConfig::init_model`) and learn how much of the map to use.
+    /// `false`: the features enter unscaled (every model before session 13).
+    pub map_gate: bool,
 }
 
 impl Default for NetConfig {
@@ -75,6 +81,7 @@ impl Default for NetConfig {
             residual_base: None,
             pairwise_distances: false,
             frontier_gain_radius_m: None,
+            map_gate: false,
         }
     }
 }
@@ -92,6 +99,21 @@ impl NetConfig {
     /// How many of a node's [`NODE_INPUT`] values the network reads.
     pub fn node_inputs(&self) -> usize {
         NODE_INPUT - usize::from(self.frontier_gain_radius_m.is_none())
+    }
+
+    /// Whether a model with config `from` can start a network with this
+    /// config: the same config, or (with `map_gate`) the same but for the map
+    /// features and the gate, whose weights the start lacks and keep their
+    /// initial value (gate 0: the start's behaviour exactly).
+    pub fn warm_starts_from(&self, from: &NetConfig) -> bool {
+        self == from
+            || (self.map_gate
+                && *self
+                    == NetConfig {
+                        map_features: true,
+                        map_gate: true,
+                        ..from.clone()
+                    })
     }
 
     pub fn feature_cells(&self) -> usize {
@@ -129,6 +151,9 @@ impl NetConfig {
             if !(r.is_finite() && r > 0.0) {
                 return bad(format!("frontier_gain_radius_m = {r} must be positive"));
             }
+        }
+        if self.map_gate && !self.map_features {
+            return bad("map_gate needs map_features (it scales them)".into());
         }
         if self.max_frontiers == 0 {
             return bad("max_frontiers must be positive".into());

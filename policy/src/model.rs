@@ -56,8 +56,13 @@ pub struct AimNet {
     past_goal_to_frontier: CrossAttention,
     robot_to_frontier: CrossAttention,
     affinity: Affinity,
+    /// `NetConfig::map_gate`: the map features' scale `[1]`, initially 0.
+    map_gate: Option<Tensor>,
     residual: Option<Residual>,
 }
+
+/// The variable name of `NetConfig::map_gate`'s scale.
+pub const MAP_GATE: &str = "map_gate";
 
 /// The residual policy on a base planner: log-probabilities
 /// `log_softmax(b * base + g * S(a))` over the reachable frontiers, with
@@ -168,6 +173,11 @@ impl AimNet {
             past_goal_to_frontier: CrossAttention::new(node, w, vb.pp("cross_past_goals"))?,
             robot_to_frontier: CrossAttention::new(node, w, vb.pp("cross_robots_frontiers"))?,
             affinity: Affinity::new(node, w, vb.pp("affinity"))?,
+            map_gate: if cfg.map_gate {
+                Some(vb.get_with_hints(1, MAP_GATE, candle_nn::Init::Const(0.0))?)
+            } else {
+                None
+            },
             residual: if cfg.residual_base.is_some() {
                 Some(Residual::new(vb.pp("residual"))?)
             } else {
@@ -234,7 +244,11 @@ impl AimNet {
                     (nodes.len(), side * side),
                     &self.device,
                 )?;
-                w.matmul(&f.reshape((c, side * side))?.t()?)?
+                let rep = w.matmul(&f.reshape((c, side * side))?.t()?)?;
+                match &self.map_gate {
+                    Some(gate) => rep.broadcast_mul(&gate.reshape((1, 1))?)?,
+                    None => rep,
+                }
             }
             _ => Tensor::zeros((nodes.len(), c), DType::F32, &self.device)?,
         };

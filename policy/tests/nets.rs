@@ -274,6 +274,63 @@ fn permutation_equivariance(cfg: NetConfig) {
 fn one_training_loss_reaches_every_parameter() {
     gradient_reaches_every_parameter(small_net());
     gradient_reaches_every_parameter(pairwise_net());
+    gradient_reaches_every_parameter(NetConfig {
+        map_gate: true,
+        ..small_net()
+    });
+}
+
+fn set_map_gate(p: &Policy, value: f32) {
+    let vars = p.varmap.data().lock().expect("lock");
+    vars.get(aim_policy::model::MAP_GATE)
+        .expect("the gate")
+        .set(&Tensor::new(&[value], &Device::Cpu).expect("tensor"))
+        .expect("set");
+}
+
+#[test]
+fn a_gated_network_started_from_an_ncm_model_is_that_model_until_the_gate_opens() {
+    let ncm_cfg = NetConfig {
+        map_features: false,
+        ..small_net()
+    };
+    let gated_cfg = NetConfig {
+        map_gate: true,
+        ..small_net()
+    };
+    assert!(gated_cfg.warm_starts_from(&ncm_cfg));
+    assert!(!small_net().warm_starts_from(&ncm_cfg), "no gate, no twin");
+    assert!(!gated_cfg.warm_starts_from(&NetConfig {
+        max_frontiers: 4,
+        ..ncm_cfg.clone()
+    }));
+    assert!(NetConfig {
+        map_gate: true,
+        map_features: false,
+        ..small_net()
+    }
+    .validate()
+    .is_err());
+    let ncm = policy(ncm_cfg);
+    let gated = Policy::init(ModelMeta::new(gated_cfg.clone()), 11).expect("init");
+    let copied = gated.copy_from(&ncm, "").expect("copy");
+    assert_eq!(
+        copied + 1,
+        gated.varmap.all_vars().len(),
+        "all but the gate"
+    );
+    // Every tensor came over; the map encoder's are the NCM model's unused
+    // (random) ones, so the gate alone keeps them out.
+    for seed in 0..4 {
+        let input = random_input(seed, 3, 6, &gated_cfg);
+        assert_eq!(assignment(&ncm, &input), assignment(&gated, &input));
+    }
+    set_map_gate(&gated, 0.5);
+    let input = random_input(9, 3, 6, &gated_cfg);
+    assert_ne!(assignment(&ncm, &input), assignment(&gated, &input));
+    // A source with a tensor this network lacks is an error.
+    let plain = policy(small_net());
+    assert!(plain.copy_from(&gated, "").is_err());
 }
 
 fn gradient_reaches_every_parameter(net: NetConfig) {
@@ -282,6 +339,10 @@ fn gradient_reaches_every_parameter(net: NetConfig) {
         ..TrainConfig::cpu()
     };
     let p = Arc::new(policy(train.net.clone()));
+    if train.net.map_gate {
+        // Opened: at 0 the gate keeps the map encoder out by design.
+        set_map_gate(&p, 0.5);
+    }
     let world = Arc::new(aim_sim::World::procedural(SizeClass::Small, 3).expect("world"));
     let env = aim_sim::EnvConfig {
         max_steps: 200,

@@ -73,9 +73,14 @@ pub struct TrainConfig {
     /// name means the model). Unset: a classical base.
     pub teacher_model: Option<std::path::PathBuf>,
     /// A new run starts the main network from these weights (the same
-    /// network config) instead of a random initialisation; round counts
-    /// start at 0. Ignored on `--resume`.
+    /// network config, or with `net.map_gate` its NCM twin: see
+    /// `NetConfig::warm_starts_from`) instead of a random initialisation;
+    /// round counts start at 0. Ignored on `--resume`.
     pub init_model: Option<std::path::PathBuf>,
+    /// A new run then takes the map encoder (SCNet, `scnet.*`) from these
+    /// weights, e.g. a trained model with map features when `init_model` is
+    /// an NCM one. Ignored on `--resume`.
+    pub init_map_encoder: Option<std::path::PathBuf>,
     /// Share of the learner's decisions the teacher labels.
     pub label_share: f64,
     /// Soft-target temperature: a candidate whose rollout took this many
@@ -230,6 +235,7 @@ impl Default for TrainConfig {
             teacher: TeacherConfig::default(),
             teacher_model: None,
             init_model: None,
+            init_map_encoder: None,
             label_share: 0.5,
             soft_target_steps: 4.0,
             base_margin_steps: 0.0,

@@ -584,19 +584,27 @@ pub fn train(
         let mut meta = ModelMeta::new(cfg.net.clone());
         meta.train = serde_json::to_value(cfg)?;
         std::fs::write(&csv_path, format!("{}\n", csv_header(cfg)))?;
-        let policy = match &cfg.init_model {
-            Some(path) => {
-                let start = Policy::load(path)?;
-                if start.meta.net != cfg.net {
-                    return Err(PolicyError::Train(format!(
-                        "init_model {} has a different network config than this run's",
-                        path.display()
-                    )));
-                }
-                Policy { meta, ..start }
+        let policy = Policy::init(meta, cfg.seed)?;
+        if let Some(path) = &cfg.init_model {
+            let start = Policy::load(path)?;
+            if !cfg.net.warm_starts_from(&start.meta.net) {
+                return Err(PolicyError::Train(format!(
+                    "init_model {} has a network config this run's cannot start from",
+                    path.display()
+                )));
             }
-            None => Policy::init(meta, cfg.seed)?,
-        };
+            policy.copy_from(&start, "")?;
+        }
+        if let Some(path) = &cfg.init_map_encoder {
+            let encoder = Policy::load(path)?;
+            let copied = policy.copy_from(&encoder, "scnet.")?;
+            if copied == 0 {
+                return Err(PolicyError::Train(format!(
+                    "init_map_encoder {} has no map encoder (scnet.*) tensors",
+                    path.display()
+                )));
+            }
+        }
         (policy, Vec::new())
     };
     let teacher_base: Box<dyn aim_planners::PlannerFactory> = match &cfg.teacher_model {
