@@ -15,7 +15,9 @@ pub struct EvalArgs {
     /// many rollouts per decision); `lookahead-<planner>` the same search in
     /// the world the robots imagine from their map (unknown space within 3 m
     /// of known free space free, the rest obstacles), reading nothing
-    /// privileged.
+    /// privileged; `peek-<planner>` the same search with the ground truth
+    /// revealed within 3 m of known free space (privileged: a diagnostic of
+    /// how far past the frontiers a planner must see).
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
     /// A learned planner under a label: `LABEL=PATH.safetensors` (repeatable;
@@ -42,7 +44,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 3000)]
     max_steps: u64,
     /// `lookahead-<planner>` rows: unknown space this close to known free
-    /// space is imagined free, metres (default: the sensor range, 3 m).
+    /// space is imagined free; `peek-<planner>` rows: the ground truth is
+    /// revealed this far; metres (default: the sensor range, 3 m).
     #[arg(long)]
     imagined_horizon_m: Option<f64>,
     #[arg(long, default_value = "aim-eval")]

@@ -15,7 +15,8 @@ pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use teacher::{
-    row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, TEACHER_PREFIX,
+    row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, PEEK_PREFIX,
+    TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -36,7 +37,7 @@ pub struct EvalOptions {
     pub seed: u64,
     pub env: EnvConfig,
     pub planner: PlannerConfig,
-    /// The horizon of `lookahead-<base>` rows' imagined world, metres
+    /// The horizon of `lookahead-<base>` and `peek-<base>` rows' world, metres
     /// (`None`: [`TeacherConfig`]'s default).
     pub imagined_horizon_m: Option<f64>,
 }

@@ -39,12 +39,18 @@ pub enum RolloutWorld {
     /// The joint map with unknown space near the frontiers free
     /// ([`ExplorationEnv::imagined`]; row `lookahead-<base>`).
     Imagined,
+    /// The joint map with the ground truth revealed near the frontiers
+    /// ([`ExplorationEnv::peeked`]; row `peek-<base>`): privileged, a
+    /// diagnostic of how far past the frontiers the search must see.
+    Peeked,
 }
 
 /// `aim eval` rows of the teacher: `rollout-<base>` on the ground truth.
 pub const TEACHER_PREFIX: &str = "rollout-";
 /// `lookahead-<base>`: the teacher in the imagined world.
 pub const LOOKAHEAD_PREFIX: &str = "lookahead-";
+/// `peek-<base>`: the teacher in the world revealed near the frontiers.
+pub const PEEK_PREFIX: &str = "peek-";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -62,7 +68,8 @@ pub struct TeacherConfig {
     /// [`RolloutWorld::Imagined`]: unknown space this close to known free
     /// space (in 4-connected steps through unknown space) is imagined free,
     /// the rest obstacles, metres (the default is the simulated sensor's
-    /// range).
+    /// range); [`RolloutWorld::Peeked`]: the ground truth is revealed this
+    /// far.
     pub imagined_horizon_m: f64,
 }
 
@@ -88,24 +95,31 @@ impl TeacherConfig {
     }
 
     /// The teacher an `aim eval` row names (`rollout-<base>`,
-    /// `lookahead-<base>`), or `None` for a plain planner.
+    /// `lookahead-<base>`, `peek-<base>`), or `None` for a plain planner.
     pub fn for_row(name: &str) -> Option<Self> {
-        let world = if name.starts_with(TEACHER_PREFIX) {
-            RolloutWorld::Truth
-        } else {
-            RolloutWorld::Imagined
-        };
+        let (world, base) = row_world(name)?;
         Some(Self {
             world,
-            ..Self::on(row_base(name)?)
+            ..Self::on(base)
         })
     }
 }
 
-/// The base planner of a teacher row (`rollout-<base>`, `lookahead-<base>`).
+/// Where a teacher row's rollouts run, and its base planner.
+fn row_world(name: &str) -> Option<(RolloutWorld, &str)> {
+    [
+        (TEACHER_PREFIX, RolloutWorld::Truth),
+        (LOOKAHEAD_PREFIX, RolloutWorld::Imagined),
+        (PEEK_PREFIX, RolloutWorld::Peeked),
+    ]
+    .into_iter()
+    .find_map(|(prefix, world)| Some((world, name.strip_prefix(prefix)?)))
+}
+
+/// The base planner of a teacher row (`rollout-<base>`, `lookahead-<base>`,
+/// `peek-<base>`).
 pub fn row_base(name: &str) -> Option<&str> {
-    name.strip_prefix(TEACHER_PREFIX)
-        .or_else(|| name.strip_prefix(LOOKAHEAD_PREFIX))
+    row_world(name).map(|(_, base)| base)
 }
 
 /// One robot's tried goals and their rollout scores.
@@ -217,23 +231,27 @@ impl<'f> RolloutTeacher<'f> {
     pub fn advise(&self, env: &ExplorationEnv) -> Advice {
         let view = env.view(false);
         let mut decision = self.base().decide(&view);
-        let imagined = match self.cfg.world {
+        let h = self.cfg.imagined_horizon_m;
+        let continued = match self.cfg.world {
             RolloutWorld::Truth => None,
+            RolloutWorld::Imagined => Some(env.imagined(h)),
+            RolloutWorld::Peeked => Some(env.peeked(h)),
+        };
+        let imagined = match continued {
+            None => None,
+            Some(Ok(e)) => Some(e),
             // The horizon was checked in `with_factory`, so this fails only
             // when a believed pose is off the known free space (pose
             // noise): the base proposal is then the advice, unscored.
-            RolloutWorld::Imagined => match env.imagined(self.cfg.imagined_horizon_m) {
-                Ok(e) => Some(e),
-                Err(_) => {
-                    return Advice {
-                        robots: Vec::new(),
-                        base_score: 0.0,
-                        score: 0.0,
-                        rollouts: 0,
-                        decision,
-                    }
+            Some(Err(_)) => {
+                return Advice {
+                    robots: Vec::new(),
+                    base_score: 0.0,
+                    score: 0.0,
+                    rollouts: 0,
+                    decision,
                 }
-            },
+            }
         };
         let env = imagined.as_ref().unwrap_or(env);
         let base_score = self.rollout(env, &decision);

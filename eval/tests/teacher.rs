@@ -226,3 +226,94 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     assert!(RolloutTeacher::new(bad, planner_config()).is_err());
     assert!(a.imagined(-1.0).is_err());
 }
+
+/// The peek teacher's world is the joint map with the ground truth revealed
+/// near known free space (and nothing behind a revealed wall, nothing far
+/// away): unlike the lookahead's, it tells apart two worlds that differ just
+/// past the frontiers.
+#[test]
+fn the_peek_teacher_sees_the_truth_just_past_the_frontiers() {
+    use aim_mapping::CellState;
+    let world = World::procedural(SizeClass::Medium, 1).expect("world");
+    let starts = world.sample_starts(3, 11).expect("starts");
+    let cfg = EnvConfig {
+        max_steps: 600,
+        ..EnvConfig::default()
+    };
+    let a = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
+    let joint = a.view(false).joint.clone();
+    let g = *joint.geometry();
+    let horizon_m = TeacherConfig::default().imagined_horizon_m;
+    let peeked = a.peeked(horizon_m).expect("peeked");
+    let near_free = |i: usize, cells: i32| {
+        let c = g.cell_at_index(i);
+        (-cells..=cells).any(|dy| {
+            (-cells..=cells)
+                .any(|dx| joint.get(aim_mapping::Cell::new(c.x + dx, c.y + dy)) == CellState::Free)
+        })
+    };
+    let (mut revealed, mut hidden) = (0, 0);
+    for (i, ((&p, &j), &t)) in peeked
+        .world()
+        .truth
+        .cells()
+        .iter()
+        .zip(joint.cells())
+        .zip(world.truth.cells())
+        .enumerate()
+    {
+        assert_ne!(p, CellState::Unknown);
+        if j != CellState::Unknown {
+            assert_eq!(p, j, "known cell {i}");
+        } else if p == CellState::Free {
+            assert_eq!(t, CellState::Free, "revealed free cell {i} is free");
+            revealed += 1;
+        } else if t == CellState::Free {
+            hidden += 1;
+        }
+        if j == CellState::Unknown && !near_free(i, 2 * (horizon_m / g.resolution_m) as i32) {
+            assert_eq!(p, CellState::Occupied, "far unknown cell {i}");
+        }
+    }
+    assert!(
+        revealed > 100 && hidden > 100,
+        "revealed {revealed}, hidden {hidden}"
+    );
+    // Walling off the unseen free cells the peek revealed changes what it
+    // sees, not what the robots know or imagine.
+    let mut truth = world.truth.clone();
+    for ((t, &p), &j) in truth
+        .cells_mut()
+        .iter_mut()
+        .zip(peeked.world().truth.cells())
+        .zip(joint.cells())
+    {
+        if p == CellState::Free && j == CellState::Unknown {
+            *t = CellState::Occupied;
+        }
+    }
+    let b = ExplorationEnv::reset(
+        Arc::new(World::new("b".into(), truth, None)),
+        &starts,
+        11,
+        cfg,
+    )
+    .expect("env");
+    assert_eq!(b.view(false).joint, &joint, "the first scans see the same");
+    assert_eq!(
+        a.imagined(horizon_m).expect("imagined").world().truth,
+        b.imagined(horizon_m).expect("imagined").world().truth
+    );
+    assert_ne!(
+        peeked.world().truth,
+        b.peeked(horizon_m).expect("peeked").world().truth
+    );
+    let row = TeacherConfig::for_row("peek-coscan").expect("a teacher row");
+    assert_eq!(row.world, RolloutWorld::Peeked);
+    assert_eq!(aim_eval::row_base("peek-coscan"), Some("coscan"));
+    let teacher = RolloutTeacher::new(row, planner_config()).expect("teacher");
+    let advice = teacher.advise(&a);
+    assert!(advice.score.is_finite() && advice.score <= advice.base_score);
+    assert_eq!(teacher.rollout(&peeked, &advice.decision), advice.score);
+    assert!(a.peeked(f64::INFINITY).is_err());
+}

@@ -176,8 +176,25 @@ impl ExplorationEnv {
     /// the known free space, is an error.
     pub fn imagined(&self, horizon_m: f64) -> Result<Self, SimError> {
         check_imagined_horizon(horizon_m)?;
-        let belief = imagine(&self.joint, horizon_m);
-        let name = format!("{} (imagined)", self.world().name);
+        self.continued_in(imagine(&self.joint, horizon_m, None), "imagined")
+    }
+
+    /// Like [`ExplorationEnv::imagined`], but the unknown cells within
+    /// `horizon_m` of known free space take their ground-truth state (the
+    /// search spreads only through truly free cells, so a wall hides what is
+    /// behind it): a planner that could see `horizon_m` past its frontiers.
+    /// This reads the ground truth: a diagnostic (how far into the unseen map
+    /// a search must see to gain what the clairvoyant teacher gains), never
+    /// something a deployed planner has.
+    pub fn peeked(&self, horizon_m: f64) -> Result<Self, SimError> {
+        check_imagined_horizon(horizon_m)?;
+        let truth = &self.world().truth;
+        self.continued_in(imagine(&self.joint, horizon_m, Some(truth)), "peeked")
+    }
+
+    /// This episode continued in `belief` (see [`ExplorationEnv::imagined`]).
+    fn continued_in(&self, belief: OccupancyGrid, how: &str) -> Result<Self, SimError> {
+        let name = format!("{} ({how})", self.world().name);
         let world = Arc::new(World::new(name, belief, None));
         let sim = Simulator::new(
             Arc::clone(&world),
@@ -498,9 +515,10 @@ pub fn check_imagined_horizon(horizon_m: f64) -> Result<(), SimError> {
 }
 
 /// The joint map with the unknown cells within `horizon_m` of a known free
-/// cell (breadth first through unknown cells, 4-connected) free and the other
-/// unknown cells occupied.
-fn imagine(joint: &OccupancyGrid, horizon_m: f64) -> OccupancyGrid {
+/// cell (breadth first through unknown cells, 4-connected) free, or with
+/// `truth` their true state (and the search spreading only through truly
+/// free cells), and the other unknown cells occupied.
+fn imagine(joint: &OccupancyGrid, horizon_m: f64, truth: Option<&OccupancyGrid>) -> OccupancyGrid {
     let g = *joint.geometry();
     let depth_cells = (horizon_m / g.resolution_m).round() as u32;
     let mut belief = joint.clone();
@@ -521,17 +539,20 @@ fn imagine(joint: &OccupancyGrid, horizon_m: f64) -> OccupancyGrid {
             if let Some(n) = g.index(aim_mapping::Cell::new(c.x + dx, c.y + dy)) {
                 if depth[n] == u32::MAX && joint.cells()[n] == CellState::Unknown {
                     depth[n] = depth[i] + 1;
-                    queue.push_back(n);
+                    if truth.is_none_or(|t| t.cells()[n] == CellState::Free) {
+                        queue.push_back(n);
+                    }
                 }
             }
         }
     }
-    for (c, &d) in belief.cells_mut().iter_mut().zip(&depth) {
+    for (i, (c, &d)) in belief.cells_mut().iter_mut().zip(&depth).enumerate() {
         if *c == CellState::Unknown {
-            *c = if d == u32::MAX {
-                CellState::Occupied
-            } else {
-                CellState::Free
+            *c = match (d == u32::MAX, truth) {
+                (true, _) => CellState::Occupied,
+                (false, None) => CellState::Free,
+                (false, Some(t)) if t.cells()[i] == CellState::Free => CellState::Free,
+                (false, Some(_)) => CellState::Occupied,
             };
         }
     }
