@@ -122,6 +122,29 @@ fn an_unknown_base_planner_is_an_error() {
     assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
 }
 
+/// A medium world, three starts, and the episode after its first scans.
+fn first_scans() -> (World, Vec<aim_mapping::Pose2>, EnvConfig, ExplorationEnv) {
+    let world = World::procedural(SizeClass::Medium, 1).expect("world");
+    let starts = world.sample_starts(3, 11).expect("starts");
+    let cfg = EnvConfig {
+        max_steps: 600,
+        ..EnvConfig::default()
+    };
+    let env = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
+    (world, starts, cfg, env)
+}
+
+/// Whether a cell within `cells` (Chebyshev) of cell `i` is known free.
+fn near_free(joint: &aim_mapping::OccupancyGrid, i: usize, cells: i32) -> bool {
+    let g = joint.geometry();
+    let c = g.cell_at_index(i);
+    (-cells..=cells).any(|dy| {
+        (-cells..=cells).any(|dx| {
+            joint.get(aim_mapping::Cell::new(c.x + dx, c.y + dy)) == aim_mapping::CellState::Free
+        })
+    })
+}
+
 /// The lookahead teacher's world is the joint map with unknown space near
 /// known free space free and the rest obstacles, and its advice depends on
 /// nothing the robots have not seen: two worlds that differ only where no
@@ -131,13 +154,7 @@ fn an_unknown_base_planner_is_an_error() {
 #[test]
 fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     use aim_mapping::CellState;
-    let world = World::procedural(SizeClass::Medium, 1).expect("world");
-    let starts = world.sample_starts(3, 11).expect("starts");
-    let cfg = EnvConfig {
-        max_steps: 600,
-        ..EnvConfig::default()
-    };
-    let a = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
+    let (world, starts, cfg, a) = first_scans();
     let joint = a.view(false).joint.clone();
     let g = *joint.geometry();
     let far = |i: usize| {
@@ -170,13 +187,7 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
     // obstacles far from it.
     let g = *joint.geometry();
     let imagined = ia.world().truth.cells();
-    let near_free = |i: usize, cells: i32| {
-        let c = g.cell_at_index(i);
-        (-cells..=cells).any(|dy| {
-            (-cells..=cells)
-                .any(|dx| joint.get(aim_mapping::Cell::new(c.x + dx, c.y + dy)) == CellState::Free)
-        })
-    };
+    let near_free = |i: usize, cells: i32| near_free(&joint, i, cells);
     let (mut freed, mut walled) = (0, 0);
     for (i, (&t, &j)) in imagined.iter().zip(joint.cells()).enumerate() {
         if j != CellState::Unknown {
@@ -234,24 +245,12 @@ fn the_lookahead_teacher_reads_only_what_the_robots_know() {
 #[test]
 fn the_peek_teacher_sees_the_truth_just_past_the_frontiers() {
     use aim_mapping::CellState;
-    let world = World::procedural(SizeClass::Medium, 1).expect("world");
-    let starts = world.sample_starts(3, 11).expect("starts");
-    let cfg = EnvConfig {
-        max_steps: 600,
-        ..EnvConfig::default()
-    };
-    let a = ExplorationEnv::reset(Arc::new(world.clone()), &starts, 11, cfg).expect("env");
+    let (world, starts, cfg, a) = first_scans();
     let joint = a.view(false).joint.clone();
     let g = *joint.geometry();
     let horizon_m = TeacherConfig::default().imagined_horizon_m;
     let peeked = a.peeked(horizon_m).expect("peeked");
-    let near_free = |i: usize, cells: i32| {
-        let c = g.cell_at_index(i);
-        (-cells..=cells).any(|dy| {
-            (-cells..=cells)
-                .any(|dx| joint.get(aim_mapping::Cell::new(c.x + dx, c.y + dy)) == CellState::Free)
-        })
-    };
+    let near_free = |i: usize, cells: i32| near_free(&joint, i, cells);
     let (mut revealed, mut hidden) = (0, 0);
     for (i, ((&p, &j), &t)) in peeked
         .world()
