@@ -162,10 +162,9 @@ impl Policy {
         Ok(())
     }
 
-    /// Copies into this network every variable `from` also has (same name
-    /// and shape) whose name starts with `prefix`; the number copied. A
-    /// variable of `from` this network lacks, or with another shape, is an
-    /// error.
+    /// Copies into this network every variable of `from` whose name starts
+    /// with `prefix`; the number copied. Each must exist here with the same
+    /// shape, or nothing more is copied and it is an error.
     pub fn copy_from(&self, from: &Policy, prefix: &str) -> Result<usize, PolicyError> {
         let lock = |p: &'_ Policy| {
             p.varmap

@@ -102,12 +102,13 @@ impl NetConfig {
     }
 
     /// Whether a model with config `from` can start a network with this
-    /// config: the same config, or (with `map_gate`) the same but for the map
-    /// features and the gate, whose weights the start lacks and keep their
-    /// initial value (gate 0: the start's behaviour exactly).
+    /// config: the same config, or (with `map_gate`) its NCM twin (`from`
+    /// without map features, otherwise the same), whose weights lack the
+    /// gate, which keeps its initial 0: the start's behaviour exactly.
     pub fn warm_starts_from(&self, from: &NetConfig) -> bool {
         self == from
             || (self.map_gate
+                && !from.map_features
                 && *self
                     == NetConfig {
                         map_features: true,

@@ -75,7 +75,7 @@ impl Registry {
         for s in specs {
             r.insert(&s.label, Policy::load(&s.weights)?);
         }
-        // `rollout-<base>` and `lookahead-<base>` are the evaluation
+        // `rollout-<base>`, `lookahead-<base>` and `peek-<base>` are the evaluation
         // harness's teacher rows: they need their base.
         let wanted: Vec<&str> = wanted
             .iter()

@@ -294,3 +294,87 @@ fn a_run_can_start_from_a_model_and_be_taught_by_a_learner() {
         .expect("refused");
     assert!(err.to_string().contains("missing"), "{err}");
 }
+
+/// The largest absolute difference between two variables' values.
+fn max_diff(a: &candle_core::Var, b: &candle_core::Var) -> f32 {
+    (a.as_tensor() - b.as_tensor())
+        .and_then(|d| d.abs())
+        .and_then(|d| d.max_all())
+        .and_then(|d| d.to_scalar::<f32>())
+        .expect("compare")
+}
+
+#[test]
+fn a_gated_run_starts_from_an_ncm_model_with_another_models_map_encoder() {
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let mut cfg = tiny_teacher_run();
+    cfg.net.map_gate = true;
+    cfg.dagger_rounds = 0;
+    // The NCM companion of a gated network has no gate (nothing to scale).
+    assert!(cfg.validate().is_ok());
+    let save = |net: aim_policy::config::NetConfig, seed: u64, name: &str| {
+        let path = scratch.path().join(name).join("model.safetensors");
+        let p = Policy::init(aim_policy::ModelMeta::new(net), seed).expect("init");
+        p.save(&path).expect("save");
+        (p, path)
+    };
+    let (ncm, ncm_path) = save(
+        aim_policy::config::NetConfig {
+            map_features: false,
+            map_gate: false,
+            ..cfg.net.clone()
+        },
+        1,
+        "ncm",
+    );
+    let (aim, aim_path) = save(
+        aim_policy::config::NetConfig {
+            map_gate: false,
+            ..cfg.net.clone()
+        },
+        2,
+        "aim",
+    );
+    cfg.init_model = Some(ncm_path.clone());
+    cfg.init_map_encoder = Some(aim_path.clone());
+    let opts = |dir: &str| Options {
+        out: scratch.path().join(dir),
+        resume: false,
+        command: "test".into(),
+        commit: "test".into(),
+    };
+    let gated = train(&cfg, &opts("gated"), &mut |_| {}).expect("gated run");
+    let (g, n, a) = (
+        gated.varmap.data().lock().expect("vars").clone(),
+        ncm.varmap.data().lock().expect("vars").clone(),
+        aim.varmap.data().lock().expect("vars").clone(),
+    );
+    assert_eq!(g.len(), n.len() + 1, "the gate is the one new variable");
+    // (Biases start at 0 in both sources, so only weights can tell them apart.)
+    let mut encoder_not_ncm = 0;
+    for (name, v) in &g {
+        if name == aim_policy::model::MAP_GATE {
+            assert_eq!(v.as_tensor().to_vec1::<f32>().expect("gate"), vec![0.0]);
+        } else if name.starts_with("scnet.") {
+            assert_eq!(max_diff(v, &a[name]), 0.0, "{name} is the encoder's");
+            encoder_not_ncm += usize::from(max_diff(v, &n[name]) > 0.0);
+        } else {
+            assert_eq!(max_diff(v, &n[name]), 0.0, "{name} is the NCM model's");
+        }
+    }
+    assert!(
+        encoder_not_ncm > 0,
+        "the encoder's weights differ from the NCM's"
+    );
+    // A start with map features is not a gated network's twin; an encoder
+    // from a network without map features is refused.
+    let mut bad = cfg.clone();
+    bad.init_model = Some(aim_path);
+    assert!(train(&bad, &opts("bad-start"), &mut |_| {}).is_err());
+    let mut bad = cfg.clone();
+    bad.init_map_encoder = Some(ncm_path);
+    let err = train(&bad, &opts("bad-encoder"), &mut |_| {})
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("init_map_encoder"), "{err}");
+}

@@ -300,6 +300,10 @@ fn a_gated_network_started_from_an_ncm_model_is_that_model_until_the_gate_opens(
     };
     assert!(gated_cfg.warm_starts_from(&ncm_cfg));
     assert!(!small_net().warm_starts_from(&ncm_cfg), "no gate, no twin");
+    assert!(
+        !gated_cfg.warm_starts_from(&small_net()),
+        "a start with map features is not the NCM twin"
+    );
     assert!(!gated_cfg.warm_starts_from(&NetConfig {
         max_frontiers: 4,
         ..ncm_cfg.clone()

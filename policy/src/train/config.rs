@@ -75,11 +75,14 @@ pub struct TrainConfig {
     /// A new run starts the main network from these weights (the same
     /// network config, or with `net.map_gate` its NCM twin: see
     /// `NetConfig::warm_starts_from`) instead of a random initialisation;
-    /// round counts start at 0. Ignored on `--resume`.
+    /// round counts start at 0. Ignored on `--resume` when a checkpoint
+    /// exists.
     pub init_model: Option<std::path::PathBuf>,
     /// A new run then takes the map encoder (SCNet, `scnet.*`) from these
-    /// weights, e.g. a trained model with map features when `init_model` is
-    /// an NCM one. Ignored on `--resume`.
+    /// weights (a model with map features at the same raster size and
+    /// channels), e.g. a trained `aim` when `init_model` is an NCM one. Only
+    /// the encoder: FUNet and the MI network, which read its output, stay
+    /// `init_model`'s. Ignored on `--resume` when a checkpoint exists.
     pub init_map_encoder: Option<std::path::PathBuf>,
     /// Share of the learner's decisions the teacher labels.
     pub label_share: f64,
@@ -189,6 +192,8 @@ impl Companion {
         NetConfig {
             residual_base: main.residual_base.clone().filter(|_| self.residual),
             map_features: self.map_features,
+            // The gate scales map features: none, no gate.
+            map_gate: main.map_gate && self.map_features,
             ..main.clone()
         }
     }
@@ -321,6 +326,11 @@ impl TrainConfig {
 
     pub fn validate(&self) -> Result<(), PolicyError> {
         self.net.validate()?;
+        for c in &self.companions {
+            c.net(&self.net)
+                .validate()
+                .map_err(|e| PolicyError::Train(format!("companion {:?}: {e}", c.name)))?;
+        }
         let bad = |r: &str| Err(PolicyError::Train(r.to_owned()));
         if self.maps.is_empty() {
             return bad("maps is empty");

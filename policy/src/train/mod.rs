@@ -597,6 +597,17 @@ pub fn train(
         }
         if let Some(path) = &cfg.init_map_encoder {
             let encoder = Policy::load(path)?;
+            let (ours, theirs) = (&cfg.net, &encoder.meta.net);
+            if !(ours.map_features
+                && theirs.map_features
+                && ours.raster_cells == theirs.raster_cells
+                && ours.feature_channels == theirs.feature_channels)
+            {
+                return Err(PolicyError::Train(format!(
+                    "init_map_encoder {}: both networks need map features at the same raster_cells and feature_channels",
+                    path.display()
+                )));
+            }
             let copied = policy.copy_from(&encoder, "scnet.")?;
             if copied == 0 {
                 return Err(PolicyError::Train(format!(
