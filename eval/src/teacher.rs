@@ -12,10 +12,12 @@
 //!
 //! Where the simulation runs is [`RolloutWorld`]: the simulator's ground
 //! truth (clairvoyant: a training aid and a privileged reference row, never a
-//! planner to deploy), or the world the robots imagine from their joint map
+//! planner to deploy), the world the robots imagine from their joint map
 //! (unknown space near known free space free): the same search on the
 //! planners' own information, so its choices are a function of what a
-//! learner sees.
+//! learner sees; or the joint map with the truth revealed near known free
+//! space (privileged: a diagnostic of how far past the frontiers the search
+//! must see).
 //!
 //! The base is any planner a [`PlannerFactory`] makes: a classical one by
 //! default, or a learned one (rolling out the learner itself is one step of
@@ -196,7 +198,7 @@ impl<'f> RolloutTeacher<'f> {
     /// limit.
     ///
     /// `env` is where the rollout runs: [`RolloutTeacher::advise`] passes the
-    /// episode itself or its imagined twin, as the config says.
+    /// episode itself, its imagined or its peeked twin, as the config says.
     pub fn rollout(&self, env: &ExplorationEnv, decision: &Decision) -> f64 {
         let mut sim = env.clone();
         let start = sim.step_count();

@@ -250,33 +250,63 @@ fn the_peek_teacher_sees_the_truth_just_past_the_frontiers() {
     let g = *joint.geometry();
     let horizon_m = TeacherConfig::default().imagined_horizon_m;
     let peeked = a.peeked(horizon_m).expect("peeked");
-    let near_free = |i: usize, cells: i32| near_free(&joint, i, cells);
-    let (mut revealed, mut hidden) = (0, 0);
-    for (i, ((&p, &j), &t)) in peeked
+    // The oracle: breadth first from known free cells through unknown
+    // cells, at most the horizon deep, either through truly free cells only
+    // (what the peek must reveal) or through every unknown cell (what an
+    // x-ray of the same depth would).
+    let depth = (horizon_m / g.resolution_m).round() as usize;
+    let within = |passable: &dyn Fn(usize) -> bool| {
+        let mut seen: Vec<bool> = joint
+            .cells()
+            .iter()
+            .map(|&c| c == CellState::Free)
+            .collect();
+        let mut ring: Vec<usize> = (0..seen.len()).filter(|&i| seen[i]).collect();
+        for _ in 0..depth {
+            let mut next = Vec::new();
+            for i in ring {
+                let c = g.cell_at_index(i);
+                for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    if let Some(n) = g.index(aim_mapping::Cell::new(c.x + dx, c.y + dy)) {
+                        if !seen[n] && joint.cells()[n] == CellState::Unknown && passable(n) {
+                            seen[n] = true;
+                            next.push(n);
+                        }
+                    }
+                }
+            }
+            ring = next;
+        }
+        seen
+    };
+    let truly_free = |i: usize| world.truth.cells()[i] == CellState::Free;
+    let revealed_oracle = within(&truly_free);
+    let xray = within(&|_| true);
+    let (mut revealed, mut behind_walls) = (0, 0);
+    for (i, (&p, &j)) in peeked
         .world()
         .truth
         .cells()
         .iter()
         .zip(joint.cells())
-        .zip(world.truth.cells())
         .enumerate()
     {
-        assert_ne!(p, CellState::Unknown);
         if j != CellState::Unknown {
             assert_eq!(p, j, "known cell {i}");
-        } else if p == CellState::Free {
-            assert_eq!(t, CellState::Free, "revealed free cell {i} is free");
-            revealed += 1;
-        } else if t == CellState::Free {
-            hidden += 1;
+            continue;
         }
-        if j == CellState::Unknown && !near_free(i, 2 * (horizon_m / g.resolution_m) as i32) {
-            assert_eq!(p, CellState::Occupied, "far unknown cell {i}");
-        }
+        let expected = if revealed_oracle[i] {
+            CellState::Free
+        } else {
+            CellState::Occupied
+        };
+        assert_eq!(p, expected, "unknown cell {i}");
+        revealed += usize::from(revealed_oracle[i]);
+        behind_walls += usize::from(xray[i] && truly_free(i) && !revealed_oracle[i]);
     }
     assert!(
-        revealed > 100 && hidden > 100,
-        "revealed {revealed}, hidden {hidden}"
+        revealed > 100 && behind_walls > 10,
+        "revealed {revealed}, free but behind walls {behind_walls}"
     );
     // Walling off the unseen free cells the peek revealed changes what it
     // sees, not what the robots know or imagine.
