@@ -226,15 +226,15 @@ fn secure(
     [planner, sim, observer]: [&mut TransportConfig; 3],
 ) -> anyhow::Result<()> {
     let identities = demo_fleet(dir, fleet, robots, planner.kind)?;
-    let tls = |e: &String| e.replacen("tcp/", "quic/", 1);
+    let quic = |e: &String| e.replacen("tcp/", "quic/", 1);
     for (cfg, files) in [planner, sim, observer].into_iter().zip(identities) {
-        cfg.zenoh.listen = cfg.zenoh.listen.iter().map(tls).collect();
+        cfg.zenoh.listen = cfg.zenoh.listen.iter().map(quic).collect();
         if cfg.zenoh.listen.is_empty() {
             // Peers reach each other directly, over mutual TLS in QUIC on
             // loopback only.
             cfg.zenoh.listen = vec!["quic/127.0.0.1:0".into()];
         }
-        cfg.zenoh.connect = cfg.zenoh.connect.iter().map(tls).collect();
+        cfg.zenoh.connect = cfg.zenoh.connect.iter().map(quic).collect();
         cfg.zenoh.tls = Some(aim_transport::TlsFiles {
             ca: files.ca,
             cert: files.cert,

@@ -1,5 +1,5 @@
 //! Planner, router and robots on different hosts: each in its own network
-//! namespace, joined by veth pairs (real TCP across interfaces, not
+//! namespace, joined by veth pairs (real QUIC across interfaces, not
 //! loopback), secured with mutual TLS and the fleet's access control, and
 //! exploring to completion. The closest this machine gets to a laptop, a
 //! router and robots on a LAN.

@@ -234,11 +234,19 @@ impl TransportConfig {
         (listen, connect)
     }
 
-    /// A TCP port on 127.0.0.1 that was free a moment ago.
+    /// A port on 127.0.0.1 that was free a moment ago for both TCP and UDP
+    /// (`tcp/` and `quic/` endpoints).
     pub fn free_loopback_port() -> std::io::Result<u16> {
-        Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-            .local_addr()?
-            .port())
+        let mut last = None;
+        for _ in 0..64 {
+            let tcp = std::net::TcpListener::bind("127.0.0.1:0")?;
+            let port = tcp.local_addr()?.port();
+            match std::net::UdpSocket::bind(("127.0.0.1", port)) {
+                Ok(_) => return Ok(port),
+                Err(e) => last = Some(e),
+            }
+        }
+        Err(last.unwrap_or_else(|| std::io::Error::other("no free port")))
     }
 
     /// Parses a TOML document whose top level is this section's contents.

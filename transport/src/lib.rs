@@ -5,7 +5,8 @@
 //! and (Zenoh only) answers and sends queries.
 //! Three backends, chosen by [`TransportConfig`]:
 //!
-//! * `zenoh`: Zenoh in peer or client mode over tcp/udp/quic/tls;
+//! * `zenoh`: Zenoh in peer or client mode over tcp/udp/quic (`tls/` is
+//!   refused: Zenoh's TLS-over-TCP link is unsound, zenoh#2557);
 //! * `zenoh-shm`: Zenoh with large payloads written into a shared-memory provider
 //!   buffer, travelling zero-copy between processes on one host;
 //! * `iceoryx2`: same-host zero-copy IPC; liveliness tokens are iceoryx2 nodes,
