@@ -54,6 +54,24 @@ fn zenoh_json5_configs_load_with_zenohs_loader() {
     }
 }
 
+/// `tls/` endpoints are refused at start (zenoh#2557), so no shipped config
+/// may carry one, in our TOML or in a json5 for zenohd.
+#[test]
+fn no_deploy_config_has_a_tls_endpoint() {
+    let mut found = Vec::new();
+    files(&deploy(), "json5", &mut found);
+    files(&deploy(), "toml", &mut found);
+    assert!(found.len() >= 10, "found {found:?}");
+    for path in found {
+        let text = std::fs::read_to_string(&path).expect("readable");
+        assert!(
+            !text.contains("\"tls/"),
+            "{} has a tls/ endpoint: use quic/",
+            path.display()
+        );
+    }
+}
+
 #[test]
 fn unknown_fields_are_rejected() {
     let err = TransportConfig::from_toml("kind = \"zenoh\"\nspeed = 3\n").unwrap_err();
