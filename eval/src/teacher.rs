@@ -239,13 +239,12 @@ impl<'f> RolloutTeacher<'f> {
             RolloutWorld::Imagined => Some(env.imagined(h)),
             RolloutWorld::Peeked => Some(env.peeked(h)),
         };
-        let imagined = match continued {
-            None => None,
-            Some(Ok(e)) => Some(e),
+        let imagined = match continued.transpose() {
+            Ok(e) => e,
             // The horizon was checked in `with_factory`, so this fails only
             // when a believed pose is off the known free space (pose
             // noise): the base proposal is then the advice, unscored.
-            Some(Err(_)) => {
+            Err(_) => {
                 return Advice {
                     robots: Vec::new(),
                     base_score: 0.0,

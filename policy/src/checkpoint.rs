@@ -166,18 +166,15 @@ impl Policy {
     /// with `prefix`; the number copied. Each must exist here with the same
     /// shape, or nothing more is copied and it is an error.
     pub fn copy_from(&self, from: &Policy, prefix: &str) -> Result<usize, PolicyError> {
-        let lock = |p: &'_ Policy| {
+        // Snapshots (a Var clone shares its storage), so `from` may be `self`.
+        let vars = |p: &Policy| {
             p.varmap
                 .data()
                 .lock()
-                .map(|v| {
-                    v.iter()
-                        .map(|(k, v)| (k.clone(), v.clone()))
-                        .collect::<std::collections::HashMap<_, _>>()
-                })
+                .map(|v| v.clone())
                 .map_err(|_| PolicyError::Config("variable map lock poisoned".into()))
         };
-        let (to, source) = (lock(self)?, lock(from)?);
+        let (to, source) = (vars(self)?, vars(from)?);
         let mut copied = 0;
         for (name, var) in source.iter().filter(|(k, _)| k.starts_with(prefix)) {
             let target = to
