@@ -28,6 +28,12 @@ pub enum Command {
     /// Train the AIM policy (DAgger from the rollout teacher by default; behaviour cloning and PPO by preset).
     #[cfg(feature = "learned")]
     Train(crate::train::TrainArgs),
+    /// The occupancy predictor of `aim eval`'s `predict-<planner>` rows.
+    #[cfg(feature = "learned")]
+    Predictor {
+        #[command(subcommand)]
+        which: crate::predictor::PredictorCommand,
+    },
     /// Operator commands to a running planner: status, start, pause, resume,
     /// home, stop, exclude / include a robot, set-planner.
     Ctl(crate::ctl::CtlArgs),
@@ -82,6 +88,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Replay(args) => crate::observe::replay(args),
         #[cfg(feature = "learned")]
         Command::Train(args) => crate::train::run(args),
+        #[cfg(feature = "learned")]
+        Command::Predictor { which } => crate::predictor::run(which),
         Command::Demo(args) => crate::demo::run(args),
         Command::Planner(arg) => {
             limit_malloc_arenas();

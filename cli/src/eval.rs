@@ -48,6 +48,14 @@ pub struct EvalArgs {
     /// revealed this far; metres (default: the sensor range, 3 m).
     #[arg(long)]
     imagined_horizon_m: Option<f64>,
+    /// The occupancy predictor of `predict-<planner>` rows
+    /// (`aim predictor train`'s `predictor.safetensors`).
+    #[arg(long)]
+    predictor: Option<PathBuf>,
+    /// Replaces the predictor's own threshold: a cell is predicted free
+    /// above this probability.
+    #[arg(long, requires = "predictor")]
+    predictor_threshold: Option<f32>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,
 }
@@ -76,6 +84,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
         planner: PlannerConfig::default(),
         imagined_horizon_m: args.imagined_horizon_m,
+        predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(

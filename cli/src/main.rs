@@ -13,6 +13,8 @@ mod fuzz;
 #[cfg(feature = "observe")]
 mod observe;
 mod planners;
+#[cfg(feature = "learned")]
+mod predictor;
 mod procfs;
 mod services;
 mod soak;

@@ -50,6 +50,34 @@ pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn
     Ok(Box::new(aim_planners::Classical))
 }
 
+/// The occupancy predictor at `path` (`aim eval --predictor`), with
+/// `threshold` in place of its own when given.
+#[cfg(feature = "learned")]
+pub fn predictor(
+    path: Option<&std::path::Path>,
+    threshold: Option<f32>,
+) -> anyhow::Result<Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>> {
+    let Some(path) = path else { return Ok(None) };
+    let mut p = aim_policy::predict::MapPredictor::load(path)?;
+    if let Some(t) = threshold {
+        p.meta.net.threshold = t;
+        p.meta.net.validate()?;
+    }
+    Ok(Some(std::sync::Arc::new(p)))
+}
+
+/// `aim eval --predictor`: refused in a build without the learned planners.
+#[cfg(not(feature = "learned"))]
+pub fn predictor(
+    path: Option<&std::path::Path>,
+    _threshold: Option<f32>,
+) -> anyhow::Result<Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>> {
+    match path {
+        None => Ok(None),
+        Some(p) => anyhow::bail!("--predictor {}: {}", p.display(), not_built()),
+    }
+}
+
 /// The factory of a planner service: its planner, learned from `model` when
 /// that is set.
 pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn PlannerFactory>> {

@@ -16,7 +16,7 @@ pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use teacher::{
     row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, PEEK_PREFIX,
-    TEACHER_PREFIX,
+    PREDICT_PREFIX, TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -40,16 +40,37 @@ pub struct EvalOptions {
     /// The horizon of `lookahead-<base>` and `peek-<base>` rows' world, metres
     /// (`None`: [`TeacherConfig`]'s default).
     pub imagined_horizon_m: Option<f64>,
+    /// The map predictor of `predict-<base>` rows.
+    pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
 impl EvalOptions {
     /// The teacher a row names, with these options' horizon.
-    fn teacher(&self, row: &str) -> Option<TeacherConfig> {
+    fn teacher_config(&self, row: &str) -> Option<TeacherConfig> {
         let t = TeacherConfig::for_row(row)?;
         Some(TeacherConfig {
             imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
             ..t
         })
+    }
+
+    /// The teacher a row names, with these options' horizon and predictor
+    /// (`None`: a plain planner).
+    fn teacher<'f>(
+        &self,
+        row: &str,
+        planner: PlannerConfig,
+        factory: &'f dyn PlannerFactory,
+    ) -> Option<Result<RolloutTeacher<'f>, EvalError>> {
+        let cfg = self.teacher_config(row)?;
+        Some((|| {
+            let mut t = RolloutTeacher::with_factory(cfg, planner, factory)?;
+            if let Some(p) = &self.predictor {
+                t = t.with_predictor(Arc::clone(p));
+            }
+            t.check()?;
+            Ok(t)
+        })())
     }
 }
 
@@ -98,9 +119,9 @@ pub fn evaluate(
         }
     }
     for p in &opts.planners {
-        match opts.teacher(p) {
+        match opts.teacher(p, opts.planner, factory) {
             Some(teacher) => {
-                RolloutTeacher::with_factory(teacher, opts.planner, factory)?;
+                teacher?;
             }
             None => {
                 factory.create(p, opts.planner)?;
@@ -129,9 +150,9 @@ pub fn evaluate(
                 ..opts.planner
             };
             let name = &opts.planners[pi];
-            let r = match opts.teacher(name) {
+            let r = match opts.teacher(name, config, factory) {
                 Some(teacher) => {
-                    let teacher = RolloutTeacher::with_factory(teacher, config, factory)?;
+                    let teacher = teacher?;
                     let mut decide = |env: &aim_sim::ExplorationEnv| teacher.advise(env).decision;
                     run_episode_with(world, robots, seed, name, &mut decide, opts.env, render)
                 }

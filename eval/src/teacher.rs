@@ -17,14 +17,17 @@
 //! planners' own information, so its choices are a function of what a
 //! learner sees; or the joint map with the truth revealed near known free
 //! space (privileged: a diagnostic of how far past the frontiers the search
-//! must see).
+//! must see); or the joint map with that space as a map predictor predicts
+//! it from the joint map (nothing privileged).
 //!
 //! The base is any planner a [`PlannerFactory`] makes: a classical one by
 //! default, or a learned one (rolling out the learner itself is one step of
 //! approximate policy iteration).
 
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory};
-use aim_sim::ExplorationEnv;
+use std::sync::Arc;
+
+use aim_sim::{ExplorationEnv, OccupancyPredictor};
 use serde::{Deserialize, Serialize};
 
 /// Coverage at which a rollout ends (the T95 metric).
@@ -45,6 +48,11 @@ pub enum RolloutWorld {
     /// ([`ExplorationEnv::peeked`]; row `peek-<base>`): privileged, a
     /// diagnostic of how far past the frontiers the search must see.
     Peeked,
+    /// The joint map with the unknown space near the frontiers as a map
+    /// predictor predicts it ([`ExplorationEnv::predicted`]; row
+    /// `predict-<base>`): nothing privileged, so a planner to deploy. The
+    /// predictor is given with [`RolloutTeacher::with_predictor`].
+    Predicted,
 }
 
 /// `aim eval` rows of the teacher: `rollout-<base>` on the ground truth.
@@ -53,6 +61,8 @@ pub const TEACHER_PREFIX: &str = "rollout-";
 pub const LOOKAHEAD_PREFIX: &str = "lookahead-";
 /// `peek-<base>`: the teacher in the world revealed near the frontiers.
 pub const PEEK_PREFIX: &str = "peek-";
+/// `predict-<base>`: the teacher in the world a map predictor predicts.
+pub const PREDICT_PREFIX: &str = "predict-";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -71,7 +81,7 @@ pub struct TeacherConfig {
     /// space (in 4-connected steps through unknown space) is imagined free,
     /// the rest obstacles, metres (the default is the simulated sensor's
     /// range); [`RolloutWorld::Peeked`]: the ground truth is revealed this
-    /// far.
+    /// far; [`RolloutWorld::Predicted`]: the prediction is used this far.
     pub imagined_horizon_m: f64,
 }
 
@@ -97,7 +107,8 @@ impl TeacherConfig {
     }
 
     /// The teacher an `aim eval` row names (`rollout-<base>`,
-    /// `lookahead-<base>`, `peek-<base>`), or `None` for a plain planner.
+    /// `lookahead-<base>`, `peek-<base>`, `predict-<base>`), or `None` for a
+    /// plain planner.
     pub fn for_row(name: &str) -> Option<Self> {
         let (world, base) = row_world(name)?;
         Some(Self {
@@ -113,13 +124,14 @@ fn row_world(name: &str) -> Option<(RolloutWorld, &str)> {
         (TEACHER_PREFIX, RolloutWorld::Truth),
         (LOOKAHEAD_PREFIX, RolloutWorld::Imagined),
         (PEEK_PREFIX, RolloutWorld::Peeked),
+        (PREDICT_PREFIX, RolloutWorld::Predicted),
     ]
     .into_iter()
     .find_map(|(prefix, world)| Some((world, name.strip_prefix(prefix)?)))
 }
 
 /// The base planner of a teacher row (`rollout-<base>`, `lookahead-<base>`,
-/// `peek-<base>`).
+/// `peek-<base>`, `predict-<base>`).
 pub fn row_base(name: &str) -> Option<&str> {
     row_world(name).map(|(_, base)| base)
 }
@@ -151,6 +163,7 @@ pub struct RolloutTeacher<'f> {
     cfg: TeacherConfig,
     planner: PlannerConfig,
     factory: &'f dyn PlannerFactory,
+    predictor: Option<Arc<dyn OccupancyPredictor>>,
 }
 
 impl RolloutTeacher<'static> {
@@ -179,7 +192,30 @@ impl<'f> RolloutTeacher<'f> {
             cfg,
             planner,
             factory,
+            predictor: None,
         })
+    }
+
+    /// The map predictor of [`RolloutWorld::Predicted`] (required there:
+    /// [`RolloutTeacher::check`] says so).
+    pub fn with_predictor(mut self, predictor: Arc<dyn OccupancyPredictor>) -> Self {
+        self.predictor = Some(predictor);
+        self
+    }
+
+    /// Whether the teacher has what its world needs (a predictor for
+    /// [`RolloutWorld::Predicted`]).
+    pub fn check(&self) -> Result<(), PlannerError> {
+        if self.cfg.world == RolloutWorld::Predicted && self.predictor.is_none() {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: format!(
+                    "a {PREDICT_PREFIX}{} teacher needs a map predictor (aim eval --predictor FILE)",
+                    self.cfg.base
+                ),
+            });
+        }
+        Ok(())
     }
 
     pub fn config(&self) -> &TeacherConfig {
@@ -238,12 +274,17 @@ impl<'f> RolloutTeacher<'f> {
             RolloutWorld::Truth => None,
             RolloutWorld::Imagined => Some(env.imagined(h)),
             RolloutWorld::Peeked => Some(env.peeked(h)),
+            RolloutWorld::Predicted => Some(match &self.predictor {
+                Some(p) => env.predicted(h, p.as_ref()),
+                None => Err(aim_sim::SimError::Prediction("no map predictor".into())),
+            }),
         };
         let imagined = match continued.transpose() {
             Ok(e) => e,
-            // The horizon was checked in `with_factory`, so this fails only
-            // when a believed pose is off the known free space (pose
-            // noise): the base proposal is then the advice, unscored.
+            // The horizon was checked in `with_factory` and the predictor in
+            // `check`, so this fails only when a believed pose is off the
+            // known free space (pose noise) or the prediction failed: the
+            // base proposal is then the advice, unscored.
             Err(_) => {
                 return Advice {
                     robots: Vec::new(),

@@ -346,3 +346,89 @@ fn the_peek_teacher_sees_the_truth_just_past_the_frontiers() {
     assert_eq!(teacher.rollout(&peeked, &advice.decision), advice.score);
     assert!(a.peeked(f64::INFINITY).is_err());
 }
+
+/// A predictor that answers from a fixed grid (the truth, or every cell
+/// free), or with the wrong number of cells.
+#[derive(Debug)]
+struct Fixed {
+    free: Vec<bool>,
+}
+
+impl aim_sim::OccupancyPredictor for Fixed {
+    fn name(&self) -> &str {
+        "fixed"
+    }
+    fn predict_free(
+        &self,
+        _joint: &aim_mapping::OccupancyGrid,
+    ) -> Result<Vec<bool>, aim_sim::SimError> {
+        Ok(self.free.clone())
+    }
+}
+
+/// The predicted world is the peek with a perfect predictor and the
+/// optimistic imagination with one that calls everything free; a prediction
+/// of the wrong size and a `predict-` row without a predictor are refused.
+#[test]
+fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
+    use aim_mapping::CellState;
+    let (world, _starts, _cfg, a) = first_scans();
+    let h = TeacherConfig::default().imagined_horizon_m;
+    let truth: Vec<bool> = world
+        .truth
+        .cells()
+        .iter()
+        .map(|&c| c == CellState::Free)
+        .collect();
+    let n = truth.len();
+    let perfect = Fixed { free: truth };
+    assert_eq!(
+        a.predicted(h, &perfect).expect("predicted").world().truth,
+        a.peeked(h).expect("peeked").world().truth
+    );
+    let optimist = Fixed {
+        free: vec![true; n],
+    };
+    assert_eq!(
+        a.predicted(h, &optimist).expect("predicted").world().truth,
+        a.imagined(h).expect("imagined").world().truth
+    );
+    let short = Fixed {
+        free: vec![true; n - 1],
+    };
+    let Err(e) = a.predicted(h, &short) else {
+        panic!("a short prediction was accepted");
+    };
+    assert!(e.to_string().contains("predicted"), "{e}");
+    // The band: known free cells at depth 0, unknown cells up to the horizon.
+    let joint = a.view(false).joint;
+    let depth = aim_sim::imagined_band(joint, h);
+    let cells = (h / joint.geometry().resolution_m).round() as u32;
+    for (&d, &c) in depth.iter().zip(joint.cells()) {
+        match c {
+            CellState::Free => assert_eq!(d, 0),
+            CellState::Occupied => assert_eq!(d, u32::MAX),
+            CellState::Unknown => assert!(d == u32::MAX || (1..=cells).contains(&d)),
+        }
+    }
+
+    let row = TeacherConfig::for_row("predict-coscan").expect("a teacher row");
+    assert_eq!(row.world, RolloutWorld::Predicted);
+    assert_eq!(aim_eval::row_base("predict-coscan"), Some("coscan"));
+    let teacher = RolloutTeacher::new(row.clone(), planner_config()).expect("teacher");
+    let e = teacher.check().expect_err("no predictor");
+    assert!(e.to_string().contains("--predictor"), "{e}");
+    let with_perfect = RolloutTeacher::new(row, planner_config())
+        .expect("teacher")
+        .with_predictor(Arc::new(perfect));
+    with_perfect.check().expect("a predictor");
+    let peek = RolloutTeacher::new(
+        TeacherConfig::for_row("peek-coscan").expect("row"),
+        planner_config(),
+    )
+    .expect("teacher");
+    let (p, q) = (with_perfect.advise(&a), peek.advise(&a));
+    assert_eq!(p.decision, q.decision);
+    assert_eq!((p.score, p.base_score), (q.score, q.base_score));
+    assert!(p.rollouts > 1);
+}

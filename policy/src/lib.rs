@@ -18,6 +18,7 @@ pub mod features;
 pub mod model;
 pub mod nets;
 pub mod planner;
+pub mod predict;
 pub mod registry;
 pub mod train;
 

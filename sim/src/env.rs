@@ -20,6 +20,7 @@ use aim_planners::{PlannerView, Privileged};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::belief::{imagine, OccupancyPredictor};
 use crate::sensor::SensorConfig;
 use crate::{
     EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M, ROBOT_RADIUS_M,
@@ -176,7 +177,8 @@ impl ExplorationEnv {
     /// the known free space, is an error.
     pub fn imagined(&self, horizon_m: f64) -> Result<Self, SimError> {
         check_imagined_horizon(horizon_m)?;
-        self.continued_in(imagine(&self.joint, horizon_m, None), "imagined")
+        let belief = imagine(&self.joint, horizon_m, |_| true);
+        self.continued_in(belief, "imagined")
     }
 
     /// Like [`ExplorationEnv::imagined`], but the unknown cells within
@@ -188,8 +190,33 @@ impl ExplorationEnv {
     /// something a deployed planner has.
     pub fn peeked(&self, horizon_m: f64) -> Result<Self, SimError> {
         check_imagined_horizon(horizon_m)?;
-        let truth = &self.world().truth;
-        self.continued_in(imagine(&self.joint, horizon_m, Some(truth)), "peeked")
+        let truth = self.world().truth.cells();
+        let belief = imagine(&self.joint, horizon_m, |i| truth[i] == CellState::Free);
+        self.continued_in(belief, "peeked")
+    }
+
+    /// Like [`ExplorationEnv::peeked`], but the unknown cells near known free
+    /// space take the state `predictor` predicts from the joint map, not the
+    /// truth: the search spreads only through cells predicted free. It reads
+    /// nothing privileged (the predictor sees only the joint map), so a
+    /// planner built on it can be deployed.
+    pub fn predicted(
+        &self,
+        horizon_m: f64,
+        predictor: &dyn OccupancyPredictor,
+    ) -> Result<Self, SimError> {
+        check_imagined_horizon(horizon_m)?;
+        let free = predictor.predict_free(&self.joint)?;
+        if free.len() != self.joint.cells().len() {
+            return Err(SimError::Prediction(format!(
+                "{} predicted {} cells for a joint map of {}",
+                predictor.name(),
+                free.len(),
+                self.joint.cells().len()
+            )));
+        }
+        let belief = imagine(&self.joint, horizon_m, |i| free[i]);
+        self.continued_in(belief, "predicted")
     }
 
     /// This episode continued in `belief` (see [`ExplorationEnv::imagined`]).
@@ -512,49 +539,4 @@ pub fn check_imagined_horizon(horizon_m: f64) -> Result<(), SimError> {
     } else {
         Err(SimError::BadHorizon { horizon_m })
     }
-}
-
-/// The joint map with the unknown cells within `horizon_m` of a known free
-/// cell (breadth first through unknown cells, 4-connected) free, or with
-/// `truth` their true state (and the search spreading only through truly
-/// free cells), and the other unknown cells occupied.
-fn imagine(joint: &OccupancyGrid, horizon_m: f64, truth: Option<&OccupancyGrid>) -> OccupancyGrid {
-    let g = *joint.geometry();
-    let depth_cells = (horizon_m / g.resolution_m).round() as u32;
-    let mut belief = joint.clone();
-    let mut depth = vec![u32::MAX; g.len()];
-    let mut queue = std::collections::VecDeque::new();
-    for (i, &c) in joint.cells().iter().enumerate() {
-        if c == CellState::Free {
-            depth[i] = 0;
-            queue.push_back(i);
-        }
-    }
-    while let Some(i) = queue.pop_front() {
-        if depth[i] >= depth_cells {
-            continue;
-        }
-        let c = g.cell_at_index(i);
-        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-            if let Some(n) = g.index(aim_mapping::Cell::new(c.x + dx, c.y + dy)) {
-                if depth[n] == u32::MAX && joint.cells()[n] == CellState::Unknown {
-                    depth[n] = depth[i] + 1;
-                    if truth.is_none_or(|t| t.cells()[n] == CellState::Free) {
-                        queue.push_back(n);
-                    }
-                }
-            }
-        }
-    }
-    for (i, (c, &d)) in belief.cells_mut().iter_mut().zip(&depth).enumerate() {
-        if *c == CellState::Unknown {
-            *c = match (d == u32::MAX, truth) {
-                (true, _) => CellState::Occupied,
-                (false, None) => CellState::Free,
-                (false, Some(t)) if t.cells()[i] == CellState::Free => CellState::Free,
-                (false, Some(_)) => CellState::Occupied,
-            };
-        }
-    }
-    belief
 }

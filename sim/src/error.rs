@@ -13,4 +13,6 @@ pub enum SimError {
     NonFiniteGoal { robot: usize },
     #[error("imagined horizon {horizon_m} m must be finite and not negative")]
     BadHorizon { horizon_m: f64 },
+    #[error("occupancy prediction failed: {0}")]
+    Prediction(String),
 }

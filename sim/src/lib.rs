@@ -7,6 +7,7 @@
 //! training and evaluation step one planning horizon at a time. Nothing here
 //! touches the wire: driving real agents over a transport is `aim-sim-bridge`.
 
+pub mod belief;
 pub mod bench;
 pub mod env;
 pub mod error;
@@ -18,6 +19,7 @@ pub mod sensor;
 pub mod sim;
 pub mod world;
 
+pub use belief::{imagined_band, OccupancyPredictor};
 pub use env::{check_imagined_horizon, EnvBatch, EnvConfig, ExplorationEnv, StepOutcome};
 pub use error::SimError;
 pub use horizon::HorizonTracker;

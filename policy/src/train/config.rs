@@ -72,6 +72,10 @@ pub struct TrainConfig {
     /// then the model's label (a label that is also a classical planner's
     /// name means the model). Unset: a classical base.
     pub teacher_model: Option<std::path::PathBuf>,
+    /// The map predictor of a `teacher.world = "predicted"` teacher
+    /// (`aim predictor train`'s `predictor.safetensors`; required there and
+    /// refused elsewhere).
+    pub teacher_predictor: Option<std::path::PathBuf>,
     /// A new run starts the main network from these weights (the same
     /// network config, or with `net.map_gate` its NCM twin: see
     /// `NetConfig::warm_starts_from`) instead of a random initialisation;
@@ -239,6 +243,7 @@ impl Default for TrainConfig {
             dagger_rounds: 0,
             teacher: TeacherConfig::default(),
             teacher_model: None,
+            teacher_predictor: None,
             init_model: None,
             init_map_encoder: None,
             label_share: 0.5,
@@ -355,6 +360,12 @@ impl TrainConfig {
         if self.dagger_rounds > 0 && self.teacher_model.is_none() {
             aim_planners::classical(&self.teacher.base, aim_planners::PlannerConfig::default())
                 .map_err(|e| PolicyError::Train(format!("teacher.base: {e}")))?;
+        }
+        let predicted = self.teacher.world == aim_eval::RolloutWorld::Predicted;
+        if self.dagger_rounds > 0 && predicted != self.teacher_predictor.is_some() {
+            return bad(
+                "teacher.world = \"predicted\" needs teacher_predictor, and teacher_predictor needs that world",
+            );
         }
         if self.dagger_rounds > 0 {
             if !(self.label_share > 0.0 && self.label_share <= 1.0) {

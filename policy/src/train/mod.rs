@@ -178,6 +178,8 @@ struct Trainer<'a> {
     /// Makes the teacher's base planner (classical, or the learned
     /// `TrainConfig::teacher_model`).
     teacher_base: Box<dyn aim_planners::PlannerFactory>,
+    /// `TrainConfig::teacher_predictor`, loaded.
+    teacher_predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
 /// A companion network being trained, saved in `<out>/<name>/`.
@@ -406,7 +408,7 @@ impl Trainer<'_> {
         let episodes: Vec<EpisodeLog> = jobs
             .into_par_iter()
             .map(|(world, robots, seed)| {
-                let teacher = aim_eval::RolloutTeacher::with_factory(
+                let mut teacher = aim_eval::RolloutTeacher::with_factory(
                     cfg.teacher.clone(),
                     aim_planners::PlannerConfig {
                         seed,
@@ -415,6 +417,12 @@ impl Trainer<'_> {
                     self.teacher_base.as_ref(),
                 )
                 .map_err(|e| PolicyError::Train(e.to_string()))?;
+                if let Some(p) = &self.teacher_predictor {
+                    teacher = teacher.with_predictor(Arc::clone(p));
+                }
+                teacher
+                    .check()
+                    .map_err(|e| PolicyError::Train(e.to_string()))?;
                 rollout::run_dagger(
                     world,
                     robots,
@@ -628,6 +636,11 @@ pub fn train(
         )?),
         None => Box::new(aim_planners::Classical),
     };
+    let teacher_predictor = match &cfg.teacher_predictor {
+        Some(path) => Some(Arc::new(crate::predict::MapPredictor::load(path)?)
+            as Arc<dyn aim_sim::OccupancyPredictor>),
+        None => None,
+    };
     let mut meta = policy.meta.clone();
     // A resumed run records every command that trained it.
     meta.training_command = if opts.resume && !meta.training_command.is_empty() {
@@ -672,6 +685,7 @@ pub fn train(
         replay: std::collections::VecDeque::new(),
         companions,
         teacher_base,
+        teacher_predictor,
     };
     for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {

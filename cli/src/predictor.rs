@@ -1,0 +1,117 @@
+//! `aim predictor train`: trains the occupancy predictor behind the
+//! `predict-<base>` rows of `aim eval` (`aim_policy::predict`).
+
+use std::path::PathBuf;
+
+use aim_policy::predict::train::{PredictorTrainConfig, Progress, TrainOptions};
+use clap::{Args, Subcommand};
+
+#[derive(Subcommand)]
+pub enum PredictorCommand {
+    /// Train on windows of simulated exploration (resumable; curves.csv, curves.png).
+    Train(TrainArgs),
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// A TOML file with a `PredictorTrainConfig` (default: the built-in one; flags still apply).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long, default_value = "aim-predictor")]
+    out: PathBuf,
+    /// Continue after the last finished epoch of `<out>/predictor.safetensors`.
+    #[arg(long)]
+    resume: bool,
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Training episodes (examples are collected from them).
+    #[arg(long)]
+    episodes: Option<usize>,
+}
+
+pub fn run(which: PredictorCommand) -> anyhow::Result<()> {
+    let PredictorCommand::Train(args) = which;
+    let mut cfg: PredictorTrainConfig = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        }
+        None => PredictorTrainConfig::default(),
+    };
+    if let Some(e) = args.epochs {
+        cfg.epochs = e;
+    }
+    if let Some(e) = args.episodes {
+        cfg.data.episodes = e;
+    }
+    cfg.validate()?;
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(args.out.join("train.toml"), toml::to_string(&cfg)?)?;
+    let opts = TrainOptions {
+        out: args.out.clone(),
+        resume: args.resume,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        commit: crate::cli::commit(),
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} predictor [{elapsed_precise}] {bar:30} {pos}/{len} {msg} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut last_logged = std::time::Instant::now();
+    let mut on_progress = |p: Progress| match p {
+        Progress::Collect {
+            validation,
+            done,
+            total,
+        } => {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            let what = if validation { "validation" } else { "training" };
+            bar.set_message(format!("{what} episodes"));
+            if !tty && done == total {
+                eprintln!("predictor: collected {total} {what} episodes");
+            }
+        }
+        Progress::Batch {
+            epoch,
+            done,
+            total,
+            loss,
+        } => {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(format!("batches of epoch {epoch}, loss {loss:.4}"));
+            if !tty && last_logged.elapsed().as_secs() >= 60 {
+                last_logged = std::time::Instant::now();
+                eprintln!("predictor: epoch {epoch} batch {done}/{total}, loss {loss:.4}");
+            }
+        }
+        Progress::Epoch(r) => {
+            let v = &r.validation;
+            let line = format!(
+                "epoch {}/{}: train loss {:.4}; validation loss {:.4}, accuracy {:.4} (all free {:.4}), free precision {:.3} recall {:.3}, {} band cells; {:.0} s",
+                r.epoch, r.epochs, r.train_loss, v.loss, v.accuracy, v.free_fraction,
+                v.free_precision, v.free_recall, v.band_cells, r.secs
+            );
+            bar.println(&line);
+            if !tty {
+                eprintln!("predictor: {line}");
+            }
+        }
+    };
+    let predictor = aim_policy::predict::train::train(&cfg, &opts, &mut on_progress)?;
+    bar.finish_and_clear();
+    println!(
+        "trained {} parameters ({} epochs); wrote {}, curves.csv and curves.png to {}",
+        predictor.parameter_count(),
+        predictor.meta.epochs_done,
+        aim_policy::predict::train::weights_path(&args.out).display(),
+        args.out.display()
+    );
+    Ok(())
+}

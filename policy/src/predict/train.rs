@@ -1,0 +1,360 @@
+//! `aim predictor train`: the occupancy predictor, supervised on the
+//! simulator's ground truth. Examples are collected once per run (seeded, so
+//! a resumed run collects the same ones), then `epochs` passes of Adam on
+//! the masked binary cross-entropy of the band cells, each window under a
+//! random one of the square's 8 symmetries, with a cosine learning rate.
+//! After every epoch: the validation windows' [`BandMetrics`], a checkpoint
+//! (`predictor.safetensors` + `.json`), `curves.csv` and `curves.svg`/`.png`.
+//! A resumed run continues after the last finished epoch with fresh Adam
+//! moments.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aim_mapping::render::{line_plot, Series};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::data::{DataConfig, Window};
+use super::{BandMetrics, MapPredictor, PredictorConfig, PredictorMeta};
+use crate::PolicyError;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredictorTrainConfig {
+    pub net: PredictorConfig,
+    pub data: DataConfig,
+    pub epochs: usize,
+    /// Windows per minibatch.
+    pub batch: usize,
+    /// Cosine from `lr` to `final_lr` over all epochs.
+    pub lr: f64,
+    pub final_lr: f64,
+    pub seed: u64,
+}
+
+impl Default for PredictorTrainConfig {
+    fn default() -> Self {
+        Self {
+            net: PredictorConfig::default(),
+            data: DataConfig::default(),
+            epochs: 3,
+            batch: 16,
+            lr: 2e-3,
+            final_lr: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+impl PredictorTrainConfig {
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        self.net.validate()?;
+        self.data.validate()?;
+        if self.epochs == 0 || self.batch == 0 {
+            return Err(PolicyError::Train(
+                "epochs and batch must be at least 1".into(),
+            ));
+        }
+        let lr_ok = |lr: f64| lr.is_finite() && lr > 0.0;
+        if !lr_ok(self.lr) || !lr_ok(self.final_lr) {
+            return Err(PolicyError::Train(format!(
+                "lr {} and final_lr {} must be positive",
+                self.lr, self.final_lr
+            )));
+        }
+        Ok(())
+    }
+
+    fn lr_at(&self, progress: f64) -> f64 {
+        let c = 0.5 * (1.0 + (std::f64::consts::PI * progress.clamp(0.0, 1.0)).cos());
+        self.final_lr + (self.lr - self.final_lr) * c
+    }
+}
+
+pub struct TrainOptions {
+    pub out: PathBuf,
+    pub resume: bool,
+    /// Recorded in the metadata.
+    pub command: String,
+    pub commit: String,
+}
+
+/// What training reports as it goes.
+#[derive(Debug, Clone)]
+pub enum Progress {
+    /// Collecting examples: episodes done of total.
+    Collect {
+        validation: bool,
+        done: usize,
+        total: usize,
+    },
+    /// Minibatches done of the epoch's total, with the running loss.
+    Batch {
+        epoch: usize,
+        done: usize,
+        total: usize,
+        loss: f64,
+    },
+    Epoch(EpochReport),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochReport {
+    pub epoch: usize,
+    pub epochs: usize,
+    pub train_windows: usize,
+    pub train_loss: f64,
+    pub validation: BandMetrics,
+    pub secs: f64,
+}
+
+pub fn weights_path(out: &Path) -> PathBuf {
+    out.join("predictor.safetensors")
+}
+
+const CSV_HEADER: &str =
+    "epoch,train_windows,train_loss,val_loss,val_accuracy,val_free_fraction,val_free_precision,val_free_recall,val_band_cells,secs";
+
+fn csv_row(r: &EpochReport) -> String {
+    let v = &r.validation;
+    format!(
+        "{},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.1}",
+        r.epoch,
+        r.train_windows,
+        r.train_loss,
+        v.loss,
+        v.accuracy,
+        v.free_fraction,
+        v.free_precision,
+        v.free_recall,
+        v.band_cells,
+        r.secs
+    )
+}
+
+fn read_csv(path: &Path, epochs: usize) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .map(|t| t.lines().skip(1).take(epochs).map(str::to_owned).collect())
+        .unwrap_or_default()
+}
+
+/// Masked binary cross-entropy with logits, summed over the band cells.
+fn bce_sum(
+    logits: &candle_core::Tensor,
+    target: &[f32],
+    mask: &[f32],
+) -> Result<candle_core::Tensor, PolicyError> {
+    let shape = logits.shape().clone();
+    let dev = logits.device();
+    let y = candle_core::Tensor::from_slice(target, &shape, dev)?;
+    let m = candle_core::Tensor::from_slice(mask, &shape, dev)?;
+    // max(x, 0) - x y + log(1 + exp(-|x|)): stable for every x.
+    let soft = (logits.abs()?.neg()?.exp()? + 1.0)?.log()?;
+    let l = ((logits.relu()? - (logits * &y)?)? + soft)?;
+    Ok((l * m)?.sum_all()?)
+}
+
+/// The validation metrics of `windows` (no gradient, no symmetry).
+pub fn evaluate(
+    predictor: &MapPredictor,
+    windows: &[Window],
+    batch: usize,
+) -> Result<BandMetrics, PolicyError> {
+    let t = predictor.meta.net.threshold as f64;
+    let (mut cells, mut loss, mut right, mut free, mut said_free, mut both) =
+        (0usize, 0.0f64, 0usize, 0usize, 0usize, 0usize);
+    for chunk in windows.chunks(batch.max(1)) {
+        let items: Vec<_> = chunk.iter().map(|w| (w, 0u8)).collect();
+        let (logits, target, mask) = predictor.batch(&items)?;
+        loss += bce_sum(&logits, &target, &mask)?.to_scalar::<f32>()? as f64;
+        let x = logits.flatten_all()?.to_vec1::<f32>()?;
+        for ((&x, &y), &m) in x.iter().zip(&target).zip(&mask) {
+            if m == 0.0 {
+                continue;
+            }
+            let p = 1.0 / (1.0 + (-(x as f64)).exp());
+            let (pf, tf) = (p > t, y > 0.5);
+            cells += 1;
+            right += usize::from(pf == tf);
+            free += usize::from(tf);
+            said_free += usize::from(pf);
+            both += usize::from(pf && tf);
+        }
+    }
+    let ratio = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    Ok(BandMetrics {
+        band_cells: cells,
+        loss: ratio(1, cells) * loss,
+        accuracy: ratio(right, cells),
+        free_fraction: ratio(free, cells),
+        free_precision: ratio(both, said_free),
+        free_recall: ratio(both, free),
+    })
+}
+
+/// Trains per `cfg` into `opts.out`; `on_progress` sees collection, every
+/// minibatch and every epoch. Returns the final predictor.
+pub fn train(
+    cfg: &PredictorTrainConfig,
+    opts: &TrainOptions,
+    on_progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<MapPredictor, PolicyError> {
+    cfg.validate()?;
+    std::fs::create_dir_all(&opts.out)?;
+    let weights = weights_path(&opts.out);
+    let mut predictor = if opts.resume && weights.exists() {
+        let p = MapPredictor::load(&weights)?;
+        if p.meta.net != cfg.net {
+            return Err(PolicyError::Train(format!(
+                "--resume: {} was trained with another [net] than this config",
+                weights.display()
+            )));
+        }
+        p
+    } else {
+        let mut meta = PredictorMeta::new(cfg.net.clone());
+        meta.data = cfg.data.clone();
+        MapPredictor::init(meta, cfg.seed)?
+    };
+    predictor.meta.training_command = opts.command.clone();
+    predictor.meta.commit = opts.commit.clone();
+    predictor.meta.train = serde_json::to_value(cfg)?;
+    let start_epoch = predictor.meta.epochs_done;
+    let csv = opts.out.join("curves.csv");
+    let mut rows = read_csv(&csv, start_epoch);
+    if start_epoch >= cfg.epochs {
+        return Ok(predictor);
+    }
+
+    let horizon = cfg.net.horizon_m;
+    // Collection runs episodes in parallel: progress goes through a lock.
+    let (train_windows, val_windows) = {
+        let progress = std::sync::Mutex::new(&mut *on_progress);
+        let report = |validation: bool| {
+            let progress = &progress;
+            move |done: usize, total: usize| {
+                if let Ok(mut p) = progress.lock() {
+                    p(Progress::Collect {
+                        validation,
+                        done,
+                        total,
+                    });
+                }
+            }
+        };
+        (
+            cfg.data.collect(horizon, false, &report(false))?,
+            cfg.data.collect(horizon, true, &report(true))?,
+        )
+    };
+    if train_windows.is_empty() || val_windows.is_empty() {
+        return Err(PolicyError::Train(
+            "the episodes gave no windows (no frontiers?)".into(),
+        ));
+    }
+
+    let vars = predictor.varmap.all_vars();
+    let batches_per_epoch = train_windows.len().div_ceil(cfg.batch);
+    let total_batches = batches_per_epoch * cfg.epochs;
+    let mut opt = AdamW::new(
+        vars.clone(),
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )?;
+    for epoch in start_epoch..cfg.epochs {
+        let started = Instant::now();
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(cfg.seed ^ (epoch as u64 + 1).wrapping_mul(0x9e37_79b9));
+        let mut order: Vec<usize> = (0..train_windows.len()).collect();
+        order.shuffle(&mut rng);
+        let (mut loss_sum, mut cells_sum) = (0.0f64, 0.0f64);
+        for (b, chunk) in order.chunks(cfg.batch).enumerate() {
+            let done = epoch * batches_per_epoch + b;
+            opt.set_learning_rate(cfg.lr_at(done as f64 / total_batches as f64));
+            let items: Vec<_> = chunk
+                .iter()
+                .map(|&i| (&train_windows[i], rng.random_range(0..8u8)))
+                .collect();
+            let (logits, target, mask) = predictor.batch(&items)?;
+            let cells: f32 = mask.iter().sum();
+            if cells == 0.0 {
+                continue;
+            }
+            let sum = bce_sum(&logits, &target, &mask)?;
+            let loss = (sum / cells as f64)?;
+            crate::train::update::step(&mut opt, &vars, &loss, 5.0)?;
+            loss_sum += loss.to_scalar::<f32>()? as f64 * cells as f64;
+            cells_sum += cells as f64;
+            on_progress(Progress::Batch {
+                epoch: epoch + 1,
+                done: b + 1,
+                total: batches_per_epoch,
+                loss: loss_sum / cells_sum,
+            });
+        }
+        let validation = evaluate(&predictor, &val_windows, cfg.batch)?;
+        let r = EpochReport {
+            epoch: epoch + 1,
+            epochs: cfg.epochs,
+            train_windows: train_windows.len(),
+            train_loss: loss_sum / cells_sum.max(1.0),
+            validation: validation.clone(),
+            secs: started.elapsed().as_secs_f64(),
+        };
+        predictor.meta.epochs_done = epoch + 1;
+        predictor.meta.validation = Some(validation);
+        predictor.save(&weights)?;
+        rows.push(csv_row(&r));
+        std::fs::write(&csv, format!("{CSV_HEADER}\n{}\n", rows.join("\n")))?;
+        write_plot(&opts.out.join("curves.png"), &rows)?;
+        on_progress(Progress::Epoch(r));
+    }
+    Ok(predictor)
+}
+
+/// `curves.png` and `curves.svg`: train and validation loss, validation
+/// accuracy and the all-free baseline's, per epoch.
+fn write_plot(path: &Path, rows: &[String]) -> Result<(), PolicyError> {
+    let cols: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            r.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    let series = |label: &str, col: usize, colour| Series {
+        label: label.to_owned(),
+        points: cols
+            .iter()
+            .filter(|c| c.len() > col && c[col].is_finite())
+            .map(|c| (c[0], c[col]))
+            .collect(),
+        colour,
+    };
+    let plots = [
+        series("train loss (nats)", 2, [30, 90, 200]),
+        series("validation loss (nats)", 3, [200, 40, 40]),
+        series("validation accuracy", 4, [30, 160, 60]),
+        series("all-free accuracy", 5, [140, 140, 140]),
+    ];
+    let x_max = cols.len().max(1) as f64;
+    line_plot(&plots, 640, 360, x_max, 1.0).save_png(path)?;
+    let svg = aim_mapping::render::svg_line_plot(
+        "Occupancy predictor: band cells of the validation windows",
+        "epoch",
+        "loss (nats) / accuracy",
+        &plots,
+        x_max,
+        1.0,
+    );
+    std::fs::write(path.with_extension("svg"), svg)?;
+    Ok(())
+}

@@ -1,0 +1,226 @@
+//! The occupancy predictor: its windows and their symmetries, prediction on
+//! a whole joint map, checkpoints, and a short training run that learns and
+//! resumes.
+
+use std::sync::Arc;
+
+use aim_mapping::generator::SizeClass;
+use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
+use aim_policy::predict::data::{DataConfig, Window};
+use aim_policy::predict::train::{evaluate, train, PredictorTrainConfig, TrainOptions};
+use aim_policy::predict::{MapPredictor, PredictorConfig, PredictorMeta};
+use aim_sim::{imagined_band, EnvConfig, ExplorationEnv, OccupancyPredictor, World};
+
+fn tiny() -> PredictorTrainConfig {
+    PredictorTrainConfig {
+        net: PredictorConfig {
+            widths: [4, 8, 8, 8],
+            ..PredictorConfig::default()
+        },
+        data: DataConfig {
+            maps: vec!["procedural:small:3".into()],
+            validation_maps: vec!["procedural:small:2".into()],
+            episodes: 3,
+            validation_episodes: 2,
+            planners: vec!["coscan".into()],
+            max_steps: 300,
+            side_cells: 32,
+            ..DataConfig::default()
+        },
+        epochs: 2,
+        batch: 8,
+        ..PredictorTrainConfig::default()
+    }
+}
+
+/// A joint map part-way into an episode, with its world.
+fn explored() -> (Arc<World>, OccupancyGrid) {
+    let world = Arc::new(World::procedural(SizeClass::Small, 4).expect("world"));
+    let mut env =
+        ExplorationEnv::reset_sampled(Arc::clone(&world), 3, 5, EnvConfig::default()).expect("env");
+    let mut planner =
+        aim_planners::classical("coscan", aim_planners::PlannerConfig::default()).expect("coscan");
+    for _ in 0..4 {
+        let goals: Vec<_> = planner
+            .decide(&env.view(false))
+            .iter()
+            .map(|g| g.target)
+            .collect();
+        env.step(&goals).expect("step");
+    }
+    let joint = env.view(false).joint.clone();
+    (world, joint)
+}
+
+#[test]
+fn the_eight_symmetries_permute_a_window() {
+    let (world, joint) = explored();
+    let depth = imagined_band(&joint, 3.0);
+    let g = joint.geometry();
+    let centre = (0..depth.len())
+        .find(|&i| depth[i] == 1)
+        .expect("a frontier cell");
+    let c = g.cell_at_index(centre);
+    let w = Window::cut(
+        &joint,
+        &depth,
+        Some(&world.truth),
+        (c.x - 16, c.y - 16),
+        (32, 32),
+    );
+    assert!(w.in_band(16, 16), "the centre is a frontier cell");
+    let (band, free) = w.band_counts();
+    assert!(
+        band > 0 && free > 0 && free < band,
+        "band {band}, free {free}"
+    );
+    let planes = |s: u8| {
+        let (mut i, mut t, mut m) = (Vec::new(), Vec::new(), Vec::new());
+        w.planes(s, &mut i, &mut t, &mut m);
+        (i, t, m)
+    };
+    let (i0, t0, m0) = planes(0);
+    assert_eq!(i0.len(), 4 * 32 * 32);
+    // One state plane per cell; the band plane is the mask.
+    for k in 0..32 * 32 {
+        assert_eq!(i0[k] + i0[1024 + k] + i0[2048 + k], 1.0);
+        assert_eq!(i0[3072 + k], m0[k]);
+    }
+    let sorted = |v: &[f32]| {
+        let mut v = v.to_vec();
+        v.sort_by(f32::total_cmp);
+        v
+    };
+    let mut seen = Vec::new();
+    for s in 0..8 {
+        let (i, t, m) = planes(s);
+        assert_eq!(sorted(&t), sorted(&t0));
+        assert_eq!(sorted(&m), sorted(&m0));
+        assert_eq!(i.iter().sum::<f32>(), i0.iter().sum::<f32>());
+        seen.push(i);
+    }
+    seen.sort_by(|a, b| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    seen.dedup();
+    assert_eq!(
+        seen.len(),
+        8,
+        "an irregular window looks different under each symmetry"
+    );
+}
+
+#[test]
+fn a_prediction_covers_the_band_and_survives_a_checkpoint() {
+    let (_world, joint) = explored();
+    let p = MapPredictor::init(PredictorMeta::new(tiny().net), 3).expect("init");
+    let prob = p.free_probability(&joint).expect("predict");
+    assert_eq!(prob.len(), joint.cells().len());
+    let depth = imagined_band(&joint, p.meta.net.horizon_m);
+    let mut band = 0;
+    for (i, &q) in prob.iter().enumerate() {
+        if depth[i] != u32::MAX && joint.cells()[i] == CellState::Unknown {
+            band += 1;
+            assert!(q > 0.0 && q < 1.0, "cell {i}: {q}");
+        } else {
+            assert_eq!(q, 0.0, "cell {i} is not in the band");
+        }
+    }
+    assert!(band > 1000, "{band} band cells");
+    let free = p.predict_free(&joint).expect("flags");
+    let t = p.meta.net.threshold;
+    assert!(free.iter().zip(&prob).all(|(&f, &q)| f == (q > t)));
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("p.safetensors");
+    p.save(&path).expect("save");
+    let q = MapPredictor::load(&path).expect("load");
+    assert_eq!(q.meta, p.meta);
+    assert_eq!(q.free_probability(&joint).expect("predict"), prob);
+
+    // Another grid resolution is refused with a clear error.
+    let g = GridGeometry::new(64, 64, 0.05, WorldPoint::new(0.0, 0.0));
+    let e = p
+        .free_probability(&OccupancyGrid::unknown(g))
+        .expect_err("0.05 m");
+    assert!(e.to_string().contains("0.05 m"), "{e}");
+    // A map with nothing known has no band.
+    let g = GridGeometry::new(64, 64, 0.1, WorldPoint::new(0.0, 0.0));
+    assert!(p
+        .free_probability(&OccupancyGrid::unknown(g))
+        .expect("empty")
+        .iter()
+        .all(|&q| q == 0.0));
+}
+
+#[test]
+fn a_short_run_learns_and_resumes() {
+    let cfg = tiny();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = TrainOptions {
+        out: dir.path().to_path_buf(),
+        resume: false,
+        command: "test".into(),
+        commit: "test".into(),
+    };
+    let val = cfg
+        .data
+        .collect(cfg.net.horizon_m, true, &|_, _| {})
+        .expect("validation windows");
+    assert!(!val.is_empty());
+    let fresh = MapPredictor::init(PredictorMeta::new(cfg.net.clone()), cfg.seed).expect("init");
+    let before = evaluate(&fresh, &val, 8).expect("evaluate");
+    let mut epochs = Vec::new();
+    let p = train(&cfg, &opts, &mut |p| {
+        if let aim_policy::predict::train::Progress::Epoch(r) = p {
+            epochs.push(r);
+        }
+    })
+    .expect("train");
+    assert_eq!(epochs.len(), 2);
+    let after = p.meta.validation.clone().expect("validation metrics");
+    assert_eq!(after, epochs[1].validation);
+    assert!(
+        after.loss < before.loss,
+        "validation loss {} after training, {} before",
+        after.loss,
+        before.loss
+    );
+    assert!(after.band_cells > 0 && after.free_fraction > 0.0);
+    let weights = aim_policy::predict::train::weights_path(dir.path());
+    assert!(weights.exists() && dir.path().join("curves.png").exists());
+    assert!(dir.path().join("curves.svg").exists());
+
+    // Resuming to 3 epochs runs one more and keeps the first two rows.
+    let more = PredictorTrainConfig {
+        epochs: 3,
+        ..cfg.clone()
+    };
+    let resumed = TrainOptions {
+        resume: true,
+        ..opts
+    };
+    let mut ran = 0;
+    let p = train(&more, &resumed, &mut |p| {
+        ran += usize::from(matches!(p, aim_policy::predict::train::Progress::Epoch(_)));
+    })
+    .expect("resume");
+    assert_eq!((ran, p.meta.epochs_done), (1, 3));
+    let csv = std::fs::read_to_string(dir.path().join("curves.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    // A resume with another network is refused.
+    let other = PredictorTrainConfig {
+        net: PredictorConfig {
+            widths: [4, 8, 8, 16],
+            ..cfg.net.clone()
+        },
+        epochs: 4,
+        ..cfg
+    };
+    let e = train(&other, &resumed, &mut |_| {}).expect_err("another net");
+    assert!(e.to_string().contains("[net]"), "{e}");
+}
