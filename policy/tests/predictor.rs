@@ -224,3 +224,17 @@ fn a_short_run_learns_and_resumes() {
     let e = train(&other, &resumed, &mut |_| {}).expect_err("another net");
     assert!(e.to_string().contains("[net]"), "{e}");
 }
+
+#[test]
+fn a_predicted_world_teacher_needs_a_predictor_and_nothing_else_takes_one() {
+    let mut cfg = aim_policy::train::TrainConfig::teacher();
+    cfg.validate().expect("the shipped recipe");
+    cfg.teacher.world = aim_eval::RolloutWorld::Predicted;
+    let e = cfg.validate().expect_err("no predictor");
+    assert!(e.to_string().contains("teacher_predictor"), "{e}");
+    cfg.teacher_predictor = Some("p.safetensors".into());
+    cfg.validate().expect("a predictor");
+    cfg.teacher.world = aim_eval::RolloutWorld::Truth;
+    let e = cfg.validate().expect_err("a predictor without its world");
+    assert!(e.to_string().contains("teacher_predictor"), "{e}");
+}
