@@ -203,17 +203,41 @@ impl<'f> RolloutTeacher<'f> {
         self
     }
 
-    /// Whether the teacher has what its world needs (a predictor for
-    /// [`RolloutWorld::Predicted`]).
+    /// Whether the teacher has what its world needs: for
+    /// [`RolloutWorld::Predicted`] a predictor that reads the simulator's
+    /// grids and predicts at least as far as the teacher's horizon (so a
+    /// prediction cannot fail or fall short inside [`RolloutTeacher::advise`]).
     pub fn check(&self) -> Result<(), PlannerError> {
-        if self.cfg.world == RolloutWorld::Predicted && self.predictor.is_none() {
-            return Err(PlannerError::Failed {
+        if self.cfg.world != RolloutWorld::Predicted {
+            return Ok(());
+        }
+        let fail = |reason: String| {
+            Err(PlannerError::Failed {
                 planner: "rollout teacher",
-                reason: format!(
-                    "a {PREDICT_PREFIX}{} teacher needs a map predictor (aim eval --predictor FILE)",
-                    self.cfg.base
-                ),
-            });
+                reason,
+            })
+        };
+        let Some(p) = &self.predictor else {
+            return fail(format!(
+                "a {PREDICT_PREFIX}{} teacher needs a map predictor (aim eval --predictor FILE)",
+                self.cfg.base
+            ));
+        };
+        let grid_m = aim_sim::world::WORLD_RESOLUTION_M;
+        if (p.resolution_m() - grid_m).abs() > 1e-9 {
+            return fail(format!(
+                "the {} reads {} m cells, the simulator's grids have {grid_m} m cells",
+                p.name(),
+                p.resolution_m()
+            ));
+        }
+        if p.horizon_m() + 1e-9 < self.cfg.imagined_horizon_m {
+            return fail(format!(
+                "the {} predicts {} m past known free space, less than the teacher's imagined_horizon_m {} m",
+                p.name(),
+                p.horizon_m(),
+                self.cfg.imagined_horizon_m
+            ));
         }
         Ok(())
     }
@@ -281,10 +305,11 @@ impl<'f> RolloutTeacher<'f> {
         };
         let imagined = match continued.transpose() {
             Ok(e) => e,
-            // The horizon was checked in `with_factory` and the predictor in
-            // `check`, so this fails only when a believed pose is off the
-            // known free space (pose noise) or the prediction failed: the
-            // base proposal is then the advice, unscored.
+            // The horizon was checked in `with_factory` and the predictor's
+            // grid and horizon in `check`, so this fails only when a
+            // believed pose is off the known free space (pose noise), or a
+            // prediction fails inside candle: the base proposal is then the
+            // advice, unscored (`rollouts == 0` marks it).
             Err(_) => {
                 return Advice {
                     robots: Vec::new(),

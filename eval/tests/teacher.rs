@@ -352,11 +352,29 @@ fn the_peek_teacher_sees_the_truth_just_past_the_frontiers() {
 #[derive(Debug)]
 struct Fixed {
     free: Vec<bool>,
+    horizon_m: f64,
+    resolution_m: f64,
+}
+
+impl Fixed {
+    fn new(free: Vec<bool>) -> Self {
+        Self {
+            free,
+            horizon_m: TeacherConfig::default().imagined_horizon_m,
+            resolution_m: aim_sim::world::WORLD_RESOLUTION_M,
+        }
+    }
 }
 
 impl aim_sim::OccupancyPredictor for Fixed {
     fn name(&self) -> &str {
         "fixed"
+    }
+    fn horizon_m(&self) -> f64 {
+        self.horizon_m
+    }
+    fn resolution_m(&self) -> f64 {
+        self.resolution_m
     }
     fn predict_free(
         &self,
@@ -381,21 +399,17 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
         .map(|&c| c == CellState::Free)
         .collect();
     let n = truth.len();
-    let perfect = Fixed { free: truth };
+    let perfect = Fixed::new(truth);
     assert_eq!(
         a.predicted(h, &perfect).expect("predicted").world().truth,
         a.peeked(h).expect("peeked").world().truth
     );
-    let optimist = Fixed {
-        free: vec![true; n],
-    };
+    let optimist = Fixed::new(vec![true; n]);
     assert_eq!(
         a.predicted(h, &optimist).expect("predicted").world().truth,
         a.imagined(h).expect("imagined").world().truth
     );
-    let short = Fixed {
-        free: vec![true; n - 1],
-    };
+    let short = Fixed::new(vec![true; n - 1]);
     let Err(e) = a.predicted(h, &short) else {
         panic!("a short prediction was accepted");
     };
@@ -418,10 +432,30 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
     let teacher = RolloutTeacher::new(row.clone(), planner_config()).expect("teacher");
     let e = teacher.check().expect_err("no predictor");
     assert!(e.to_string().contains("--predictor"), "{e}");
-    let with_perfect = RolloutTeacher::new(row, planner_config())
+    let with_perfect = RolloutTeacher::new(row.clone(), planner_config())
         .expect("teacher")
         .with_predictor(Arc::new(perfect));
     with_perfect.check().expect("a predictor");
+    // A predictor that stops short of the teacher's horizon, or reads
+    // another grid, is refused before any rollout.
+    let check = |p: Fixed| {
+        RolloutTeacher::new(row.clone(), planner_config())
+            .expect("teacher")
+            .with_predictor(Arc::new(p))
+            .check()
+            .expect_err("refused")
+            .to_string()
+    };
+    let near = Fixed {
+        horizon_m: h - 1.0,
+        ..Fixed::new(vec![true; n])
+    };
+    assert!(check(near).contains("imagined_horizon_m"));
+    let fine = Fixed {
+        resolution_m: 0.05,
+        ..Fixed::new(vec![true; n])
+    };
+    assert!(check(fine).contains("0.05 m"));
     let peek = RolloutTeacher::new(
         TeacherConfig::for_row("peek-coscan").expect("row"),
         planner_config(),

@@ -81,6 +81,24 @@ fn the_eight_symmetries_permute_a_window() {
     };
     let (i0, t0, m0) = planes(0);
     assert_eq!(i0.len(), 4 * 32 * 32);
+    // Where cell (x, y) goes: transposed, mirrored in x, mirrored in y.
+    let (i1, t1, _) = planes(1);
+    let (i2, t2, _) = planes(2);
+    let (i4, t4, _) = planes(4);
+    for y in 0..32 {
+        for x in 0..32 {
+            let k = y * 32 + x;
+            for c in 0..4 {
+                let o = c * 1024;
+                assert_eq!(i1[o + x * 32 + y], i0[o + k], "transpose ({x}, {y})");
+                assert_eq!(i2[o + y * 32 + (31 - x)], i0[o + k], "mirror x ({x}, {y})");
+                assert_eq!(i4[o + (31 - y) * 32 + x], i0[o + k], "mirror y ({x}, {y})");
+            }
+            assert_eq!(t1[x * 32 + y], t0[k]);
+            assert_eq!(t2[y * 32 + (31 - x)], t0[k]);
+            assert_eq!(t4[(31 - y) * 32 + x], t0[k]);
+        }
+    }
     // One state plane per cell; the band plane is the mask.
     for k in 0..32 * 32 {
         assert_eq!(i0[k] + i0[1024 + k] + i0[2048 + k], 1.0);
@@ -223,6 +241,17 @@ fn a_short_run_learns_and_resumes() {
     };
     let e = train(&other, &resumed, &mut |_| {}).expect_err("another net");
     assert!(e.to_string().contains("[net]"), "{e}");
+    // So is one with other data (it would train on other windows).
+    let other_data = PredictorTrainConfig {
+        data: DataConfig {
+            episodes: 4,
+            ..more.data.clone()
+        },
+        epochs: 4,
+        ..more.clone()
+    };
+    let e = train(&other_data, &resumed, &mut |_| {}).expect_err("other data");
+    assert!(e.to_string().contains("[data]"), "{e}");
 }
 
 #[test]
@@ -236,5 +265,10 @@ fn a_predicted_world_teacher_needs_a_predictor_and_nothing_else_takes_one() {
     cfg.validate().expect("a predictor");
     cfg.teacher.world = aim_eval::RolloutWorld::Truth;
     let e = cfg.validate().expect_err("a predictor without its world");
+    assert!(e.to_string().contains("teacher_predictor"), "{e}");
+    cfg.dagger_rounds = 0;
+    let e = cfg
+        .validate()
+        .expect_err("a predictor without DAgger or its world");
     assert!(e.to_string().contains("teacher_predictor"), "{e}");
 }

@@ -16,6 +16,13 @@ pub trait OccupancyPredictor: Send + Sync + std::fmt::Debug {
     /// A short name for errors and reports.
     fn name(&self) -> &str;
 
+    /// How far past known free space it predicts, metres (cells beyond get
+    /// no prediction).
+    fn horizon_m(&self) -> f64;
+
+    /// The grid resolution it reads, metres; other grids are an error.
+    fn resolution_m(&self) -> f64;
+
     /// One flag per cell of `joint`, in its index order: whether the cell is
     /// predicted free. Only unknown cells' flags are read; a predictor sees
     /// nothing but `joint`.

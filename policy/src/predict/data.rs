@@ -265,7 +265,7 @@ impl DataConfig {
         let per_episode: Vec<Result<Vec<Window>, PolicyError>> = (0..episodes)
             .into_par_iter()
             .map(|k| {
-                // Spread worlds, robot counts and planners independently.
+                // Cycle through worlds, robot counts and planners.
                 let world = Arc::clone(&worlds[k % worlds.len()]);
                 let robots = self.robots[k % self.robots.len()];
                 let planner = &self.planners[(k / self.robots.len()) % self.planners.len()];

@@ -207,8 +207,10 @@ impl MapPredictor {
         Ok(predictor)
     }
 
-    /// Writes the weights and the metadata (through temporary files, so an
-    /// interrupted save never leaves a torn checkpoint).
+    /// Writes the weights and the metadata, each through a temporary file
+    /// and a rename (an interrupted save never leaves a half-written file;
+    /// one between the two renames leaves new weights beside the previous
+    /// epoch's metadata, and a resume then repeats that epoch).
     pub fn save(&self, weights: &Path) -> Result<(), PolicyError> {
         if let Some(dir) = weights.parent() {
             std::fs::create_dir_all(dir)?;
@@ -301,6 +303,14 @@ fn named_vars(varmap: &VarMap) -> Result<Vec<(String, candle_core::Var)>, Policy
 impl OccupancyPredictor for MapPredictor {
     fn name(&self) -> &str {
         "map predictor"
+    }
+
+    fn horizon_m(&self) -> f64 {
+        self.meta.net.horizon_m
+    }
+
+    fn resolution_m(&self) -> f64 {
+        self.meta.net.resolution_m
     }
 
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {

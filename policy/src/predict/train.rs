@@ -208,9 +208,9 @@ pub fn train(
     let weights = weights_path(&opts.out);
     let mut predictor = if opts.resume && weights.exists() {
         let p = MapPredictor::load(&weights)?;
-        if p.meta.net != cfg.net {
+        if p.meta.net != cfg.net || p.meta.data != cfg.data {
             return Err(PolicyError::Train(format!(
-                "--resume: {} was trained with another [net] than this config",
+                "--resume: {} was trained with another [net] or [data] than this config",
                 weights.display()
             )));
         }

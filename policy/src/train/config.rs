@@ -362,7 +362,9 @@ impl TrainConfig {
                 .map_err(|e| PolicyError::Train(format!("teacher.base: {e}")))?;
         }
         let predicted = self.teacher.world == aim_eval::RolloutWorld::Predicted;
-        if self.dagger_rounds > 0 && predicted != self.teacher_predictor.is_some() {
+        let has_predictor = self.teacher_predictor.is_some();
+        if (self.dagger_rounds > 0 && predicted && !has_predictor) || (has_predictor && !predicted)
+        {
             return bad(
                 "teacher.world = \"predicted\" needs teacher_predictor, and teacher_predictor needs that world",
             );
