@@ -48,6 +48,11 @@ pub struct EvalArgs {
     /// revealed this far; metres (default: the sensor range, 3 m).
     #[arg(long)]
     imagined_horizon_m: Option<f64>,
+    /// Teacher rows (`rollout-`, `lookahead-`, `peek-`, `predict-<planner>`):
+    /// frontier clusters each robot tries besides the base proposal, its
+    /// nearest reachable ones (default 3).
+    #[arg(long)]
+    teacher_candidates: Option<usize>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`).
     #[arg(long)]
@@ -84,6 +89,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
         planner: PlannerConfig::default(),
         imagined_horizon_m: args.imagined_horizon_m,
+        teacher_candidates: args.teacher_candidates,
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

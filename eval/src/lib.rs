@@ -40,16 +40,20 @@ pub struct EvalOptions {
     /// The horizon of `lookahead-<base>` and `peek-<base>` rows' world, metres
     /// (`None`: [`TeacherConfig`]'s default).
     pub imagined_horizon_m: Option<f64>,
+    /// Frontier clusters each robot of a teacher row tries besides the base
+    /// proposal (`None`: [`TeacherConfig`]'s default).
+    pub teacher_candidates: Option<usize>,
     /// The map predictor of `predict-<base>` rows.
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
 impl EvalOptions {
-    /// The teacher a row names, with these options' horizon.
+    /// The teacher a row names, with these options' horizon and candidates.
     fn teacher_config(&self, row: &str) -> Option<TeacherConfig> {
         let t = TeacherConfig::for_row(row)?;
         Some(TeacherConfig {
             imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
+            candidates: self.teacher_candidates.unwrap_or(t.candidates),
             ..t
         })
     }

@@ -26,6 +26,7 @@ fn same_seeds_give_the_same_csv() {
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
         imagined_horizon_m: None,
+        teacher_candidates: None,
         predictor: None,
     };
     let run = || {

@@ -466,3 +466,32 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
     assert_eq!((p.score, p.base_score), (q.score, q.base_score));
     assert!(p.rollouts > 1);
 }
+
+/// `aim eval --teacher-candidates 0`: a teacher row whose robots try nothing
+/// besides the base proposal drives exactly as its base planner.
+#[test]
+fn a_teacher_row_without_candidates_is_its_base_planner() {
+    let opts = |planner: &str, candidates: Option<usize>| aim_eval::EvalOptions {
+        planners: vec![planner.into()],
+        map_sets: vec![aim_eval::MapSet::parse("procedural:small:1").expect("valid")],
+        robots: vec![3],
+        episodes: 1,
+        seed: 3,
+        env: EnvConfig::default(),
+        planner: planner_config(),
+        imagined_horizon_m: None,
+        teacher_candidates: candidates,
+        predictor: None,
+    };
+    let run = |o: &aim_eval::EvalOptions| {
+        let r = aim_eval::evaluate(o, &aim_planners::Classical, &|_, _| {})
+            .expect("eval")
+            .records;
+        assert_eq!(r.len(), 1);
+        (r[0].steps, r[0].t95, r[0].total_distance_m)
+    };
+    let base = run(&opts("coscan", None));
+    assert_eq!(run(&opts("lookahead-coscan", Some(0))), base);
+    // With its default candidates the search is a different planner here.
+    assert_ne!(run(&opts("lookahead-coscan", None)), base);
+}

@@ -48,6 +48,7 @@ fn run(
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
         imagined_horizon_m: None,
+        teacher_candidates: None,
         predictor: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
