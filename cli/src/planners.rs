@@ -78,21 +78,52 @@ pub fn predictor(
     }
 }
 
-/// The factory of a planner service: its planner, learned from `model` when
-/// that is set.
+/// The factory of a planner service: its planner (learned from `model`
+/// when that is set), and the searches on classical bases
+/// (`lookahead-<planner>`, and `predict-<planner>` with `predictor`) rolling
+/// out with the service's frontier analysis and supervisor, so an operator
+/// can switch to one (`SetPlanner`).
 pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn PlannerFactory>> {
-    let wanted = std::slice::from_ref(&cfg.planner);
-    if cfg.model.is_empty() {
-        return factory(&[], wanted);
+    let predictor = (!cfg.predictor.is_empty())
+        .then(|| std::path::Path::new(&cfg.predictor))
+        .map(|p| predictor(Some(p), None))
+        .transpose()?
+        .flatten();
+    let search_base = aim_eval::row_base(&cfg.planner);
+    if let Some(base) = search_base {
+        if !aim_planners::CLASSICAL.contains(&base) {
+            anyhow::bail!(
+                "[planner] planner {:?}: a search runs on a classical planner ({})",
+                cfg.planner,
+                aim_planners::CLASSICAL.join(", ")
+            );
+        }
+        if !cfg.model.is_empty() {
+            anyhow::bail!(
+                "[planner] model is set, but {:?} is a search on the classical planner {base:?}",
+                cfg.planner
+            );
+        }
     }
-    #[cfg(feature = "learned")]
-    let model = aim_policy::ModelSpec {
-        label: cfg.planner.clone(),
-        weights: cfg.model.clone().into(),
+    let wanted = [search_base.unwrap_or(&cfg.planner).to_owned()];
+    let inner = if cfg.model.is_empty() || search_base.is_some() {
+        factory(&[], &wanted)?
+    } else {
+        #[cfg(feature = "learned")]
+        let model = aim_policy::ModelSpec {
+            label: cfg.planner.clone(),
+            weights: cfg.model.clone().into(),
+        };
+        #[cfg(not(feature = "learned"))]
+        let model = cfg.model.clone();
+        factory(&[model], &wanted)?
     };
-    #[cfg(not(feature = "learned"))]
-    let model = cfg.model.clone();
-    factory(&[model], wanted)
+    let env = aim_sim::EnvConfig {
+        analysis: cfg.analysis,
+        supervisor: cfg.supervisor,
+        ..aim_sim::EnvConfig::default()
+    };
+    Ok(Box::new(aim_eval::WithSearch::new(inner, env, predictor)))
 }
 
 #[cfg(not(feature = "learned"))]

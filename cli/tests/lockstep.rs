@@ -1,7 +1,7 @@
 //! Equivalence: `aim sim` in lockstep mode against `aim planner` (two real
 //! processes, over Zenoh TCP loopback and over iceoryx2) takes exactly the
 //! steps and reaches exactly the coverage of the in-process environment for
-//! the same world, planner and seed.
+//! the same world, planner and seed: classical, learned and search planners.
 
 use std::process::Command;
 use std::sync::Arc;
@@ -15,17 +15,36 @@ use aim_transport::TransportKind;
 
 struct Case {
     planner: &'static str,
+    /// `[planner] predictor` of a `predict-` search, relative to the
+    /// repository root ("": none).
+    predictor: &'static str,
     size_class: SizeClass,
     world_seed: u64,
     robots: usize,
     seed: u64,
 }
 
+fn predictor_path(case: &Case) -> Option<std::path::PathBuf> {
+    (!case.predictor.is_empty()).then(|| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(case.predictor)
+    })
+}
+
 /// (steps, coverage, complete) of the in-process environment.
 fn in_process(case: &Case) -> (u64, f64, bool) {
     let world = Arc::new(World::procedural(case.size_class, case.world_seed).expect("world"));
-    let registry = aim_policy::Registry::load(&[], &[case.planner.to_owned()]).expect("planners");
-    let mut planner = registry
+    // The service's factory: the planner, or the search on its base.
+    let base = aim_eval::row_base(case.planner).unwrap_or(case.planner);
+    let registry = aim_policy::Registry::load(&[], &[base.to_owned()]).expect("planners");
+    let predictor = predictor_path(case).map(|p| {
+        let p: Arc<dyn aim_sim::OccupancyPredictor> =
+            Arc::new(aim_policy::predict::MapPredictor::load(&p).expect("predictor"));
+        p
+    });
+    let factory = aim_eval::WithSearch::new(Box::new(registry), EnvConfig::default(), predictor);
+    let mut planner = factory
         .create(
             case.planner,
             PlannerConfig {
@@ -53,9 +72,10 @@ fn distributed(kind: TransportKind, case: &Case) -> (u64, f64, bool) {
     let planner_cfg = net.write_config(
         &format!("planner-{}", case.planner),
         &format!(
-            "fleet = \"{fleet}\"\n{}\n[planner]\nplanner = \"{}\"\nlockstep = true\n[planner.classical]\nseed = {}\n",
+            "fleet = \"{fleet}\"\n{}\n[planner]\nplanner = \"{}\"\npredictor = {:?}\nlockstep = true\n[planner.classical]\nseed = {}\n",
             net.transport_section(true),
             case.planner,
+            predictor_path(case).map(|p| p.display().to_string()).unwrap_or_default(),
             case.seed
         ),
     );
@@ -123,9 +143,10 @@ fn check(kind: TransportKind, case: &Case) {
     assert_eq!(got.2, want.2, "{} {}: complete", kind.name(), case.planner);
 }
 
-const CASES: [Case; 3] = [
+const CASES: [Case; 5] = [
     Case {
         planner: "hungarian",
+        predictor: "",
         size_class: SizeClass::Small,
         world_seed: 4,
         robots: 3,
@@ -133,6 +154,7 @@ const CASES: [Case; 3] = [
     },
     Case {
         planner: "coscan",
+        predictor: "",
         size_class: SizeClass::Medium,
         world_seed: 7,
         robots: 4,
@@ -140,10 +162,28 @@ const CASES: [Case; 3] = [
     },
     Case {
         planner: "aim",
+        predictor: "",
         size_class: SizeClass::Medium,
         world_seed: 4,
         robots: 5,
         seed: 2,
+    },
+    // The searches decide from the service's view alone.
+    Case {
+        planner: "lookahead-coscan",
+        predictor: "",
+        size_class: SizeClass::Small,
+        world_seed: 4,
+        robots: 3,
+        seed: 2,
+    },
+    Case {
+        planner: "predict-coscan",
+        predictor: "benchmarks/predictor/predictor.safetensors",
+        size_class: SizeClass::Small,
+        world_seed: 5,
+        robots: 3,
+        seed: 1,
     },
 ];
 
@@ -158,5 +198,43 @@ fn lockstep_over_zenoh_equals_the_in_process_environment() {
 fn lockstep_over_iceoryx2_equals_the_in_process_environment() {
     for case in &CASES {
         check(TransportKind::Iceoryx2, case);
+    }
+}
+
+/// A search planner the service cannot run is a config error at start-up,
+/// with the reason: a `predict-` search without a predictor, a search that
+/// reads the ground truth, one on a learned base, one with a model.
+#[test]
+fn a_search_the_service_cannot_run_is_refused_at_start_up() {
+    let net = TestNet::new(TransportKind::Zenoh);
+    for (k, (planner, extra, reason)) in [
+        ("predict-coscan", "", "needs a map predictor"),
+        ("peek-coscan", "", "ground truth"),
+        ("lookahead-aim", "", "a search runs on a classical planner"),
+        (
+            "lookahead-coscan",
+            "model = \"policy/models/aim.safetensors\"\n",
+            "model is set",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = net.write_config(
+            &format!("bad-{k}"),
+            &format!(
+                "fleet = \"bad{k}\"\n{}\n[planner]\nplanner = \"{planner}\"\n{extra}",
+                net.transport_section(true)
+            ),
+        );
+        let out = Command::new(env!("CARGO_BIN_EXE_aim"))
+            .args(["planner", "--config"])
+            .arg(&cfg)
+            .env("AIM_LOG", "warn")
+            .output()
+            .expect("aim planner runs");
+        assert!(!out.status.success(), "{planner} started");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(reason), "{planner}: {stderr}");
     }
 }

@@ -8,12 +8,14 @@ pub mod episode;
 pub mod error;
 pub mod mapset;
 pub mod report;
+pub mod search;
 pub mod teacher;
 
 pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
+pub use search::{SearchPlanner, WithSearch};
 pub use teacher::{
     row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, PEEK_PREFIX,
     PREDICT_PREFIX, TEACHER_PREFIX,

@@ -24,7 +24,7 @@
 //! default, or a learned one (rolling out the learner itself is one step of
 //! approximate policy iteration).
 
-use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory};
+use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
 use std::sync::Arc;
 
 use aim_sim::{ExplorationEnv, OccupancyPredictor};
@@ -219,7 +219,7 @@ impl<'f> RolloutTeacher<'f> {
         };
         let Some(p) = &self.predictor else {
             return fail(format!(
-                "a {PREDICT_PREFIX}{} teacher needs a map predictor (aim eval --predictor FILE)",
+                "a {PREDICT_PREFIX}{} search needs a map predictor (aim eval --predictor FILE; [planner] predictor of aim planner)",
                 self.cfg.base
             ));
         };
@@ -292,7 +292,6 @@ impl<'f> RolloutTeacher<'f> {
     /// The teacher's decision at `env`'s state, with every candidate's score.
     pub fn advise(&self, env: &ExplorationEnv) -> Advice {
         let view = env.view(false);
-        let mut decision = self.base().decide(&view);
         let h = self.cfg.imagined_horizon_m;
         let continued = match self.cfg.world {
             RolloutWorld::Truth => None,
@@ -310,17 +309,50 @@ impl<'f> RolloutTeacher<'f> {
             // believed pose is off the known free space (pose noise), or a
             // prediction fails inside candle: the base proposal is then the
             // advice, unscored (`rollouts == 0` marks it).
-            Err(_) => {
-                return Advice {
-                    robots: Vec::new(),
-                    base_score: 0.0,
-                    score: 0.0,
-                    rollouts: 0,
-                    decision,
-                }
-            }
+            Err(_) => return self.unscored(&view),
         };
-        let env = imagined.as_ref().unwrap_or(env);
+        self.search(&view, imagined.as_ref().unwrap_or(env))
+    }
+
+    /// The world a search planner deployed without the simulator rolls out
+    /// in: built from `view` alone for [`RolloutWorld::Imagined`] and
+    /// [`RolloutWorld::Predicted`] ([`ExplorationEnv::imagined_from`],
+    /// [`ExplorationEnv::predicted_from`]); `None` for the worlds that read
+    /// the simulator's ground truth.
+    pub fn world_from_view(
+        &self,
+        view: &PlannerView<'_>,
+        env: aim_sim::EnvConfig,
+    ) -> Option<Result<ExplorationEnv, aim_sim::SimError>> {
+        let h = self.cfg.imagined_horizon_m;
+        match self.cfg.world {
+            RolloutWorld::Truth | RolloutWorld::Peeked => None,
+            RolloutWorld::Imagined => Some(ExplorationEnv::imagined_from(view, h, env)),
+            RolloutWorld::Predicted => Some(match &self.predictor {
+                Some(p) => ExplorationEnv::predicted_from(view, h, p.as_ref(), env),
+                None => Err(aim_sim::SimError::Prediction("no map predictor".into())),
+            }),
+        }
+    }
+
+    /// The base proposal for `view`, unscored (`rollouts == 0`): the advice
+    /// when the world to search in could not be built.
+    pub fn unscored(&self, view: &PlannerView<'_>) -> Advice {
+        Advice {
+            robots: Vec::new(),
+            base_score: 0.0,
+            score: 0.0,
+            rollouts: 0,
+            decision: self.base().decide(view),
+        }
+    }
+
+    /// The search at the state `view` shows, every trial rolled out in
+    /// `env` (the episode itself or a world built for it; its robots must
+    /// be `view`'s): what [`RolloutTeacher::advise`] does once it has the
+    /// world its config names.
+    pub fn search(&self, view: &PlannerView<'_>, env: &ExplorationEnv) -> Advice {
+        let mut decision = self.base().decide(view);
         let base_score = self.rollout(env, &decision);
         let mut best = base_score;
         let mut rollouts = 1;

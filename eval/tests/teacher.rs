@@ -495,3 +495,63 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
     // With its default candidates the search is a different planner here.
     assert_ne!(run(&opts("lookahead-coscan", None)), base);
 }
+
+/// A search planner that has only the view (what the planner service
+/// gives) decides as the `aim eval` row that has the whole episode, at a
+/// state whose supervisor has not acted yet; the rows that read the ground
+/// truth are refused as planners.
+#[test]
+fn a_search_planner_on_the_view_decides_as_the_eval_row() {
+    use aim_eval::SearchPlanner;
+    use aim_planners::Planner;
+    let (world, _starts, cfg, a) = first_scans();
+    let truth: Vec<bool> = world
+        .truth
+        .cells()
+        .iter()
+        .map(|&c| c == aim_mapping::CellState::Free)
+        .collect();
+    let perfect: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(Fixed::new(truth));
+    for row in ["lookahead-coscan", "predict-coscan"] {
+        let teacher =
+            RolloutTeacher::new(TeacherConfig::for_row(row).expect("row"), planner_config())
+                .expect("teacher")
+                .with_predictor(Arc::clone(&perfect));
+        let advice = teacher.advise(&a);
+        assert!(advice.rollouts > 1, "{row}: the eval row searched");
+        let mut planner =
+            SearchPlanner::for_row(row, planner_config(), cfg, Some(Arc::clone(&perfect)))
+                .expect("planner");
+        assert_eq!(planner.name(), row);
+        assert_eq!(planner.decide(&a.view(false)), advice.decision, "{row}");
+        assert_eq!(planner.unscored(), 0);
+    }
+    // The search found a better decision than the base somewhere, so the
+    // equality above is not the base planner's twice.
+    let base = aim_planners::classical("coscan", planner_config())
+        .expect("coscan")
+        .decide(&a.view(false));
+    let lookahead = SearchPlanner::for_row("lookahead-coscan", planner_config(), cfg, None)
+        .expect("planner")
+        .decide(&a.view(false));
+    let predicted = SearchPlanner::for_row(
+        "predict-coscan",
+        planner_config(),
+        cfg,
+        Some(Arc::clone(&perfect)),
+    )
+    .expect("planner")
+    .decide(&a.view(false));
+    assert!(
+        lookahead != base || predicted != base,
+        "neither search changed the base decision"
+    );
+    for row in ["rollout-coscan", "peek-coscan"] {
+        let e = SearchPlanner::for_row(row, planner_config(), cfg, None).expect_err(row);
+        assert!(e.to_string().contains("ground truth"), "{e}");
+    }
+    let e = SearchPlanner::for_row("predict-coscan", planner_config(), cfg, None)
+        .expect_err("no predictor");
+    assert!(e.to_string().contains("--predictor"), "{e}");
+    assert!(SearchPlanner::for_row("coscan", planner_config(), cfg, None).is_err());
+}

@@ -7,12 +7,18 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServiceConfig {
-    /// nearest, utility, voronoi, coscan, mtsp, hungarian, or a learned
-    /// planner: aim or ncm (the shipped models unless `model` is given).
+    /// nearest, utility, voronoi, coscan, mtsp, hungarian, a learned
+    /// planner: aim or ncm (the shipped models unless `model` is given), or
+    /// a search on a classical base: `lookahead-<planner>` (rollouts in the
+    /// joint map with the unknown space near the frontiers imagined free) or
+    /// `predict-<planner>` (that space as `predictor` predicts it).
     pub planner: String,
     /// Weights (`.safetensors`, with its `.json` next to it) of a learned
     /// planner; empty = the shipped model of `planner`.
     pub model: String,
+    /// The occupancy predictor of a `predict-<planner>` search (`aim
+    /// predictor train`'s `predictor.safetensors`); empty = none.
+    pub predictor: String,
     /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,
     /// Lockstep mode: decide once per `LockstepBarrier` from the sim (on
@@ -48,6 +54,7 @@ impl Default for ServiceConfig {
         Self {
             planner: "hungarian".into(),
             model: String::new(),
+            predictor: String::new(),
             cycle_ms: 500,
             lockstep: false,
             full_frame_every: 10,

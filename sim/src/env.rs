@@ -219,6 +219,105 @@ impl ExplorationEnv {
         self.continued_in(belief, "predicted")
     }
 
+    /// The episode a planner can simulate from what it sees: `view`'s joint
+    /// map with the unknown cells within `horizon_m` of known free space
+    /// imagined free (as [`ExplorationEnv::imagined`]), the robots at the
+    /// view's poses, `cfg`'s sensor, a fresh supervisor. It is what a
+    /// deployed search planner (one without the simulator's episode) rolls
+    /// out on; see [`ExplorationEnv::believed`].
+    pub fn imagined_from(
+        view: &PlannerView<'_>,
+        horizon_m: f64,
+        cfg: EnvConfig,
+    ) -> Result<Self, SimError> {
+        check_imagined_horizon(horizon_m)?;
+        let belief = imagine(view.joint, horizon_m, |_| true);
+        Self::believed(view, belief, "imagined", cfg)
+    }
+
+    /// [`ExplorationEnv::predicted`] from a planner's view: the band past
+    /// the frontiers as `predictor` predicts it from `view`'s joint map.
+    pub fn predicted_from(
+        view: &PlannerView<'_>,
+        horizon_m: f64,
+        predictor: &dyn OccupancyPredictor,
+        cfg: EnvConfig,
+    ) -> Result<Self, SimError> {
+        check_imagined_horizon(horizon_m)?;
+        let free = predictor.predict_free(view.joint)?;
+        if free.len() != view.joint.cells().len() {
+            return Err(SimError::Prediction(format!(
+                "{} predicted {} cells for a joint map of {}",
+                predictor.name(),
+                free.len(),
+                view.joint.cells().len()
+            )));
+        }
+        let belief = imagine(view.joint, horizon_m, |i| free[i]);
+        Self::believed(view, belief, "predicted", cfg)
+    }
+
+    /// An episode in `belief` built from a planner's view alone: its joint
+    /// map (every robot's own map is the joint map), poses (noise streams
+    /// seeded by the view's step, as [`ExplorationEnv::imagined`] seeds
+    /// them), trajectories, goal history and step; a fresh supervisor; the
+    /// frontier analysis recomputed at the poses. Coverage, T90 and T95 are
+    /// `belief`'s. On a simulator's own view with no pose noise and a
+    /// supervisor that has done nothing yet, this is the episode
+    /// [`ExplorationEnv::imagined`] continues.
+    fn believed(
+        view: &PlannerView<'_>,
+        belief: OccupancyGrid,
+        how: &str,
+        cfg: EnvConfig,
+    ) -> Result<Self, SimError> {
+        let world = Arc::new(World::new(format!("planner view ({how})"), belief, None));
+        let poses = view.robots.to_vec();
+        let sim = Simulator::new(Arc::clone(&world), &poses, cfg.sensor, view.step)?;
+        let (explorable, explorable_cells) = world.explorable(&poses);
+        let (reachable, reachable_cells) = world.reachable(&poses, cfg.analysis.footprint_m);
+        let cells = view.joint.cells();
+        let is_free = |i: usize| cells[i] == CellState::Free;
+        let joint_free = (0..cells.len()).filter(|&i| is_free(i)).count();
+        let n = poses.len();
+        let trajectories = if view.trajectories.len() == n {
+            view.trajectories.to_vec()
+        } else {
+            poses.iter().map(|p| vec![p.position()]).collect()
+        };
+        let mut env = Self {
+            cfg,
+            sim,
+            explored_cells: crate::metrics::explored_cells(&explorable, is_free),
+            reached_explored_cells: crate::metrics::explored_cells(&reachable, is_free),
+            explorable,
+            explorable_cells,
+            reachable,
+            reachable_cells,
+            joint: view.joint.clone(),
+            local: vec![view.joint.clone(); n],
+            local_free: vec![joint_free; n],
+            joint_free,
+            poses,
+            trajectories,
+            goal_history: view.goal_history.to_vec(),
+            coverage_curve: Vec::new(),
+            step: view.step,
+            t90: None,
+            t95: None,
+            analysis: FrontierAnalysis::default(),
+            supervisor: Supervisor::new(cfg.supervisor),
+            fmm: FastMarching::new(),
+            done: false,
+            complete: false,
+        };
+        env.refresh();
+        let coverage = env.coverage();
+        env.t90 = (coverage >= 0.90).then_some(env.step);
+        env.t95 = (coverage >= 0.95).then_some(env.step);
+        Ok(env)
+    }
+
     /// This episode continued in `belief` (see [`ExplorationEnv::imagined`]).
     fn continued_in(&self, belief: OccupancyGrid, how: &str) -> Result<Self, SimError> {
         let name = format!("{} ({how})", self.world().name);

@@ -1,0 +1,172 @@
+//! The rollout teacher's search as a planner that needs nothing but a
+//! planner's view: `lookahead-<base>` and `predict-<base>` build the world
+//! they roll out in from the view's joint map and poses
+//! ([`RolloutTeacher::world_from_view`]), so they run where the simulator's
+//! episode does not exist (the planner service, the residual base of a
+//! learned planner). The rows that read the ground truth (`rollout-`,
+//! `peek-`) stay `aim eval` rows.
+//!
+//! On the simulator's own view at a state where the episode's supervisor has
+//! not acted yet, it decides as the `aim eval` row (test
+//! `a_search_planner_on_the_view_decides_as_the_eval_row`); later the rows
+//! can differ, because a view carries no supervisor state (the search starts
+//! each decision with a fresh one).
+
+use std::sync::Arc;
+
+use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
+use aim_sim::{EnvConfig, OccupancyPredictor};
+
+use crate::teacher::{RolloutTeacher, RolloutWorld, TeacherConfig};
+
+pub struct SearchPlanner {
+    name: String,
+    teacher: RolloutTeacher<'static>,
+    env: EnvConfig,
+    unscored: u64,
+}
+
+impl std::fmt::Debug for SearchPlanner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SearchPlanner")
+            .field("name", &self.name)
+            .field("teacher", self.teacher.config())
+            .field("unscored", &self.unscored)
+            .finish()
+    }
+}
+
+impl SearchPlanner {
+    /// The search `teacher` runs, reported as `name`, rolling out with
+    /// `env`'s sensor, horizon and supervisor. A teacher whose world reads
+    /// the ground truth, or that lacks what its world needs
+    /// ([`RolloutTeacher::check`]), is refused.
+    pub fn new(
+        name: &str,
+        teacher: RolloutTeacher<'static>,
+        env: EnvConfig,
+    ) -> Result<Self, PlannerError> {
+        let world = teacher.config().world;
+        if matches!(world, RolloutWorld::Truth | RolloutWorld::Peeked) {
+            return Err(PlannerError::Failed {
+                planner: "search planner",
+                reason: format!(
+                    "{name} reads the simulator's ground truth ({world:?} world): it is an aim eval row, not a planner to deploy"
+                ),
+            });
+        }
+        teacher.check()?;
+        Ok(Self {
+            name: name.to_owned(),
+            teacher,
+            env,
+            unscored: 0,
+        })
+    }
+
+    /// The search an `aim eval` row name stands for (`lookahead-<base>`,
+    /// `predict-<base>`) on a classical base, with `predictor` for
+    /// `predict-` rows.
+    pub fn for_row(
+        row: &str,
+        planner: PlannerConfig,
+        env: EnvConfig,
+        predictor: Option<Arc<dyn OccupancyPredictor>>,
+    ) -> Result<Self, PlannerError> {
+        let cfg = TeacherConfig::for_row(row).ok_or_else(|| PlannerError::Failed {
+            planner: "search planner",
+            reason: format!("{row:?} is not a search row (lookahead-<planner>, predict-<planner>)"),
+        })?;
+        let mut teacher = RolloutTeacher::new(cfg, planner)?;
+        if let Some(p) = predictor {
+            teacher = teacher.with_predictor(p);
+        }
+        Self::new(row, teacher, env)
+    }
+
+    /// Decisions since the last reset that fell back to the base proposal
+    /// unscored, because the world could not be built from the view (a pose
+    /// off known free space, a failed prediction).
+    pub fn unscored(&self) -> u64 {
+        self.unscored
+    }
+}
+
+impl Planner for SearchPlanner {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
+        match self.teacher.world_from_view(view, self.env) {
+            Some(Ok(world)) => self.teacher.search(view, &world).decision,
+            _ => {
+                self.unscored += 1;
+                self.teacher.unscored(view).decision
+            }
+        }
+    }
+
+    fn reset(&mut self) {
+        self.unscored = 0;
+    }
+}
+
+/// A factory that makes `inner`'s planners and the search planners on
+/// classical bases: `lookahead-<planner>`, and `predict-<planner>` when it
+/// has a predictor. The planner service gets its factory through this, so
+/// `planner = "predict-coscan"` runs the search the `aim eval` row measures.
+pub struct WithSearch {
+    inner: Box<dyn PlannerFactory>,
+    env: EnvConfig,
+    predictor: Option<Arc<dyn OccupancyPredictor>>,
+}
+
+impl WithSearch {
+    /// Search planners roll out with `env`'s sensor, horizon, frontier
+    /// analysis and supervisor.
+    pub fn new(
+        inner: Box<dyn PlannerFactory>,
+        env: EnvConfig,
+        predictor: Option<Arc<dyn OccupancyPredictor>>,
+    ) -> Self {
+        Self {
+            inner,
+            env,
+            predictor,
+        }
+    }
+
+    /// Whether `name` is a search planner this factory makes (rather than
+    /// one of `inner`'s).
+    fn is_search(&self, name: &str) -> bool {
+        crate::teacher::row_base(name).is_some_and(|b| aim_planners::CLASSICAL.contains(&b))
+    }
+}
+
+impl PlannerFactory for WithSearch {
+    fn names(&self) -> Vec<String> {
+        let mut names = self.inner.names();
+        let prefixes = if self.predictor.is_some() {
+            &[crate::LOOKAHEAD_PREFIX, crate::PREDICT_PREFIX][..]
+        } else {
+            &[crate::LOOKAHEAD_PREFIX][..]
+        };
+        for prefix in prefixes {
+            names.extend(
+                aim_planners::CLASSICAL
+                    .iter()
+                    .map(|base| format!("{prefix}{base}")),
+            );
+        }
+        names
+    }
+
+    fn create(&self, name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
+        if !self.is_search(name) {
+            return self.inner.create(name, config);
+        }
+        let planner = SearchPlanner::for_row(name, config, self.env, self.predictor.clone())?;
+        Ok(Box::new(planner))
+    }
+}
