@@ -35,13 +35,20 @@ pub struct DemoArgs {
     /// Size class of the procedural world (when no --map is given).
     #[arg(long, default_value = "medium")]
     size_class: SizeClass,
-    /// A classical planner, or aim / ncm (the shipped models).
+    /// A classical planner, aim / ncm (the shipped models), or a search on a
+    /// classical planner: `lookahead-<planner>`, `predict-<planner>` (with
+    /// --predictor).
     #[arg(long, default_value = "hungarian")]
     planner: String,
     /// Weights of a learned planner (`.safetensors` with its `.json`),
     /// instead of the shipped model.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// The occupancy predictor of a `predict-<planner>` search
+    /// (`aim predictor train`'s `predictor.safetensors`, e.g.
+    /// benchmarks/predictor/predictor.safetensors).
+    #[arg(long)]
+    predictor: Option<PathBuf>,
     /// Seed of the procedural world and the start positions.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -337,6 +344,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             planner: args.planner.clone(),
             model: match &args.model {
                 Some(m) => std::path::absolute(m)?.display().to_string(),
+                None => String::new(),
+            },
+            predictor: match &args.predictor {
+                Some(p) => std::path::absolute(p)?.display().to_string(),
                 None => String::new(),
             },
             ros2: aim_server::Ros2Output {
