@@ -78,6 +78,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     if args.no_residual {
         cfg.net.residual_base = None;
+        cfg.net.residual_predictor = None;
     }
     if let Some(r) = args.rounds {
         cfg.rounds = r;

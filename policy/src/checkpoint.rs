@@ -3,6 +3,7 @@
 //! commit).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
@@ -54,6 +55,30 @@ pub struct Policy {
     pub net: AimNet,
     pub varmap: VarMap,
     pub meta: ModelMeta,
+    /// The occupancy predictor of a `predict-<planner>` residual base
+    /// ([`NetConfig::residual_predictor`], loaded with the policy).
+    pub residual_predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
+}
+
+/// The predictor `net`'s residual base needs, loaded; the base is built
+/// once here so that a predictor it cannot use (another grid, a shorter
+/// horizon) is an error now, not a base planner missing later.
+fn residual_predictor(
+    net: &NetConfig,
+) -> Result<Option<Arc<dyn aim_sim::OccupancyPredictor>>, PolicyError> {
+    let predictor = match &net.residual_predictor {
+        None => None,
+        Some(path) => {
+            let p: Arc<dyn aim_sim::OccupancyPredictor> =
+                Arc::new(crate::predict::MapPredictor::load(Path::new(path))?);
+            Some(p)
+        }
+    };
+    if let Some(base) = net.residual_base.as_deref() {
+        crate::planner::residual_base(base, Default::default(), predictor.clone())
+            .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
+    }
+    Ok(predictor)
 }
 
 /// The metadata file next to a weights file.
@@ -66,6 +91,7 @@ impl Policy {
     /// biases; candle's CPU generator cannot be seeded).
     pub fn init(meta: ModelMeta, seed: u64) -> Result<Self, PolicyError> {
         meta.net.validate()?;
+        let residual_predictor = residual_predictor(&meta.net)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
         let net = AimNet::new(&meta.net, vb)?;
@@ -93,7 +119,12 @@ impl Policy {
                 };
             var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
         }
-        Ok(Self { net, varmap, meta })
+        Ok(Self {
+            net,
+            varmap,
+            meta,
+            residual_predictor,
+        })
     }
 
     /// Loads `weights` (`.safetensors`) and its metadata (`.json` next to it).

@@ -40,11 +40,17 @@ pub struct NetConfig {
     /// `false` is the NCM baseline: the same graph network without map
     /// features (geometry and FMM distance only).
     pub map_features: bool,
-    /// The residual policy: the classical planner whose assignment the
-    /// robot-frontier affinity starts from, so the untrained network is that
-    /// planner and training learns corrections (`None`: the paper's network
-    /// alone).
+    /// The residual policy: the planner whose assignment the robot-frontier
+    /// affinity starts from, so the untrained network is that planner and
+    /// training learns corrections (`None`: the paper's network alone). A
+    /// classical planner, or a search on one that reads nothing privileged
+    /// (`lookahead-<planner>`, `predict-<planner>` with
+    /// `residual_predictor`; `aim_eval::SearchPlanner`).
     pub residual_base: Option<String>,
+    /// The occupancy predictor of a `predict-<planner>` residual base: the
+    /// path of `aim predictor train`'s `predictor.safetensors` (relative
+    /// paths from the working directory), loaded with the policy.
+    pub residual_predictor: Option<String>,
     /// The robot and frontier self-attention layers score a pair with
     /// phi([k_j || q_i || d_ij]) on the straight-line distance between the
     /// two nodes, as the cross layers do, instead of the dot product alone:
@@ -79,6 +85,7 @@ impl Default for NetConfig {
             distance_scale_m: 20.0,
             map_features: true,
             residual_base: None,
+            residual_predictor: None,
             pairwise_distances: false,
             frontier_gain_radius_m: None,
             map_gate: false,
@@ -145,8 +152,30 @@ impl NetConfig {
             return bad("feature_channels and attention_width must be positive".into());
         }
         if let Some(base) = &self.residual_base {
-            aim_planners::classical(base, aim_planners::PlannerConfig::default())
+            let classical = match aim_eval::TeacherConfig::for_row(base) {
+                None => base.as_str(),
+                Some(t) => {
+                    use aim_eval::RolloutWorld;
+                    if matches!(t.world, RolloutWorld::Truth | RolloutWorld::Peeked) {
+                        return bad(format!(
+                            "residual_base = {base:?} reads the simulator's ground truth: a planner's base must not"
+                        ));
+                    }
+                    aim_eval::row_base(base).unwrap_or(base)
+                }
+            };
+            aim_planners::classical(classical, aim_planners::PlannerConfig::default())
                 .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
+        }
+        let predict_base = self
+            .residual_base
+            .as_deref()
+            .is_some_and(|b| b.starts_with(aim_eval::PREDICT_PREFIX));
+        if predict_base != self.residual_predictor.is_some() {
+            return bad(format!(
+                "a {}<planner> residual_base needs residual_predictor, and residual_predictor needs such a base",
+                aim_eval::PREDICT_PREFIX
+            ));
         }
         if let Some(r) = self.frontier_gain_radius_m {
             if !(r.is_finite() && r > 0.0) {

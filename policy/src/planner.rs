@@ -28,6 +28,26 @@ pub fn temper(log_probs: &Tensor, temperature: f64) -> Result<Tensor> {
     candle_nn::ops::log_softmax(&(log_probs / temperature)?, 1)
 }
 
+/// The residual base planner `name` ([`crate::NetConfig::residual_base`]):
+/// a classical planner, or a search on one that decides from the view alone
+/// (rolling out with the in-process environment's default settings).
+pub fn residual_base(
+    name: &str,
+    config: PlannerConfig,
+    predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
+) -> std::result::Result<Box<dyn Planner>, aim_planners::PlannerError> {
+    if aim_eval::row_base(name).is_some() {
+        let search = aim_eval::SearchPlanner::for_row(
+            name,
+            config,
+            aim_sim::EnvConfig::default(),
+            predictor,
+        )?;
+        return Ok(Box::new(search));
+    }
+    aim_planners::classical(name, config)
+}
+
 pub struct AimPlanner {
     name: String,
     policy: Arc<Policy>,
@@ -79,13 +99,13 @@ impl AimPlanner {
         }
         .to_owned();
         let history = History::new(policy.meta.net.history);
-        // `NetConfig::validate` (run when the policy was built) checked the name.
+        // `Policy::init` built this base once, so it builds.
         let base = policy
             .meta
             .net
             .residual_base
             .as_deref()
-            .and_then(|b| aim_planners::classical(b, config).ok());
+            .and_then(|b| residual_base(b, config, policy.residual_predictor.clone()).ok());
         Self {
             name,
             policy,

@@ -184,3 +184,82 @@ fn the_untrained_residual_policy_is_its_base_planner() {
         assert!(decisions > 3);
     }
 }
+
+/// The same with a search as the base: an untrained residual network on
+/// `lookahead-coscan`, and on `predict-coscan` with the session-14
+/// predictor, decides as that search planner (the first decisions of an
+/// episode; every decision runs the search).
+#[test]
+fn the_untrained_residual_policy_on_a_search_is_that_search() {
+    let predictor = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../benchmarks/predictor/predictor.safetensors");
+    let loaded: Arc<dyn aim_sim::OccupancyPredictor> =
+        Arc::new(aim_policy::predict::MapPredictor::load(&predictor).expect("the predictor"));
+    for (base, with_predictor) in [("lookahead-coscan", false), ("predict-coscan", true)] {
+        let mut net = NetConfig::cpu();
+        net.residual_base = Some(base.into());
+        net.residual_predictor = with_predictor.then(|| predictor.display().to_string());
+        let policy = Arc::new(Policy::init(ModelMeta::new(net), 3).expect("init"));
+        let pc = PlannerConfig {
+            seed: 5,
+            ..PlannerConfig::default()
+        };
+        let mut search = aim_eval::SearchPlanner::for_row(
+            base,
+            pc,
+            EnvConfig::default(),
+            with_predictor.then(|| Arc::clone(&loaded)),
+        )
+        .expect("search");
+        let mut residual = AimPlanner::new(Arc::clone(&policy), pc);
+        let world = Arc::new(World::procedural(SizeClass::Small, 2).expect("world"));
+        let mut env =
+            ExplorationEnv::reset_sampled(world, 3, 5, EnvConfig::default()).expect("env");
+        for decision in 0..4 {
+            let view = env.view(false);
+            let expected = search.decide(&view);
+            assert_eq!(
+                residual.decide(&view),
+                expected,
+                "{base}, decision {decision}"
+            );
+            let goals: Vec<_> = expected.iter().map(|g| g.target).collect();
+            env.step(&goals).expect("step");
+        }
+        assert_eq!(search.unscored(), 0, "{base}: every decision searched");
+    }
+}
+
+/// A residual base that reads the ground truth, a `predict-` base without
+/// its predictor, and a predictor without such a base are config errors.
+#[test]
+fn a_residual_base_a_planner_cannot_run_is_refused() {
+    let with = |base: Option<&str>, predictor: Option<&str>| NetConfig {
+        residual_base: base.map(str::to_owned),
+        residual_predictor: predictor.map(str::to_owned),
+        ..NetConfig::cpu()
+    };
+    for (cfg, reason) in [
+        (with(Some("peek-coscan"), None), "ground truth"),
+        (with(Some("rollout-coscan"), None), "ground truth"),
+        (with(Some("predict-coscan"), None), "residual_predictor"),
+        (
+            with(Some("coscan"), Some("p.safetensors")),
+            "residual_predictor",
+        ),
+        (with(None, Some("p.safetensors")), "residual_predictor"),
+        (with(Some("lookahead-warp"), None), "residual_base"),
+    ] {
+        let e = cfg.validate().expect_err(reason);
+        assert!(e.to_string().contains(reason), "{e}");
+    }
+    with(Some("lookahead-coscan"), None)
+        .validate()
+        .expect("a search on the view alone");
+    // A predictor file that is not there is an error when the policy loads.
+    let missing = with(
+        Some("predict-coscan"),
+        Some("/nonexistent/predictor.safetensors"),
+    );
+    assert!(Policy::init(ModelMeta::new(missing), 0).is_err());
+}

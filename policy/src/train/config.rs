@@ -195,6 +195,7 @@ impl Companion {
     pub fn net(&self, main: &NetConfig) -> NetConfig {
         NetConfig {
             residual_base: main.residual_base.clone().filter(|_| self.residual),
+            residual_predictor: main.residual_predictor.clone().filter(|_| self.residual),
             map_features: self.map_features,
             // The gate scales map features: none, no gate.
             map_gate: main.map_gate && self.map_features,
