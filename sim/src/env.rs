@@ -110,37 +110,19 @@ impl ExplorationEnv {
         seed: u64,
         cfg: EnvConfig,
     ) -> Result<Self, SimError> {
-        let sim = Simulator::new(Arc::clone(&world), starts, cfg.sensor, seed)?;
-        let (explorable, explorable_cells) = world.explorable(starts);
-        let (reachable, reachable_cells) = world.reachable(starts, cfg.analysis.footprint_m);
         let g = *world.truth.geometry();
-        let n = starts.len();
-        let mut env = Self {
+        let trajectories = starts.iter().map(|p| vec![p.position()]).collect();
+        let mut env = Self::assemble(
+            world,
+            starts,
+            seed,
             cfg,
-            sim,
-            explorable,
-            explorable_cells,
-            explored_cells: 0,
-            reachable,
-            reachable_cells,
-            reached_explored_cells: 0,
-            joint: OccupancyGrid::unknown(g),
-            local: vec![OccupancyGrid::unknown(g); n],
-            local_free: vec![0; n],
-            joint_free: 0,
-            poses: starts.to_vec(),
-            trajectories: starts.iter().map(|p| vec![p.position()]).collect(),
-            goal_history: Vec::new(),
-            coverage_curve: Vec::new(),
-            step: 0,
-            t90: None,
-            t95: None,
-            analysis: FrontierAnalysis::default(),
-            supervisor: Supervisor::new(cfg.supervisor),
-            fmm: FastMarching::new(),
-            done: false,
-            complete: false,
-        };
+            OccupancyGrid::unknown(g),
+            trajectories,
+            Vec::new(),
+            0,
+        )?;
+        let n = starts.len();
         for r in 0..n {
             env.sense(r);
         }
@@ -257,6 +239,59 @@ impl ExplorationEnv {
         Self::believed(view, belief, "predicted", cfg)
     }
 
+    /// The episode state at `step` in `world` with the robots at `poses`
+    /// (noise streams seeded by `seed`) knowing `joint` (every robot's own
+    /// map is the joint map), a fresh supervisor and no frontier analysis
+    /// yet: what [`ExplorationEnv::reset`] and [`ExplorationEnv::believed`]
+    /// start from.
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        world: Arc<World>,
+        poses: &[Pose2],
+        seed: u64,
+        cfg: EnvConfig,
+        joint: OccupancyGrid,
+        trajectories: Vec<Vec<WorldPoint>>,
+        goal_history: Vec<Vec<WorldPoint>>,
+        step: u64,
+    ) -> Result<Self, SimError> {
+        let sim = Simulator::new(Arc::clone(&world), poses, cfg.sensor, seed)?;
+        let (explorable, explorable_cells) = world.explorable(poses);
+        let (reachable, reachable_cells) = world.reachable(poses, cfg.analysis.footprint_m);
+        let cells = joint.cells();
+        let is_free = |i: usize| cells[i] == CellState::Free;
+        let joint_free = (0..cells.len()).filter(|&i| is_free(i)).count();
+        let explored_cells = crate::metrics::explored_cells(&explorable, is_free);
+        let reached_explored_cells = crate::metrics::explored_cells(&reachable, is_free);
+        let n = poses.len();
+        Ok(Self {
+            cfg,
+            sim,
+            explorable,
+            explorable_cells,
+            explored_cells,
+            reachable,
+            reachable_cells,
+            reached_explored_cells,
+            local: vec![joint.clone(); n],
+            local_free: vec![joint_free; n],
+            joint,
+            joint_free,
+            poses: poses.to_vec(),
+            trajectories,
+            goal_history,
+            coverage_curve: Vec::new(),
+            step,
+            t90: None,
+            t95: None,
+            analysis: FrontierAnalysis::default(),
+            supervisor: Supervisor::new(cfg.supervisor),
+            fmm: FastMarching::new(),
+            done: false,
+            complete: false,
+        })
+    }
+
     /// An episode in `belief` built from a planner's view alone: its joint
     /// map (every robot's own map is the joint map), poses (noise streams
     /// seeded by the view's step, as [`ExplorationEnv::imagined`] seeds
@@ -272,45 +307,21 @@ impl ExplorationEnv {
         cfg: EnvConfig,
     ) -> Result<Self, SimError> {
         let world = Arc::new(World::new(format!("planner view ({how})"), belief, None));
-        let poses = view.robots.to_vec();
-        let sim = Simulator::new(Arc::clone(&world), &poses, cfg.sensor, view.step)?;
-        let (explorable, explorable_cells) = world.explorable(&poses);
-        let (reachable, reachable_cells) = world.reachable(&poses, cfg.analysis.footprint_m);
-        let cells = view.joint.cells();
-        let is_free = |i: usize| cells[i] == CellState::Free;
-        let joint_free = (0..cells.len()).filter(|&i| is_free(i)).count();
-        let n = poses.len();
-        let trajectories = if view.trajectories.len() == n {
+        let trajectories = if view.trajectories.len() == view.robots.len() {
             view.trajectories.to_vec()
         } else {
-            poses.iter().map(|p| vec![p.position()]).collect()
+            view.robots.iter().map(|p| vec![p.position()]).collect()
         };
-        let mut env = Self {
+        let mut env = Self::assemble(
+            world,
+            view.robots,
+            view.step,
             cfg,
-            sim,
-            explored_cells: crate::metrics::explored_cells(&explorable, is_free),
-            reached_explored_cells: crate::metrics::explored_cells(&reachable, is_free),
-            explorable,
-            explorable_cells,
-            reachable,
-            reachable_cells,
-            joint: view.joint.clone(),
-            local: vec![view.joint.clone(); n],
-            local_free: vec![joint_free; n],
-            joint_free,
-            poses,
+            view.joint.clone(),
             trajectories,
-            goal_history: view.goal_history.to_vec(),
-            coverage_curve: Vec::new(),
-            step: view.step,
-            t90: None,
-            t95: None,
-            analysis: FrontierAnalysis::default(),
-            supervisor: Supervisor::new(cfg.supervisor),
-            fmm: FastMarching::new(),
-            done: false,
-            complete: false,
-        };
+            view.goal_history.to_vec(),
+            view.step,
+        )?;
         env.refresh();
         let coverage = env.coverage();
         env.t90 = (coverage >= 0.90).then_some(env.step);
