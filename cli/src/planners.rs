@@ -58,7 +58,8 @@ pub fn predictor(
     threshold: Option<f32>,
 ) -> anyhow::Result<Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>> {
     let Some(path) = path else { return Ok(None) };
-    let mut p = aim_policy::predict::MapPredictor::load(path)?;
+    let mut p = aim_policy::predict::MapPredictor::load(path)
+        .map_err(|e| anyhow::anyhow!("predictor {}: {e}", path.display()))?;
     if let Some(t) = threshold {
         p.meta.net.threshold = t;
         p.meta.net.validate()?;
@@ -81,23 +82,19 @@ pub fn predictor(
 /// The factory of a planner service: its planner (learned from `model`
 /// when that is set), and the searches on classical bases
 /// (`lookahead-<planner>`, and `predict-<planner>` with `predictor`) rolling
-/// out with the service's frontier analysis and supervisor, so an operator
-/// can switch to one (`SetPlanner`).
+/// out with the service's frontier analysis and supervisor (and the
+/// in-process environment's sensor and horizon: the service does not know
+/// the robots'), so an operator can switch to one (`SetPlanner`).
 pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn PlannerFactory>> {
     let predictor = (!cfg.predictor.is_empty())
         .then(|| std::path::Path::new(&cfg.predictor))
         .map(|p| predictor(Some(p), None))
         .transpose()?
         .flatten();
-    let search_base = aim_eval::row_base(&cfg.planner);
+    let search_base = aim_eval::deployable(&cfg.planner)
+        .map_err(|e| anyhow::anyhow!("[planner] planner: {e}"))?
+        .map(|(_, base)| base);
     if let Some(base) = search_base {
-        if !aim_planners::CLASSICAL.contains(&base) {
-            anyhow::bail!(
-                "[planner] planner {:?}: a search runs on a classical planner ({})",
-                cfg.planner,
-                aim_planners::CLASSICAL.join(", ")
-            );
-        }
         if !cfg.model.is_empty() {
             anyhow::bail!(
                 "[planner] model is set, but {:?} is a search on the classical planner {base:?}",
@@ -123,7 +120,17 @@ pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn Pl
         supervisor: cfg.supervisor,
         ..aim_sim::EnvConfig::default()
     };
-    Ok(Box::new(aim_eval::WithSearch::new(inner, env, predictor)))
+    let has_predictor = predictor.is_some();
+    let factory = aim_eval::WithSearch::new(inner, env, predictor);
+    // A predictor the searches cannot use (another grid, a shorter
+    // horizon) is a config error now, not at an operator's SetPlanner.
+    if has_predictor {
+        let probe = format!("{}coscan", aim_eval::PREDICT_PREFIX);
+        factory
+            .create(&probe, cfg.classical)
+            .map_err(|e| anyhow::anyhow!("[planner] predictor {}: {e}", cfg.predictor))?;
+    }
+    Ok(Box::new(factory))
 }
 
 #[cfg(not(feature = "learned"))]

@@ -203,7 +203,8 @@ fn lockstep_over_iceoryx2_equals_the_in_process_environment() {
 
 /// A search planner the service cannot run is a config error at start-up,
 /// with the reason: a `predict-` search without a predictor, a search that
-/// reads the ground truth, one on a learned base, one with a model.
+/// reads the ground truth, one on a learned base, a predictor file that is
+/// not there, one with a model.
 #[test]
 fn a_search_the_service_cannot_run_is_refused_at_start_up() {
     let net = TestNet::new(TransportKind::Zenoh);
@@ -211,6 +212,11 @@ fn a_search_the_service_cannot_run_is_refused_at_start_up() {
         ("predict-coscan", "", "needs a map predictor"),
         ("peek-coscan", "", "ground truth"),
         ("lookahead-aim", "", "a search runs on a classical planner"),
+        (
+            "coscan",
+            "predictor = \"/nonexistent/predictor.safetensors\"\n",
+            "predictor /nonexistent/predictor.safetensors",
+        ),
         (
             "lookahead-coscan",
             "model = \"policy/models/aim.safetensors\"\n",

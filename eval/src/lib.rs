@@ -15,7 +15,7 @@ pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
-pub use search::{SearchPlanner, WithSearch};
+pub use search::{deployable, SearchPlanner, WithSearch};
 pub use teacher::{
     row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, PEEK_PREFIX,
     PREDICT_PREFIX, TEACHER_PREFIX,

@@ -19,6 +19,36 @@ use aim_sim::{EnvConfig, OccupancyPredictor};
 
 use crate::teacher::{RolloutTeacher, RolloutWorld, TeacherConfig};
 
+/// The one rule for which searches run as planners: `Ok(Some((world,
+/// base)))` for `lookahead-<planner>` and `predict-<planner>` on a classical
+/// planner, `Ok(None)` for a name that is no search row, and an error for a
+/// search that reads the simulator's ground truth (`rollout-`, `peek-`) or
+/// runs on anything but a classical planner.
+pub fn deployable(name: &str) -> Result<Option<(RolloutWorld, &str)>, PlannerError> {
+    let (Some(t), Some(base)) = (TeacherConfig::for_row(name), crate::teacher::row_base(name))
+    else {
+        return Ok(None);
+    };
+    let fail = |reason: String| {
+        Err(PlannerError::Failed {
+            planner: "search planner",
+            reason,
+        })
+    };
+    if matches!(t.world, RolloutWorld::Truth | RolloutWorld::Peeked) {
+        return fail(format!(
+            "{name} reads the simulator's ground truth: an aim eval row, not a planner to deploy"
+        ));
+    }
+    if !aim_planners::CLASSICAL.contains(&base) {
+        return fail(format!(
+            "{name}: a search runs on a classical planner ({})",
+            aim_planners::CLASSICAL.join(", ")
+        ));
+    }
+    Ok(Some((t.world, base)))
+}
+
 pub struct SearchPlanner {
     name: String,
     teacher: RolloutTeacher<'static>,
@@ -37,51 +67,36 @@ impl std::fmt::Debug for SearchPlanner {
 }
 
 impl SearchPlanner {
-    /// The search `teacher` runs, reported as `name`, rolling out with
-    /// `env`'s sensor, horizon and supervisor. A teacher whose world reads
-    /// the ground truth, or that lacks what its world needs
-    /// ([`RolloutTeacher::check`]), is refused.
-    pub fn new(
-        name: &str,
-        teacher: RolloutTeacher<'static>,
-        env: EnvConfig,
-    ) -> Result<Self, PlannerError> {
-        let world = teacher.config().world;
-        if matches!(world, RolloutWorld::Truth | RolloutWorld::Peeked) {
-            return Err(PlannerError::Failed {
-                planner: "search planner",
-                reason: format!(
-                    "{name} reads the simulator's ground truth ({world:?} world): it is an aim eval row, not a planner to deploy"
-                ),
-            });
-        }
-        teacher.check()?;
-        Ok(Self {
-            name: name.to_owned(),
-            teacher,
-            env,
-            unscored: 0,
-        })
-    }
-
     /// The search an `aim eval` row name stands for (`lookahead-<base>`,
-    /// `predict-<base>`) on a classical base, with `predictor` for
-    /// `predict-` rows.
+    /// `predict-<base>`, [`deployable`]) on a classical base, with
+    /// `predictor` for `predict-` rows, rolling out with `env`'s sensor,
+    /// horizon, frontier analysis and supervisor (`env.max_steps` is the
+    /// rollouts' budget past the view's step). A teacher that lacks what
+    /// its world needs ([`RolloutTeacher::check`]) is refused.
     pub fn for_row(
         row: &str,
         planner: PlannerConfig,
         env: EnvConfig,
         predictor: Option<Arc<dyn OccupancyPredictor>>,
     ) -> Result<Self, PlannerError> {
-        let cfg = TeacherConfig::for_row(row).ok_or_else(|| PlannerError::Failed {
-            planner: "search planner",
-            reason: format!("{row:?} is not a search row (lookahead-<planner>, predict-<planner>)"),
-        })?;
+        if deployable(row)?.is_none() {
+            return Err(PlannerError::Failed {
+                planner: "search planner",
+                reason: format!("{row:?} is not a search (lookahead-<planner>, predict-<planner>)"),
+            });
+        }
+        let cfg = TeacherConfig::for_row(row).expect("deployable() read it as a row");
         let mut teacher = RolloutTeacher::new(cfg, planner)?;
         if let Some(p) = predictor {
             teacher = teacher.with_predictor(p);
         }
-        Self::new(row, teacher, env)
+        teacher.check()?;
+        Ok(Self {
+            name: row.to_owned(),
+            teacher,
+            env,
+            unscored: 0,
+        })
     }
 
     /// Decisions since the last reset that fell back to the base proposal
@@ -98,13 +113,23 @@ impl Planner for SearchPlanner {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        match self.teacher.world_from_view(view, self.env) {
-            Some(Ok(world)) => self.teacher.search(view, &world).decision,
-            _ => {
-                self.unscored += 1;
-                self.teacher.unscored(view).decision
-            }
+        let error = match self.teacher.world_from_view(view, self.env) {
+            Some(Ok(world)) => return self.teacher.search(view, &world).decision,
+            Some(Err(e)) => e.to_string(),
+            None => "its world reads the ground truth".to_owned(),
+        };
+        self.unscored += 1;
+        // The first failure and then every hundredth: a search that has
+        // quietly become its base planner must not go unnoticed.
+        if self.unscored % 100 == 1 {
+            tracing::warn!(
+                planner = %self.name,
+                unscored = self.unscored,
+                error = %error,
+                "the search could not build its world from the view: the base planner's decision, unscored"
+            );
         }
+        self.teacher.unscored(view).decision
     }
 
     fn reset(&mut self) {
@@ -136,12 +161,6 @@ impl WithSearch {
             predictor,
         }
     }
-
-    /// Whether `name` is a search planner this factory makes (rather than
-    /// one of `inner`'s).
-    fn is_search(&self, name: &str) -> bool {
-        crate::teacher::row_base(name).is_some_and(|b| aim_planners::CLASSICAL.contains(&b))
-    }
 }
 
 impl PlannerFactory for WithSearch {
@@ -163,7 +182,7 @@ impl PlannerFactory for WithSearch {
     }
 
     fn create(&self, name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
-        if !self.is_search(name) {
+        if crate::teacher::row_base(name).is_none() {
             return self.inner.create(name, config);
         }
         let planner = SearchPlanner::for_row(name, config, self.env, self.predictor.clone())?;

@@ -219,7 +219,7 @@ impl<'f> RolloutTeacher<'f> {
         };
         let Some(p) = &self.predictor else {
             return fail(format!(
-                "a {PREDICT_PREFIX}{} search needs a map predictor (aim eval --predictor FILE; [planner] predictor of aim planner)",
+                "a {PREDICT_PREFIX}{} search needs a map predictor (aim eval / aim demo --predictor FILE, [planner] predictor of aim planner)",
                 self.cfg.base
             ));
         };

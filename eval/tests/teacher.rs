@@ -555,3 +555,49 @@ fn a_search_planner_on_the_view_decides_as_the_eval_row() {
     assert!(e.to_string().contains("--predictor"), "{e}");
     assert!(SearchPlanner::for_row("coscan", planner_config(), cfg, None).is_err());
 }
+
+/// A planner service's step is its newest pose sequence number, far past
+/// any episode's step limit in a long real-time run: the search's rollouts
+/// count their budget from the view's step, so it decides the same at step
+/// 5,000 as at step 0. (The sensor here is noise-free, so the step-seeded
+/// noise streams do not matter, and the base is Hungarian, whose decisions
+/// do not depend on the step; CoScan seeds its k-means with it.)
+#[test]
+fn a_search_decides_the_same_at_any_step_number() {
+    use aim_eval::SearchPlanner;
+    use aim_planners::Planner;
+    let (_world, _starts, cfg, a) = first_scans();
+    let mut search =
+        SearchPlanner::for_row("lookahead-hungarian", planner_config(), cfg, None).expect("planner");
+    let early = search.decide(&a.view(false));
+    let late_view = aim_planners::PlannerView {
+        step: 5_000,
+        ..a.view(false)
+    };
+    let teacher = RolloutTeacher::new(
+        TeacherConfig::for_row("lookahead-hungarian").expect("row"),
+        planner_config(),
+    )
+    .expect("teacher");
+    let world = teacher
+        .world_from_view(&late_view, cfg)
+        .expect("a world from the view")
+        .expect("built");
+    assert_eq!(world.step_count(), 5_000);
+    assert_eq!(world.config().max_steps, 5_000 + cfg.max_steps);
+    assert!(!world.is_done());
+    // Every trial scores the same steps to 95 % as at step 0.
+    let early_view = a.view(false);
+    let early_world = teacher
+        .world_from_view(&early_view, cfg)
+        .expect("a world from the view")
+        .expect("built");
+    let (late, first) = (
+        teacher.search(&late_view, &world),
+        teacher.search(&early_view, &early_world),
+    );
+    assert!(late.rollouts > 1);
+    assert_eq!(late.robots, first.robots);
+    assert_eq!(search.decide(&late_view), early);
+    assert_eq!(search.unscored(), 0);
+}

@@ -69,8 +69,15 @@ fn residual_predictor(
     let predictor = match &net.residual_predictor {
         None => None,
         Some(path) => {
-            let p: Arc<dyn aim_sim::OccupancyPredictor> =
-                Arc::new(crate::predict::MapPredictor::load(Path::new(path))?);
+            let loaded = crate::predict::MapPredictor::load(Path::new(path)).map_err(|e| {
+                let cwd = std::env::current_dir()
+                    .map(|d| d.display().to_string())
+                    .unwrap_or_else(|_| "?".into());
+                PolicyError::Config(format!(
+                    "residual_predictor {path} (a relative path is read from the working directory, {cwd}): {e}"
+                ))
+            })?;
+            let p: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(loaded);
             Some(p)
         }
     };

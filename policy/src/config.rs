@@ -152,20 +152,12 @@ impl NetConfig {
             return bad("feature_channels and attention_width must be positive".into());
         }
         if let Some(base) = &self.residual_base {
-            let classical = match aim_eval::TeacherConfig::for_row(base) {
-                None => base.as_str(),
-                Some(t) => {
-                    use aim_eval::RolloutWorld;
-                    if matches!(t.world, RolloutWorld::Truth | RolloutWorld::Peeked) {
-                        return bad(format!(
-                            "residual_base = {base:?} reads the simulator's ground truth: a planner's base must not"
-                        ));
-                    }
-                    aim_eval::row_base(base).unwrap_or(base)
-                }
-            };
-            aim_planners::classical(classical, aim_planners::PlannerConfig::default())
+            let search = aim_eval::deployable(base)
                 .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
+            if search.is_none() {
+                aim_planners::classical(base, aim_planners::PlannerConfig::default())
+                    .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
+            }
         }
         let predict_base = self
             .residual_base

@@ -99,13 +99,13 @@ impl AimPlanner {
         }
         .to_owned();
         let history = History::new(policy.meta.net.history);
-        // `Policy::init` built this base once, so it builds.
-        let base = policy
-            .meta
-            .net
-            .residual_base
-            .as_deref()
-            .and_then(|b| residual_base(b, config, policy.residual_predictor.clone()).ok());
+        // `Policy::init` built this base once (the only inputs that differ
+        // here are the seed and the planners' settings, which no base
+        // refuses), so a failure is a bug, not bad input.
+        let base = policy.meta.net.residual_base.as_deref().map(|b| {
+            residual_base(b, config, policy.residual_predictor.clone())
+                .unwrap_or_else(|e| panic!("the residual base {b} was built in Policy::init: {e}"))
+        });
         Self {
             name,
             policy,

@@ -248,7 +248,8 @@ fn a_residual_base_a_planner_cannot_run_is_refused() {
             "residual_predictor",
         ),
         (with(None, Some("p.safetensors")), "residual_predictor"),
-        (with(Some("lookahead-warp"), None), "residual_base"),
+        (with(Some("lookahead-warp"), None), "classical planner"),
+        (with(Some("warp"), None), "residual_base"),
     ] {
         let e = cfg.validate().expect_err(reason);
         assert!(e.to_string().contains(reason), "{e}");
@@ -261,5 +262,12 @@ fn a_residual_base_a_planner_cannot_run_is_refused() {
         Some("predict-coscan"),
         Some("/nonexistent/predictor.safetensors"),
     );
-    assert!(Policy::init(ModelMeta::new(missing), 0).is_err());
+    let Err(e) = Policy::init(ModelMeta::new(missing), 0) else {
+        panic!("a missing predictor was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("residual_predictor") && e.contains("/nonexistent/predictor.safetensors"),
+        "{e}"
+    );
 }

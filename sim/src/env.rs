@@ -297,15 +297,21 @@ impl ExplorationEnv {
     /// seeded by the view's step, as [`ExplorationEnv::imagined`] seeds
     /// them), trajectories, goal history and step; a fresh supervisor; the
     /// frontier analysis recomputed at the poses. Coverage, T90 and T95 are
-    /// `belief`'s. On a simulator's own view with no pose noise and a
-    /// supervisor that has done nothing yet, this is the episode
-    /// [`ExplorationEnv::imagined`] continues.
+    /// `belief`'s. `cfg.max_steps` counts from the view's step (a planner
+    /// service's step is its newest pose sequence number, which grows
+    /// without bound in real time). On a simulator's own view at step 0
+    /// with no pose noise, this is the episode [`ExplorationEnv::imagined`]
+    /// continues.
     fn believed(
         view: &PlannerView<'_>,
         belief: OccupancyGrid,
         how: &str,
         cfg: EnvConfig,
     ) -> Result<Self, SimError> {
+        let cfg = EnvConfig {
+            max_steps: view.step.saturating_add(cfg.max_steps),
+            ..cfg
+        };
         let world = Arc::new(World::new(format!("planner view ({how})"), belief, None));
         let trajectories = if view.trajectories.len() == view.robots.len() {
             view.trajectories.to_vec()
