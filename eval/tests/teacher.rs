@@ -567,8 +567,8 @@ fn a_search_decides_the_same_at_any_step_number() {
     use aim_eval::SearchPlanner;
     use aim_planners::Planner;
     let (_world, _starts, cfg, a) = first_scans();
-    let mut search =
-        SearchPlanner::for_row("lookahead-hungarian", planner_config(), cfg, None).expect("planner");
+    let mut search = SearchPlanner::for_row("lookahead-hungarian", planner_config(), cfg, None)
+        .expect("planner");
     let early = search.decide(&a.view(false));
     let late_view = aim_planners::PlannerView {
         step: 5_000,
