@@ -39,6 +39,29 @@ pub fn imagined_band(joint: &OccupancyGrid, horizon_m: f64) -> Vec<u32> {
     band(joint, horizon_m, |_| true)
 }
 
+/// `joint` with the band within `horizon_m` of known free space as
+/// `predictor` predicts it ([`imagine`] through the cells it calls free): the
+/// world of [`crate::ExplorationEnv::predicted`] and
+/// [`crate::ExplorationEnv::predicted_from`]. A bad horizon, a failed
+/// prediction or one of the wrong size is an error.
+pub(crate) fn predicted_belief(
+    joint: &OccupancyGrid,
+    horizon_m: f64,
+    predictor: &dyn OccupancyPredictor,
+) -> Result<OccupancyGrid, SimError> {
+    crate::check_imagined_horizon(horizon_m)?;
+    let free = predictor.predict_free(joint)?;
+    if free.len() != joint.cells().len() {
+        return Err(SimError::Prediction(format!(
+            "{} predicted {} cells for a joint map of {}",
+            predictor.name(),
+            free.len(),
+            joint.cells().len()
+        )));
+    }
+    Ok(imagine(joint, horizon_m, |i| free[i]))
+}
+
 /// The joint map with the unknown cells within `horizon_m` of a known free
 /// cell (breadth first through unknown cells, 4-connected) set by `free`:
 /// the search spreads only through cells `free` says are free (so a

@@ -20,7 +20,7 @@ use aim_planners::{PlannerView, Privileged};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::{imagine, OccupancyPredictor};
+use crate::belief::{imagine, predicted_belief, OccupancyPredictor};
 use crate::sensor::SensorConfig;
 use crate::{
     EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M, ROBOT_RADIUS_M,
@@ -187,17 +187,7 @@ impl ExplorationEnv {
         horizon_m: f64,
         predictor: &dyn OccupancyPredictor,
     ) -> Result<Self, SimError> {
-        check_imagined_horizon(horizon_m)?;
-        let free = predictor.predict_free(&self.joint)?;
-        if free.len() != self.joint.cells().len() {
-            return Err(SimError::Prediction(format!(
-                "{} predicted {} cells for a joint map of {}",
-                predictor.name(),
-                free.len(),
-                self.joint.cells().len()
-            )));
-        }
-        let belief = imagine(&self.joint, horizon_m, |i| free[i]);
+        let belief = predicted_belief(&self.joint, horizon_m, predictor)?;
         self.continued_in(belief, "predicted")
     }
 
@@ -225,17 +215,7 @@ impl ExplorationEnv {
         predictor: &dyn OccupancyPredictor,
         cfg: EnvConfig,
     ) -> Result<Self, SimError> {
-        check_imagined_horizon(horizon_m)?;
-        let free = predictor.predict_free(view.joint)?;
-        if free.len() != view.joint.cells().len() {
-            return Err(SimError::Prediction(format!(
-                "{} predicted {} cells for a joint map of {}",
-                predictor.name(),
-                free.len(),
-                view.joint.cells().len()
-            )));
-        }
-        let belief = imagine(view.joint, horizon_m, |i| free[i]);
+        let belief = predicted_belief(view.joint, horizon_m, predictor)?;
         Self::believed(view, belief, "predicted", cfg)
     }
 
