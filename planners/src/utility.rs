@@ -20,20 +20,33 @@ impl Utility {
 
 /// Unknown area within `radius_m` of a cluster centre, in cells.
 pub fn information_gain(view: &PlannerView<'_>, cluster: usize, radius_m: f64) -> usize {
+    unknown_cells_where(view, cluster, radius_m, |_| true)
+}
+
+/// The unknown cells within `radius_m` of a cluster centre that `keep`
+/// accepts, in cells (`keep(cell)` is asked only of unknown cells).
+pub fn unknown_cells_where(
+    view: &PlannerView<'_>,
+    cluster: usize,
+    radius_m: f64,
+    keep: impl Fn(Cell) -> bool,
+) -> usize {
     let g = view.joint.geometry();
     let c = view.clusters[cluster].center;
     let r = (radius_m / g.resolution_m).round() as i32;
-    let mut unknown = 0;
+    let mut count = 0;
     for dy in -r..=r {
         for dx in -r..=r {
+            let cell = Cell::new(c.x + dx, c.y + dy);
             if dx * dx + dy * dy <= r * r
-                && view.joint.get(Cell::new(c.x + dx, c.y + dy)) == CellState::Unknown
+                && view.joint.get(cell) == CellState::Unknown
+                && keep(cell)
             {
-                unknown += 1;
+                count += 1;
             }
         }
     }
-    unknown
+    count
 }
 
 impl Planner for Utility {

@@ -58,34 +58,53 @@ pub struct Policy {
     /// The occupancy predictor of a `predict-<planner>` residual base
     /// ([`NetConfig::residual_predictor`], loaded with the policy).
     pub residual_predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
+    /// The predictor of the frontier nodes' predicted gain
+    /// ([`NetConfig::gain_predictor`]; the same instance when it is the
+    /// residual predictor's file).
+    pub gain_predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
-/// The predictor `net`'s residual base needs, loaded; the base is built
-/// once here so that a predictor it cannot use (another grid, a shorter
-/// horizon) is an error now, not a base planner missing later.
-fn residual_predictor(
-    net: &NetConfig,
-) -> Result<Option<Arc<dyn aim_sim::OccupancyPredictor>>, PolicyError> {
-    let predictor = match &net.residual_predictor {
-        None => None,
-        Some(path) => {
-            let loaded = crate::predict::MapPredictor::load(Path::new(path)).map_err(|e| {
-                let cwd = std::env::current_dir()
-                    .map(|d| d.display().to_string())
-                    .unwrap_or_else(|_| "?".into());
-                PolicyError::Config(format!(
-                    "residual_predictor {path} (a relative path is read from the working directory, {cwd}): {e}"
-                ))
-            })?;
-            let p: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(loaded);
-            Some(p)
-        }
-    };
+/// The occupancy predictor at `path` (the config field `field` names it).
+fn load_predictor(
+    field: &str,
+    path: &str,
+) -> Result<Arc<dyn aim_sim::OccupancyPredictor>, PolicyError> {
+    let loaded = crate::predict::MapPredictor::load(Path::new(path)).map_err(|e| {
+        let cwd = std::env::current_dir()
+            .map(|d| d.display().to_string())
+            .unwrap_or_else(|_| "?".into());
+        PolicyError::Config(format!(
+            "{field} {path} (a relative path is read from the working directory, {cwd}): {e}"
+        ))
+    })?;
+    Ok(Arc::new(loaded))
+}
+
+type Predictors = (
+    Option<Arc<dyn aim_sim::OccupancyPredictor>>,
+    Option<Arc<dyn aim_sim::OccupancyPredictor>>,
+);
+
+/// The predictors `net` reads (its residual base's, its predicted gain's),
+/// loaded; the base is built once here so that a predictor it cannot use
+/// (another grid, a shorter horizon) is an error now, not a base planner
+/// missing later.
+fn predictors(net: &NetConfig) -> Result<Predictors, PolicyError> {
+    let residual = net
+        .residual_predictor
+        .as_deref()
+        .map(|path| load_predictor("residual_predictor", path))
+        .transpose()?;
     if let Some(base) = net.residual_base.as_deref() {
-        crate::planner::residual_base(base, Default::default(), predictor.clone())
+        crate::planner::residual_base(base, Default::default(), residual.clone())
             .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;
     }
-    Ok(predictor)
+    let gain = match net.gain_predictor.as_deref() {
+        None => None,
+        Some(path) if net.residual_predictor.as_deref() == Some(path) => residual.clone(),
+        Some(path) => Some(load_predictor("gain_predictor", path)?),
+    };
+    Ok((residual, gain))
 }
 
 /// The metadata file next to a weights file.
@@ -98,7 +117,7 @@ impl Policy {
     /// biases; candle's CPU generator cannot be seeded).
     pub fn init(meta: ModelMeta, seed: u64) -> Result<Self, PolicyError> {
         meta.net.validate()?;
-        let residual_predictor = residual_predictor(&meta.net)?;
+        let (residual_predictor, gain_predictor) = predictors(&meta.net)?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
         let net = AimNet::new(&meta.net, vb)?;
@@ -131,6 +150,7 @@ impl Policy {
             varmap,
             meta,
             residual_predictor,
+            gain_predictor,
         })
     }
 

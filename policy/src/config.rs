@@ -10,9 +10,10 @@ pub const SCNET_STRIDE: usize = 8;
 /// Input channels: obstacle, explored free, robots, frontier, trajectory.
 pub const MAP_CHANNELS: usize = 5;
 /// Node class one-hot (robot, frontier) + geometry (x, y, extra) + the
-/// frontier's information gain (read only with
-/// [`NetConfig::frontier_gain_radius_m`], see [`NetConfig::node_inputs`]).
-pub const NODE_INPUT: usize = 6;
+/// frontier's information gain and its predicted gain (read only with
+/// [`NetConfig::frontier_gain_radius_m`] and [`NetConfig::gain_predictor`],
+/// see [`NetConfig::node_inputs`]).
+pub const NODE_INPUT: usize = 7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -69,6 +70,13 @@ pub struct NetConfig {
     /// (`TrainConfig::init_model`) and learn how much of the map to use.
     /// `false`: the features enter unscaled (every model before session 13).
     pub map_gate: bool,
+    /// Each frontier node also carries its predicted information gain:
+    /// ln(1 + the unknown area within `frontier_gain_radius_m` of its centre
+    /// that this occupancy predictor (`aim predictor train`'s
+    /// `predictor.safetensors`, relative paths from the working directory)
+    /// predicts free, m^2) / 5. It tells a dead end from a doorway, which
+    /// the unknown area alone cannot (`None`: every model before session 16).
+    pub gain_predictor: Option<String>,
 }
 
 impl Default for NetConfig {
@@ -89,6 +97,7 @@ impl Default for NetConfig {
             pairwise_distances: false,
             frontier_gain_radius_m: None,
             map_gate: false,
+            gain_predictor: None,
         }
     }
 }
@@ -104,8 +113,13 @@ impl NetConfig {
     }
 
     /// How many of a node's [`NODE_INPUT`] values the network reads.
+    /// The gain and the predicted gain are the last two, in that order, and
+    /// the predicted gain needs the gain (see [`NetConfig::validate`]), so
+    /// the network reads a prefix.
     pub fn node_inputs(&self) -> usize {
-        NODE_INPUT - usize::from(self.frontier_gain_radius_m.is_none())
+        NODE_INPUT
+            - usize::from(self.frontier_gain_radius_m.is_none())
+            - usize::from(self.gain_predictor.is_none())
     }
 
     /// Whether a model with config `from` can start a network with this
@@ -173,6 +187,12 @@ impl NetConfig {
             if !(r.is_finite() && r > 0.0) {
                 return bad(format!("frontier_gain_radius_m = {r} must be positive"));
             }
+        }
+        if self.gain_predictor.is_some() && self.frontier_gain_radius_m.is_none() {
+            return bad(
+                "gain_predictor needs frontier_gain_radius_m (the radius of the predicted gain)"
+                    .into(),
+            );
         }
         if self.map_gate && !self.map_features {
             return bad("map_gate needs map_features (it scales them)".into());

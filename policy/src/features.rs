@@ -8,7 +8,7 @@
 use std::collections::VecDeque;
 
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
-use aim_planners::utility::information_gain;
+use aim_planners::utility::{information_gain, unknown_cells_where};
 use aim_planners::{Decision, PlannerView};
 
 use crate::config::{NetConfig, MAP_CHANNELS, NODE_INPUT};
@@ -22,6 +22,8 @@ pub const TRAJECTORY: usize = 4;
 
 /// Where a node's input holds the frontier's information gain.
 pub const GAIN: usize = 5;
+/// Where it holds the frontier's predicted gain.
+pub const PREDICTED_GAIN: usize = 6;
 
 /// One graph node: class one-hot + geometry, and where it sits on the raster
 /// (continuous pixel coordinates).
@@ -155,7 +157,7 @@ fn mark_map(raster: &mut [f32], r: &Raster, grid: &OccupancyGrid) {
 fn node(class_robot: bool, (x, y): (f32, f32), extra: f32, raster_xy: (f64, f64)) -> Node {
     let class = if class_robot { [1.0, 0.0] } else { [0.0, 1.0] };
     Node {
-        input: [class[0], class[1], x, y, extra, 0.0],
+        input: [class[0], class[1], x, y, extra, 0.0, 0.0],
         raster_xy,
     }
 }
@@ -163,13 +165,16 @@ fn node(class_robot: bool, (x, y): (f32, f32), extra: f32, raster_xy: (f64, f64)
 /// Builds the network input for `view`. `candidates` are the view's cluster
 /// indices the policy may choose from (already filtered, e.g. by
 /// reachability); the nearest `max_frontiers` of them are kept. `base` is the
-/// residual base planner's decision for this view.
+/// residual base planner's decision for this view; `predicted_free` the gain
+/// predictor's free cells of `view.joint` (one per cell; `None`: the
+/// predicted gains are 0).
 pub fn build_input(
     view: &PlannerView<'_>,
     candidates: &[usize],
     history: &History,
     cfg: &NetConfig,
     base: Option<&Decision>,
+    predicted_free: Option<&[bool]>,
 ) -> PolicyInput {
     let g = *view.joint.geometry();
     let r = Raster::new(g, cfg.raster_cells);
@@ -252,9 +257,16 @@ pub fn build_input(
         .map(|(&c, &p)| {
             let size = (1.0 + view.clusters[c].size() as f32).ln() / 5.0;
             let mut n = node(false, r.normalised(p), size, r.xy(p));
+            let cell_m2 = g.resolution_m.powi(2);
+            let encode = |cells: usize| ((1.0 + cells as f64 * cell_m2).ln() / 5.0) as f32;
             if let Some(radius_m) = cfg.frontier_gain_radius_m {
-                let area_m2 = information_gain(view, c, radius_m) as f64 * g.resolution_m.powi(2);
-                n.input[GAIN] = ((1.0 + area_m2).ln() / 5.0) as f32;
+                n.input[GAIN] = encode(information_gain(view, c, radius_m));
+                if let Some(free) = predicted_free.filter(|_| cfg.gain_predictor.is_some()) {
+                    let predicted = unknown_cells_where(view, c, radius_m, |cell| {
+                        g.index(cell).is_some_and(|i| free.get(i) == Some(&true))
+                    });
+                    n.input[PREDICTED_GAIN] = encode(predicted);
+                }
             }
             n
         })

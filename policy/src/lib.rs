@@ -23,7 +23,7 @@ pub mod registry;
 pub mod train;
 
 pub use checkpoint::{ModelMeta, Policy};
-pub use config::NetConfig;
+pub use config::{NetConfig, NODE_INPUT};
 pub use error::PolicyError;
 pub use planner::AimPlanner;
 pub use registry::{ModelSpec, Registry};

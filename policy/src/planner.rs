@@ -57,6 +57,8 @@ pub struct AimPlanner {
     /// Its decision for the view being decided, as it made it, with the
     /// frontier node each robot's goal stands for.
     base_decision: Vec<(Goal, Option<usize>)>,
+    /// Decisions whose map the gain predictor could not read.
+    gain_failures: usize,
 }
 
 /// Log-probability of `actions` under `log_probs` (`[n_r, n_f]`), summed over
@@ -112,6 +114,7 @@ impl AimPlanner {
             history,
             base,
             base_decision: Vec::new(),
+            gain_failures: 0,
         }
     }
 
@@ -154,12 +157,14 @@ impl AimPlanner {
             }
             decision
         });
+        let predicted_free = self.predicted_free(view);
         let input = build_input(
             view,
             &allowed,
             &self.history,
             &self.policy.meta.net,
             base.as_ref(),
+            predicted_free.as_deref(),
         );
         self.base_decision = match (raw, base) {
             (Some(raw), Some(base)) => raw
@@ -180,6 +185,32 @@ impl AimPlanner {
         self.history
             .push(view.robots.iter().map(|p| p.position()).collect());
         input
+    }
+
+    /// The gain predictor's free cells of `view.joint` (`None` without one,
+    /// or when it cannot read this map: then the predicted gains are 0, and
+    /// the first failure and every 100th are logged).
+    fn predicted_free(&mut self, view: &PlannerView<'_>) -> Option<Vec<bool>> {
+        let predictor = self.policy.gain_predictor.as_ref()?;
+        match predictor.predict_free(view.joint) {
+            Ok(free) => Some(free),
+            Err(e) => {
+                self.gain_failures += 1;
+                if self.gain_failures % 100 == 1 {
+                    tracing::warn!(
+                        failures = self.gain_failures,
+                        "{}: no predicted gain for this map ({e}); the network reads 0",
+                        self.name
+                    );
+                }
+                None
+            }
+        }
+    }
+
+    /// How many decisions the gain predictor could not read the map of.
+    pub fn gain_failures(&self) -> usize {
+        self.gain_failures
     }
 
     /// Picks a frontier node per robot; returns the choices and their joint

@@ -46,6 +46,7 @@ fn node(rng: &mut impl Rng, robot: bool, side: f64) -> Node {
             (y / side) as f32,
             rng.random(),
             if robot { 0.0 } else { rng.random() },
+            if robot { 0.0 } else { rng.random() },
         ],
         raster_xy: (x, y),
     }

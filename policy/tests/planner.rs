@@ -271,3 +271,84 @@ fn a_residual_base_a_planner_cannot_run_is_refused() {
         "{e}"
     );
 }
+
+/// The predicted gain holds what its doc says: the unknown cells within the
+/// gain radius that the gain predictor predicts free, encoded as the gain
+/// is; it never exceeds the unknown area, some frontier of the first view
+/// has some, and a net without `gain_predictor` reads 0 there.
+#[test]
+fn the_predicted_gain_counts_the_predicted_free_unknown_cells() {
+    use aim_policy::features::{GAIN, PREDICTED_GAIN};
+    use aim_sim::OccupancyPredictor;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../benchmarks/predictor/predictor.safetensors");
+    let predictor = aim_policy::predict::MapPredictor::load(&path).expect("the predictor");
+    let world = Arc::new(World::procedural(SizeClass::Medium, 4).expect("world"));
+    let env =
+        ExplorationEnv::reset_sampled(Arc::clone(&world), 3, 9, EnvConfig::default()).expect("env");
+    let view = env.view(false);
+    let net = NetConfig {
+        gain_predictor: Some(path.display().to_string()),
+        ..extended()
+    };
+    assert_eq!(net.node_inputs(), aim_policy::NODE_INPUT);
+    let input = planner_with(net).prepare(&view);
+    let free = predictor.predict_free(view.joint).expect("prediction");
+    let g = *view.joint.geometry();
+    let encode = |cells: usize| (1.0 + cells as f64 * g.resolution_m.powi(2)).ln() / 5.0;
+    let mut some = false;
+    for (j, &c) in input.candidates.iter().enumerate() {
+        let centre = view.clusters[c].center;
+        let r = (3.0 / g.resolution_m).round() as i32;
+        let mut want = 0;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let cell = aim_mapping::Cell::new(centre.x + dx, centre.y + dy);
+                let inside = dx * dx + dy * dy <= r * r;
+                let unknown = view.joint.get(cell) == aim_mapping::CellState::Unknown;
+                if inside && unknown && g.index(cell).is_some_and(|i| free[i]) {
+                    want += 1;
+                }
+            }
+        }
+        let node = &input.frontiers[j].input;
+        assert!((f64::from(node[PREDICTED_GAIN]) - encode(want)).abs() < 1e-5);
+        assert!(node[PREDICTED_GAIN] <= node[GAIN] + 1e-6);
+        some |= want > 0;
+    }
+    assert!(
+        some,
+        "the predictor sees free space behind some first frontier"
+    );
+    let plain = planner_with(extended()).prepare(&view);
+    assert_eq!(extended().node_inputs(), aim_policy::NODE_INPUT - 1);
+    assert!(plain
+        .frontiers
+        .iter()
+        .all(|n| n.input[PREDICTED_GAIN] == 0.0));
+}
+
+/// A gain predictor without a gain radius is a config error, and one whose
+/// file is not there is an error naming the field and the path when the
+/// policy loads.
+#[test]
+fn a_gain_predictor_it_cannot_use_is_refused() {
+    let no_radius = NetConfig {
+        gain_predictor: Some("p.safetensors".into()),
+        ..NetConfig::cpu()
+    };
+    let e = no_radius.validate().expect_err("no radius").to_string();
+    assert!(e.contains("frontier_gain_radius_m"), "{e}");
+    let missing = NetConfig {
+        gain_predictor: Some("/nonexistent/gain.safetensors".into()),
+        ..extended()
+    };
+    let Err(e) = Policy::init(ModelMeta::new(missing), 0) else {
+        panic!("a missing gain predictor was accepted");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("gain_predictor") && e.contains("/nonexistent/gain.safetensors"),
+        "{e}"
+    );
+}
