@@ -115,9 +115,15 @@ pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn Pl
         let model = cfg.model.clone();
         factory(&[model], &wanted)?
     };
+    // A search's rollouts see with the range the classical planners assume
+    // the robots' sensors have.
     let env = aim_sim::EnvConfig {
         analysis: cfg.analysis,
         supervisor: cfg.supervisor,
+        sensor: aim_sim::SensorConfig {
+            range_m: cfg.classical.sensor_range_m,
+            ..aim_sim::SensorConfig::default()
+        },
         ..aim_sim::EnvConfig::default()
     };
     let has_predictor = predictor.is_some();

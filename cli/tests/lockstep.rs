@@ -204,7 +204,7 @@ fn lockstep_over_iceoryx2_equals_the_in_process_environment() {
 /// A search planner the service cannot run is a config error at start-up,
 /// with the reason: a `predict-` search without a predictor, a search that
 /// reads the ground truth, one on a learned base, a predictor file that is
-/// not there, one with a model.
+/// not there, one with a model, a sensor range its rollouts cannot simulate.
 #[test]
 fn a_search_the_service_cannot_run_is_refused_at_start_up() {
     let net = TestNet::new(TransportKind::Zenoh);
@@ -221,6 +221,11 @@ fn a_search_the_service_cannot_run_is_refused_at_start_up() {
             "lookahead-coscan",
             "model = \"policy/models/aim.safetensors\"\n",
             "model is set",
+        ),
+        (
+            "lookahead-coscan",
+            "[planner.classical]\nsensor_range_m = -1.0\n",
+            "sensor_range_m = -1 must be a positive number of metres",
         ),
     ]
     .into_iter()

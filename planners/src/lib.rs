@@ -60,6 +60,7 @@ impl PlannerFactory for Classical {
 
 /// A classical planner by name.
 pub fn classical(name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, PlannerError> {
+    config.validate()?;
     Ok(match name {
         "nearest" => Box::new(nearest::Nearest::new(config)),
         "utility" => Box::new(utility::Utility::new(config)),
@@ -69,4 +70,30 @@ pub fn classical(name: &str, config: PlannerConfig) -> Result<Box<dyn Planner>, 
         "hungarian" => Box::new(hungarian::Hungarian::new(config)),
         other => return Err(PlannerError::UnknownPlanner(other.to_owned())),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every classical planner is refused a sensor range that is not a
+    /// positive number of metres, with the value in the error.
+    #[test]
+    fn a_sensor_range_that_is_not_positive_is_refused() {
+        for range in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            for name in CLASSICAL {
+                let cfg = PlannerConfig {
+                    sensor_range_m: range,
+                    ..PlannerConfig::default()
+                };
+                let Err(e) = classical(name, cfg) else {
+                    panic!("{name} accepted sensor_range_m = {range}");
+                };
+                assert!(e.to_string().contains("sensor_range_m"), "{e}");
+            }
+        }
+        for name in CLASSICAL {
+            classical(name, PlannerConfig::default()).expect("the default");
+        }
+    }
 }

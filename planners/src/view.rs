@@ -46,7 +46,8 @@ pub type Decision = Vec<Goal>;
 pub struct PlannerConfig {
     /// Seed for planners with random parts (k-means initialisation).
     pub seed: u64,
-    /// Sensor range used by the information-gain planner, metres.
+    /// Sensor range used by the information-gain planner, and by the
+    /// searches' rollouts in the planner service, metres.
     pub sensor_range_m: f64,
     /// mTSP: at most this many clusters (the nearest ones) enter the tours.
     pub mtsp_max_nodes: usize,
@@ -61,6 +62,24 @@ impl Default for PlannerConfig {
             mtsp_max_nodes: 16,
             kmeans_iterations: 20,
         }
+    }
+}
+
+impl PlannerConfig {
+    /// A sensor range that is not a positive number of metres is refused
+    /// (every classical planner is built through this check, and the
+    /// searches roll out with this range).
+    pub fn validate(&self) -> Result<(), crate::PlannerError> {
+        if !(self.sensor_range_m.is_finite() && self.sensor_range_m > 0.0) {
+            return Err(crate::PlannerError::Failed {
+                planner: "classical planners",
+                reason: format!(
+                    "sensor_range_m = {} must be a positive number of metres",
+                    self.sensor_range_m
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
