@@ -195,6 +195,7 @@ pub fn run(args: CtlArgs) -> anyhow::Result<()> {
                 "complete": status.complete,
                 "mission": status.mission,
                 "exploration_done_ns": status.exploration_done_ns,
+                "fallback_decisions": status.fallback_decisions,
             })
         );
     } else {

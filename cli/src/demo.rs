@@ -185,6 +185,8 @@ struct Observed {
     rejected_by_planner: u64,
     goal_overrides: u64,
     given_up_cells: u64,
+    /// `PlannerStatus.fallback_decisions` of the last status.
+    fallback_decisions: u64,
     steps: u64,
     rejected_here: u64,
     /// `PlannerStatus.coverage` of the first status that says complete.
@@ -504,6 +506,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                 }
                 o.goal_overrides = st.goal_overrides;
                 o.given_up_cells = st.given_up_cells;
+                o.fallback_decisions = st.fallback_decisions;
                 let counters = aim_server::WireCounters::from_wire(&st.counters);
                 o.rejected_by_planner = counters.rejected_total();
                 for (topic, &(msgs, bytes)) in &counters.received {
@@ -677,6 +680,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         "rejected": o.rejected_by_planner + o.rejected_here,
         "goal_overrides": o.goal_overrides,
         "given_up_cells": o.given_up_cells,
+        "fallback_decisions": o.fallback_decisions,
     });
     std::fs::write(
         args.out.join("summary.json"),

@@ -135,6 +135,10 @@ impl Planner for SearchPlanner {
     fn reset(&mut self) {
         self.unscored = 0;
     }
+
+    fn fallback_decisions(&self) -> u64 {
+        self.unscored
+    }
 }
 
 /// A factory that makes `inner`'s planners and the search planners on

@@ -601,3 +601,36 @@ fn a_search_decides_the_same_at_any_step_number() {
     assert_eq!(search.decide(&late_view), early);
     assert_eq!(search.unscored(), 0);
 }
+
+/// A search whose predictor cannot read the map decides as its base planner,
+/// unscored, and reports that decision as a fallback
+/// (`Planner::fallback_decisions`, what the planner service publishes) until
+/// it is reset.
+#[test]
+fn a_search_that_cannot_build_its_world_reports_a_fallback() {
+    use aim_eval::SearchPlanner;
+    use aim_planners::Planner;
+    let (_world, _starts, cfg, a) = first_scans();
+    let wrong_size: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(Fixed::new(vec![true; 7]));
+    let mut search =
+        SearchPlanner::for_row("predict-coscan", planner_config(), cfg, Some(wrong_size))
+            .expect("planner");
+    let view = a.view(false);
+    let base = aim_planners::classical("coscan", planner_config())
+        .expect("coscan")
+        .decide(&view);
+    assert_eq!(search.fallback_decisions(), 0);
+    assert_eq!(
+        search.decide(&view),
+        base,
+        "unscored: the base planner's goals"
+    );
+    assert_eq!(search.decide(&view), base);
+    assert_eq!((search.unscored(), search.fallback_decisions()), (2, 2));
+    search.reset();
+    assert_eq!(search.fallback_decisions(), 0);
+    // A classical planner never falls back.
+    let mut coscan = aim_planners::classical("coscan", planner_config()).expect("coscan");
+    coscan.decide(&view);
+    assert_eq!(coscan.fallback_decisions(), 0);
+}

@@ -93,6 +93,16 @@ pub trait Planner: Send {
 
     /// Forget per-episode state (histories, random state).
     fn reset(&mut self);
+
+    /// Decisions since the last reset that this planner made in a degraded
+    /// way it could not avoid: a search that could not build its world from
+    /// the view and gave its base planner's goals unscored, a learned planner
+    /// whose predictor could not read the map. The planner service reports
+    /// them (`PlannerStatus.fallback_decisions`). Planners that always
+    /// decide as designed report 0.
+    fn fallback_decisions(&self) -> u64 {
+        0
+    }
 }
 
 impl PlannerView<'_> {

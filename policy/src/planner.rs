@@ -57,8 +57,11 @@ pub struct AimPlanner {
     /// Its decision for the view being decided, as it made it, with the
     /// frontier node each robot's goal stands for.
     base_decision: Vec<(Goal, Option<usize>)>,
-    /// Decisions whose map the gain predictor could not read.
-    gain_failures: usize,
+    /// Decisions whose map the gain predictor could not read (for the
+    /// warnings; not reset).
+    gain_failures: u64,
+    /// Degraded decisions since the last reset ([`Planner::fallback_decisions`]).
+    fallbacks: u64,
 }
 
 /// Log-probability of `actions` under `log_probs` (`[n_r, n_f]`), summed over
@@ -115,6 +118,7 @@ impl AimPlanner {
             base,
             base_decision: Vec::new(),
             gain_failures: 0,
+            fallbacks: 0,
         }
     }
 
@@ -206,11 +210,6 @@ impl AimPlanner {
                 None
             }
         }
-    }
-
-    /// How many decisions the gain predictor could not read the map of.
-    pub fn gain_failures(&self) -> usize {
-        self.gain_failures
     }
 
     /// Picks a frontier node per robot; returns the choices and their joint
@@ -308,22 +307,38 @@ impl Planner for AimPlanner {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
+        let degraded_parts =
+            |p: &Self| p.gain_failures + p.base.as_ref().map_or(0, |b| b.fallback_decisions());
+        let before = degraded_parts(self);
         let input = self.prepare(view);
-        match self.choose(&input, Choice::Greedy) {
+        let decision = match self.choose(&input, Choice::Greedy) {
             Ok((actions, _)) => self.finish(view, &input, &actions),
             Err(e) => {
                 // The network failing on a valid view is a bug; hold rather
                 // than panic inside a running service, and say so.
                 tracing::error!("aim planner: {e}; robots hold this cycle");
-                (0..view.robot_count()).map(|r| view.hold(r)).collect()
+                self.fallbacks += 1;
+                return (0..view.robot_count()).map(|r| view.hold(r)).collect();
             }
+        };
+        if degraded_parts(self) > before {
+            self.fallbacks += 1;
         }
+        decision
     }
 
     fn reset(&mut self) {
         self.history.clear();
+        self.fallbacks = 0;
         if let Some(b) = &mut self.base {
             b.reset();
         }
+    }
+
+    /// Decisions that held every robot because the network failed, or that
+    /// ran without the predicted gain or with a base search's unscored
+    /// goals (each decision counted once).
+    fn fallback_decisions(&self) -> u64 {
+        self.fallbacks
     }
 }

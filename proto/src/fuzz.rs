@@ -395,6 +395,7 @@ fn structured(target: &str, rng: &mut ChaCha8Rng) -> Vec<u8> {
             state: rng.random_range(-2..7),
             excluded: (0..rng.random_range(0..5)).map(|_| id(rng)).collect(),
             exploration_done_ns: uint(rng),
+            fallback_decisions: uint(rng),
         }
         .encode_to_vec(),
     }

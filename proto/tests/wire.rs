@@ -240,6 +240,7 @@ fn status_round_trips() {
         state: pb::PlannerState::Paused as i32,
         excluded: vec!["r2".into()],
         exploration_done_ns: 0,
+        fallback_decisions: 3,
     };
     assert_eq!(
         validate::planner_status(&planner.encode_to_vec()),

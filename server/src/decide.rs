@@ -26,6 +26,9 @@ pub(crate) struct DecisionCycle {
     /// Their centres (medoids), world frame.
     pub(crate) frontier_centres: Vec<WorldPoint>,
     complete: bool,
+    /// Degraded decisions of the planners this cycle has reset or replaced
+    /// ([`Planner::fallback_decisions`] counts since a reset).
+    fallbacks_before: u64,
 }
 
 /// One decision.
@@ -50,12 +53,25 @@ impl DecisionCycle {
             frontier_clusters: 0,
             frontier_centres: Vec::new(),
             complete: false,
+            fallbacks_before: 0,
         }
+    }
+
+    /// Degraded decisions since the service started, over every planner it
+    /// ran and every reset ([`Planner::fallback_decisions`]).
+    pub(crate) fn fallback_decisions(&self) -> u64 {
+        self.fallbacks_before + self.planner.fallback_decisions()
+    }
+
+    /// Resets the planner, keeping its degraded decisions in the total.
+    fn reset_planner(&mut self) {
+        self.fallbacks_before += self.planner.fallback_decisions();
+        self.planner.reset();
     }
 
     /// A new episode (a new lockstep run): everything starts afresh.
     pub(crate) fn reset(&mut self) {
-        self.planner.reset();
+        self.reset_planner();
         self.supervisor.reset();
         self.goal_history.clear();
         self.active_set.clear();
@@ -64,6 +80,7 @@ impl DecisionCycle {
     /// Plans with `planner` from the next decision on (its robots start
     /// afresh, the supervisor's given-up frontiers stay).
     pub(crate) fn set_planner(&mut self, planner: Box<dyn Planner>) {
+        self.fallbacks_before += self.planner.fallback_decisions();
         self.planner = planner;
         self.goal_history.clear();
         self.active_set.clear();
@@ -93,7 +110,7 @@ impl DecisionCycle {
         if active != self.active_set {
             // Robot indices change: start the planner afresh (reassignment).
             tracing::info!(robots = active.len(), "fleet changed, reassigning");
-            self.planner.reset();
+            self.reset_planner();
             // Robot indices change: attempts start afresh; given-up frontiers stay.
             self.supervisor.forget_attempts();
             self.goal_history.clear();
@@ -162,5 +179,81 @@ impl DecisionCycle {
             ms,
             analysis_ms,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_planners::{Decision, PlannerConfig};
+
+    /// Nearest-frontier goals, every decision reported as a fallback (what
+    /// a search whose predictor cannot read the map reports; the searches'
+    /// own count is tested in aim-eval).
+    struct Degraded {
+        inner: Box<dyn Planner>,
+        since_reset: u64,
+    }
+
+    impl Planner for Degraded {
+        fn name(&self) -> &str {
+            "degraded"
+        }
+        fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
+            self.since_reset += 1;
+            self.inner.decide(view)
+        }
+        fn reset(&mut self) {
+            self.since_reset = 0;
+            self.inner.reset();
+        }
+        fn fallback_decisions(&self) -> u64 {
+            self.since_reset
+        }
+    }
+
+    fn nearest() -> Box<dyn Planner> {
+        aim_planners::classical("nearest", PlannerConfig::default()).expect("nearest")
+    }
+
+    fn degraded() -> Box<dyn Planner> {
+        Box::new(Degraded {
+            inner: nearest(),
+            since_reset: 0,
+        })
+    }
+
+    /// The service's count of degraded decisions survives the planner's
+    /// resets (a new episode, a changed fleet) and a planner swap.
+    #[test]
+    fn fallback_decisions_add_up_over_resets_and_planner_swaps() {
+        let world =
+            aim_sim::World::procedural(aim_mapping::generator::SizeClass::Small, 1).expect("world");
+        let mut env = aim_sim::ExplorationEnv::reset_sampled(
+            std::sync::Arc::new(world),
+            2,
+            3,
+            aim_sim::EnvConfig::default(),
+        )
+        .expect("env");
+        let mut decide = |cycle: &mut DecisionCycle| {
+            let d = cycle.planner.decide(&env.view(false));
+            let goals: Vec<_> = d.iter().map(|g| g.target).collect();
+            env.step(&goals).expect("step");
+        };
+        let mut cycle = DecisionCycle::new(degraded(), SupervisorConfig::default());
+        decide(&mut cycle);
+        decide(&mut cycle);
+        assert_eq!(cycle.fallback_decisions(), 2);
+        cycle.reset();
+        decide(&mut cycle);
+        assert_eq!(cycle.fallback_decisions(), 3);
+        cycle.set_planner(degraded());
+        assert_eq!(cycle.fallback_decisions(), 3);
+        decide(&mut cycle);
+        assert_eq!(cycle.fallback_decisions(), 4);
+        cycle.set_planner(nearest());
+        decide(&mut cycle);
+        assert_eq!(cycle.fallback_decisions(), 4);
     }
 }

@@ -475,6 +475,7 @@ impl Service<'_> {
             state: self.control.state as i32,
             excluded: self.control.excluded_names(),
             exploration_done_ns: self.control.exploration_done_ns,
+            fallback_decisions: self.cycle.fallback_decisions(),
         }
     }
 
