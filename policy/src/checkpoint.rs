@@ -90,11 +90,21 @@ type Predictors = (
 /// (another grid, a shorter horizon) is an error now, not a base planner
 /// missing later.
 fn predictors(net: &NetConfig) -> Result<Predictors, PolicyError> {
+    let shared = net.residual_predictor.is_some() && net.residual_predictor == net.gain_predictor;
     let residual = net
         .residual_predictor
         .as_deref()
         .map(|path| load_predictor("residual_predictor", path))
-        .transpose()?;
+        .transpose()?
+        // One file for both: the gain reads the map the base search just
+        // predicted, so remember that answer.
+        .map(|p| -> Arc<dyn aim_sim::OccupancyPredictor> {
+            if shared {
+                Arc::new(aim_sim::RememberLast::new(p))
+            } else {
+                p
+            }
+        });
     if let Some(base) = net.residual_base.as_deref() {
         crate::planner::residual_base(base, Default::default(), residual.clone())
             .map_err(|e| PolicyError::Config(format!("residual_base: {e}")))?;

@@ -6,6 +6,7 @@
 //! no networks).
 
 use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
 
 use aim_mapping::{Cell, CellState, OccupancyGrid};
 
@@ -27,6 +28,56 @@ pub trait OccupancyPredictor: Send + Sync + std::fmt::Debug {
     /// predicted free. Only unknown cells' flags are read; a predictor sees
     /// nothing but `joint`.
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError>;
+}
+
+/// A predictor that remembers its last map and answer, so two readers of
+/// one decision (a `predict-` base search and the predicted gain of a
+/// learned planner) pay for one pass. It answers as `inner` does: a
+/// predictor sees nothing but the map, so the same map gets the same
+/// answer.
+#[derive(Debug)]
+pub struct RememberLast {
+    inner: Arc<dyn OccupancyPredictor>,
+    last: Mutex<Option<(OccupancyGrid, Vec<bool>)>>,
+}
+
+impl RememberLast {
+    pub fn new(inner: Arc<dyn OccupancyPredictor>) -> Self {
+        Self {
+            inner,
+            last: Mutex::new(None),
+        }
+    }
+}
+
+impl OccupancyPredictor for RememberLast {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn horizon_m(&self) -> f64 {
+        self.inner.horizon_m()
+    }
+
+    fn resolution_m(&self) -> f64 {
+        self.inner.resolution_m()
+    }
+
+    fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
+        // The lock is not held while the inner predictor runs; a poisoned
+        // lock only costs the memory.
+        if let Ok(last) = self.last.lock() {
+            if let Some((map, free)) = last.as_ref().filter(|(map, _)| map == joint) {
+                debug_assert_eq!(map.cells().len(), free.len());
+                return Ok(free.clone());
+            }
+        }
+        let free = self.inner.predict_free(joint)?;
+        if let Ok(mut last) = self.last.lock() {
+            *last = Some((joint.clone(), free.clone()));
+        }
+        Ok(free)
+    }
 }
 
 /// The 4-connected breadth-first depth, in cells, of every unknown cell
@@ -119,4 +170,53 @@ fn band(joint: &OccupancyGrid, horizon_m: f64, free: impl Fn(usize) -> bool) -> 
         }
     }
     depth
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_mapping::{GridGeometry, WorldPoint};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Predicts a cell free when its index is even, and counts its passes.
+    #[derive(Debug, Default)]
+    struct Counting {
+        passes: AtomicUsize,
+    }
+
+    impl OccupancyPredictor for Counting {
+        fn name(&self) -> &str {
+            "counting"
+        }
+        fn horizon_m(&self) -> f64 {
+            3.0
+        }
+        fn resolution_m(&self) -> f64 {
+            0.1
+        }
+        fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
+            let pass = self.passes.fetch_add(1, Ordering::SeqCst);
+            Ok((0..joint.cells().len())
+                .map(|i| (i + pass) % 2 == 0)
+                .collect())
+        }
+    }
+
+    /// The same map twice costs one pass and gets the first answer; another
+    /// map gets a pass of its own.
+    #[test]
+    fn remember_last_answers_a_repeated_map_without_a_pass() {
+        let inner = Arc::new(Counting::default());
+        let remembered = RememberLast::new(Arc::clone(&inner) as Arc<dyn OccupancyPredictor>);
+        let g = GridGeometry::new(4, 3, 0.1, WorldPoint::new(0.0, 0.0));
+        let mut map = OccupancyGrid::unknown(g);
+        let first = remembered.predict_free(&map).expect("first");
+        assert_eq!(remembered.predict_free(&map).expect("again"), first);
+        assert_eq!(inner.passes.load(Ordering::SeqCst), 1);
+        map.set(aim_mapping::Cell::new(1, 1), CellState::Free);
+        let other = remembered.predict_free(&map).expect("other map");
+        assert_eq!(inner.passes.load(Ordering::SeqCst), 2);
+        assert_ne!(other, first, "a fresh pass, not the remembered answer");
+        assert_eq!(remembered.name(), "counting");
+    }
 }
