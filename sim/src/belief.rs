@@ -197,7 +197,7 @@ mod tests {
         fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
             let pass = self.passes.fetch_add(1, Ordering::SeqCst);
             Ok((0..joint.cells().len())
-                .map(|i| (i + pass) % 2 == 0)
+                .map(|i| (i + pass).is_multiple_of(2))
                 .collect())
         }
     }
