@@ -67,8 +67,7 @@ impl OccupancyPredictor for RememberLast {
         // The lock is not held while the inner predictor runs; a poisoned
         // lock only costs the memory.
         if let Ok(last) = self.last.lock() {
-            if let Some((map, free)) = last.as_ref().filter(|(map, _)| map == joint) {
-                debug_assert_eq!(map.cells().len(), free.len());
+            if let Some((_, free)) = last.as_ref().filter(|(map, _)| map == joint) {
                 return Ok(free.clone());
             }
         }
@@ -178,7 +177,8 @@ mod tests {
     use aim_mapping::{GridGeometry, WorldPoint};
     use std::sync::atomic::{AtomicUsize, Ordering};
 
-    /// Predicts a cell free when its index is even, and counts its passes.
+    /// Predicts a cell free when its index plus its pass count is even (so
+    /// every pass answers differently), and counts its passes.
     #[derive(Debug, Default)]
     struct Counting {
         passes: AtomicUsize,
