@@ -53,6 +53,12 @@ pub struct EvalArgs {
     /// nearest reachable ones (default 3).
     #[arg(long)]
     teacher_candidates: Option<usize>,
+    /// `predict-<planner>` rows: score every trial by its mean over this
+    /// many predicted worlds, thresholded at the midpoints of equal strata
+    /// of the predictor's free probability (2: 0.25 and 0.75; 3: 1/6, 1/2,
+    /// 5/6); the default is one world at the predictor's own threshold.
+    #[arg(long, requires = "predictor")]
+    predicted_worlds: Option<usize>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`).
     #[arg(long)]
@@ -90,6 +96,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         planner: PlannerConfig::default(),
         imagined_horizon_m: args.imagined_horizon_m,
         teacher_candidates: args.teacher_candidates,
+        predicted_worlds: args.predicted_worlds,
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

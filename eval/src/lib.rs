@@ -45,6 +45,9 @@ pub struct EvalOptions {
     /// Frontier clusters each robot of a teacher row tries besides the base
     /// proposal (`None`: [`TeacherConfig`]'s default).
     pub teacher_candidates: Option<usize>,
+    /// The predicted worlds each trial of a `predict-<base>` row is scored
+    /// over (`None`: [`TeacherConfig`]'s default, one).
+    pub predicted_worlds: Option<usize>,
     /// The map predictor of `predict-<base>` rows.
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
@@ -56,6 +59,7 @@ impl EvalOptions {
         Some(TeacherConfig {
             imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
             candidates: self.teacher_candidates.unwrap_or(t.candidates),
+            predicted_worlds: self.predicted_worlds.unwrap_or(t.predicted_worlds),
             ..t
         })
     }

@@ -1,7 +1,7 @@
 //! The rollout teacher's search as a planner that needs nothing but a
 //! planner's view: `lookahead-<base>` and `predict-<base>` build the world
 //! they roll out in from the view's joint map and poses
-//! ([`RolloutTeacher::world_from_view`]), so they run where the simulator's
+//! ([`RolloutTeacher::worlds_from_view`]), so they run where the simulator's
 //! episode does not exist (the planner service, the residual base of a
 //! learned planner). The rows that read the ground truth (`rollout-`,
 //! `peek-`) stay `aim eval` rows.
@@ -113,8 +113,8 @@ impl Planner for SearchPlanner {
     }
 
     fn decide(&mut self, view: &PlannerView<'_>) -> Decision {
-        let error = match self.teacher.world_from_view(view, self.env) {
-            Some(Ok(world)) => return self.teacher.search(view, &world).decision,
+        let error = match self.teacher.worlds_from_view(view, self.env) {
+            Some(Ok(worlds)) => return self.teacher.search_in(view, &worlds).decision,
             Some(Err(e)) => e.to_string(),
             None => "its world reads the ground truth".to_owned(),
         };

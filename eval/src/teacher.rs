@@ -83,6 +83,11 @@ pub struct TeacherConfig {
     /// range); [`RolloutWorld::Peeked`]: the ground truth is revealed this
     /// far; [`RolloutWorld::Predicted`]: the prediction is used this far.
     pub imagined_horizon_m: f64,
+    /// [`RolloutWorld::Predicted`]: every trial is scored by its mean over
+    /// this many predicted worlds, thresholded at the midpoints of equal
+    /// strata of the free probability ([`aim_sim::world_thresholds`]); 1 is
+    /// one world at the predictor's own threshold.
+    pub predicted_worlds: usize,
 }
 
 impl Default for TeacherConfig {
@@ -93,6 +98,7 @@ impl Default for TeacherConfig {
             rollout_steps: 0,
             world: RolloutWorld::Truth,
             imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
+            predicted_worlds: 1,
         }
     }
 }
@@ -188,6 +194,13 @@ impl<'f> RolloutTeacher<'f> {
                 reason: format!("imagined_horizon_m: {e}"),
             }
         })?;
+        if cfg.predicted_worlds == 0 {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: "predicted_worlds is 0: a trial needs at least one world to be scored in"
+                    .into(),
+            });
+        }
         Ok(Self {
             cfg,
             planner,
@@ -289,47 +302,62 @@ impl<'f> RolloutTeacher<'f> {
         }
     }
 
+    /// The score of `decision` over `worlds`: the mean of its
+    /// [`RolloutTeacher::rollout`]s, one per world.
+    pub fn score(&self, worlds: &[ExplorationEnv], decision: &Decision) -> f64 {
+        let total: f64 = worlds.iter().map(|w| self.rollout(w, decision)).sum();
+        total / worlds.len() as f64
+    }
+
     /// The teacher's decision at `env`'s state, with every candidate's score.
     pub fn advise(&self, env: &ExplorationEnv) -> Advice {
         let view = env.view(false);
         let h = self.cfg.imagined_horizon_m;
-        let continued = match self.cfg.world {
-            RolloutWorld::Truth => None,
-            RolloutWorld::Imagined => Some(env.imagined(h)),
-            RolloutWorld::Peeked => Some(env.peeked(h)),
-            RolloutWorld::Predicted => Some(match &self.predictor {
-                Some(p) => env.predicted(h, p.as_ref()),
+        let worlds = match self.cfg.world {
+            RolloutWorld::Truth => return self.search(&view, env),
+            RolloutWorld::Imagined => env.imagined(h).map(|w| vec![w]),
+            RolloutWorld::Peeked => env.peeked(h).map(|w| vec![w]),
+            RolloutWorld::Predicted => match &self.predictor {
+                Some(p) => env.predicted_worlds(h, p.as_ref(), self.cfg.predicted_worlds),
                 None => Err(aim_sim::SimError::Prediction("no map predictor".into())),
-            }),
+            },
         };
-        let imagined = match continued.transpose() {
-            Ok(e) => e,
+        match worlds {
+            Ok(worlds) => self.search_in(&view, &worlds),
             // The horizon was checked in `with_factory` and the predictor's
             // grid and horizon in `check`, so this fails only when a
             // believed pose is off the known free space (pose noise), or a
             // prediction fails inside candle: the base proposal is then the
             // advice, unscored (`rollouts == 0` marks it).
-            Err(_) => return self.unscored(&view),
-        };
-        self.search(&view, imagined.as_ref().unwrap_or(env))
+            Err(_) => self.unscored(&view),
+        }
     }
 
-    /// The world a search planner deployed without the simulator rolls out
-    /// in: built from `view` alone for [`RolloutWorld::Imagined`] and
-    /// [`RolloutWorld::Predicted`] ([`ExplorationEnv::imagined_from`],
-    /// [`ExplorationEnv::predicted_from`]); `None` for the worlds that read
-    /// the simulator's ground truth.
-    pub fn world_from_view(
+    /// The worlds a search planner deployed without the simulator rolls out
+    /// in: built from `view` alone for [`RolloutWorld::Imagined`] (one) and
+    /// [`RolloutWorld::Predicted`] (`predicted_worlds` of them)
+    /// ([`ExplorationEnv::imagined_from`],
+    /// [`ExplorationEnv::predicted_worlds_from`]); `None` for the worlds
+    /// that read the simulator's ground truth.
+    pub fn worlds_from_view(
         &self,
         view: &PlannerView<'_>,
         env: aim_sim::EnvConfig,
-    ) -> Option<Result<ExplorationEnv, aim_sim::SimError>> {
+    ) -> Option<Result<Vec<ExplorationEnv>, aim_sim::SimError>> {
         let h = self.cfg.imagined_horizon_m;
         match self.cfg.world {
             RolloutWorld::Truth | RolloutWorld::Peeked => None,
-            RolloutWorld::Imagined => Some(ExplorationEnv::imagined_from(view, h, env)),
+            RolloutWorld::Imagined => {
+                Some(ExplorationEnv::imagined_from(view, h, env).map(|w| vec![w]))
+            }
             RolloutWorld::Predicted => Some(match &self.predictor {
-                Some(p) => ExplorationEnv::predicted_from(view, h, p.as_ref(), env),
+                Some(p) => ExplorationEnv::predicted_worlds_from(
+                    view,
+                    h,
+                    p.as_ref(),
+                    self.cfg.predicted_worlds,
+                    env,
+                ),
                 None => Err(aim_sim::SimError::Prediction("no map predictor".into())),
             }),
         }
@@ -352,8 +380,14 @@ impl<'f> RolloutTeacher<'f> {
     /// be `view`'s): what [`RolloutTeacher::advise`] does once it has the
     /// world its config names.
     pub fn search(&self, view: &PlannerView<'_>, env: &ExplorationEnv) -> Advice {
+        self.search_in(view, std::slice::from_ref(env))
+    }
+
+    /// [`RolloutTeacher::search`] with every trial scored over `worlds`
+    /// ([`RolloutTeacher::score`]; at least one, all with `view`'s robots).
+    pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
         let mut decision = self.base().decide(view);
-        let base_score = self.rollout(env, &decision);
+        let base_score = self.score(worlds, &decision);
         let mut best = base_score;
         let mut rollouts = 1;
         let mut robots = Vec::with_capacity(decision.len());
@@ -378,7 +412,7 @@ impl<'f> RolloutTeacher<'f> {
             for c in near {
                 let mut trial = decision.clone();
                 trial[r] = view.goal_for(c);
-                let s = self.rollout(env, &trial);
+                let s = self.score(worlds, &trial);
                 rollouts += 1;
                 scores.push((c, s));
                 if s < best {

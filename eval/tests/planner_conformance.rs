@@ -27,6 +27,7 @@ fn same_seeds_give_the_same_csv() {
         planner: PlannerConfig::default(),
         imagined_horizon_m: None,
         teacher_candidates: None,
+        predicted_worlds: None,
         predictor: None,
     };
     let run = || {

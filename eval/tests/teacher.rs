@@ -356,6 +356,16 @@ struct Fixed {
     resolution_m: f64,
 }
 
+/// Whether each cell of `world` is truly free: a perfect predictor's answer.
+fn truly_free(world: &World) -> Vec<bool> {
+    world
+        .truth
+        .cells()
+        .iter()
+        .map(|&c| c == aim_mapping::CellState::Free)
+        .collect()
+}
+
 impl Fixed {
     fn new(free: Vec<bool>) -> Self {
         Self {
@@ -392,12 +402,7 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
     use aim_mapping::CellState;
     let (world, _starts, _cfg, a) = first_scans();
     let h = TeacherConfig::default().imagined_horizon_m;
-    let truth: Vec<bool> = world
-        .truth
-        .cells()
-        .iter()
-        .map(|&c| c == CellState::Free)
-        .collect();
+    let truth = truly_free(&world);
     let n = truth.len();
     let perfect = Fixed::new(truth);
     assert_eq!(
@@ -467,6 +472,100 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
     assert!(p.rollouts > 1);
 }
 
+/// Says every cell is free with probability one half.
+#[derive(Debug)]
+struct Halves;
+
+impl aim_sim::OccupancyPredictor for Halves {
+    fn name(&self) -> &str {
+        "halves"
+    }
+    fn horizon_m(&self) -> f64 {
+        TeacherConfig::default().imagined_horizon_m
+    }
+    fn resolution_m(&self) -> f64 {
+        aim_sim::world::WORLD_RESOLUTION_M
+    }
+    fn predict_free(
+        &self,
+        joint: &aim_mapping::OccupancyGrid,
+    ) -> Result<Vec<bool>, aim_sim::SimError> {
+        Ok(vec![false; joint.cells().len()])
+    }
+    fn free_probability(
+        &self,
+        joint: &aim_mapping::OccupancyGrid,
+    ) -> Result<Vec<f32>, aim_sim::SimError> {
+        Ok(vec![0.5; joint.cells().len()])
+    }
+}
+
+/// Several predicted worlds: the thresholds are the strata's midpoints, so a
+/// one-half belief gives the optimistic world (0.25) and the world with the
+/// whole band blocked (0.75); a certain predictor's worlds all agree; a
+/// trial's score is the mean of its rollouts over the worlds; zero worlds is
+/// refused.
+#[test]
+fn a_search_over_predicted_worlds_scores_the_mean_of_its_rollouts() {
+    let t = aim_sim::world_thresholds(3);
+    assert_eq!(t.len(), 3);
+    for (got, want) in t.iter().zip([1.0 / 6.0, 0.5, 5.0 / 6.0]) {
+        assert!((got - want).abs() < 1e-6, "{t:?}");
+    }
+    assert_eq!(aim_sim::world_thresholds(1), vec![0.5]);
+
+    let (world, _starts, _cfg, a) = first_scans();
+    let h = TeacherConfig::default().imagined_horizon_m;
+    let n = world.truth.cells().len();
+    let worlds = a.predicted_worlds(h, &Halves, 2).expect("two worlds");
+    assert_eq!(worlds.len(), 2);
+    let blocked = a
+        .predicted(h, &Fixed::new(vec![false; n]))
+        .expect("blocked band");
+    assert_eq!(
+        worlds[0].world().truth,
+        a.imagined(h).expect("imagined").world().truth
+    );
+    assert_eq!(worlds[1].world().truth, blocked.world().truth);
+    assert_ne!(worlds[0].world().truth, worlds[1].world().truth);
+    let truth = truly_free(&world);
+    let peeked = a.peeked(h).expect("peeked");
+    for w in a
+        .predicted_worlds(h, &Fixed::new(truth), 3)
+        .expect("three worlds")
+    {
+        assert_eq!(w.world().truth, peeked.world().truth);
+    }
+    assert!(a.predicted_worlds(h, &Halves, 0).is_err());
+
+    let cfg = TeacherConfig {
+        predicted_worlds: 2,
+        ..TeacherConfig::for_row("predict-coscan").expect("row")
+    };
+    let teacher = RolloutTeacher::new(cfg.clone(), planner_config())
+        .expect("teacher")
+        .with_predictor(Arc::new(Halves));
+    teacher.check().expect("a predictor");
+    let advice = teacher.advise(&a);
+    assert!(advice.rollouts > 1);
+    let each: Vec<f64> = worlds
+        .iter()
+        .map(|w| teacher.rollout(w, &advice.decision))
+        .collect();
+    assert_eq!(advice.score, (each[0] + each[1]) / 2.0);
+    assert_eq!(teacher.score(&worlds, &advice.decision), advice.score);
+    let Err(e) = RolloutTeacher::new(
+        TeacherConfig {
+            predicted_worlds: 0,
+            ..cfg
+        },
+        planner_config(),
+    ) else {
+        panic!("zero predicted worlds was accepted");
+    };
+    assert!(e.to_string().contains("predicted_worlds"), "{e}");
+}
+
 /// `aim eval --teacher-candidates 0`: a teacher row whose robots try nothing
 /// besides the base proposal drives exactly as its base planner.
 #[test]
@@ -481,6 +580,7 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         planner: planner_config(),
         imagined_horizon_m: None,
         teacher_candidates: candidates,
+        predicted_worlds: None,
         predictor: None,
     };
     let run = |o: &aim_eval::EvalOptions| {
@@ -579,19 +679,23 @@ fn a_search_decides_the_same_at_any_step_number() {
         planner_config(),
     )
     .expect("teacher");
-    let world = teacher
-        .world_from_view(&late_view, cfg)
+    let mut worlds = teacher
+        .worlds_from_view(&late_view, cfg)
         .expect("a world from the view")
         .expect("built");
+    assert_eq!(worlds.len(), 1);
+    let world = worlds.pop().expect("one world");
     assert_eq!(world.step_count(), 5_000);
     assert_eq!(world.config().max_steps, 5_000 + cfg.max_steps);
     assert!(!world.is_done());
     // Every trial scores the same steps to 95 % as at step 0.
     let early_view = a.view(false);
-    let early_world = teacher
-        .world_from_view(&early_view, cfg)
+    let mut worlds = teacher
+        .worlds_from_view(&early_view, cfg)
         .expect("a world from the view")
         .expect("built");
+    assert_eq!(worlds.len(), 1);
+    let early_world = worlds.pop().expect("one world");
     let (late, first) = (
         teacher.search(&late_view, &world),
         teacher.search(&early_view, &early_world),

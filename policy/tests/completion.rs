@@ -49,6 +49,7 @@ fn run(
         planner: PlannerConfig::default(),
         imagined_horizon_m: None,
         teacher_candidates: None,
+        predicted_worlds: None,
         predictor: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");

@@ -28,6 +28,19 @@ pub trait OccupancyPredictor: Send + Sync + std::fmt::Debug {
     /// predicted free. Only unknown cells' flags are read; a predictor sees
     /// nothing but `joint`.
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError>;
+
+    /// One probability per cell of `joint`, in its index order, that the
+    /// cell is free: the belief behind [`OccupancyPredictor::predict_free`]
+    /// before its threshold, which a search over several predicted worlds
+    /// reads ([`world_thresholds`]). The default is `predict_free` read as
+    /// certain (1 or 0).
+    fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
+        Ok(self
+            .predict_free(joint)?
+            .into_iter()
+            .map(|free| f32::from(u8::from(free)))
+            .collect())
+    }
 }
 
 /// A predictor that remembers its last map and answer, so two readers of
@@ -77,6 +90,24 @@ impl OccupancyPredictor for RememberLast {
         }
         Ok(free)
     }
+
+    /// Forwarded, not remembered: only the flags are shared between readers.
+    fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
+        self.inner.free_probability(joint)
+    }
+}
+
+/// The thresholds of `worlds` predicted worlds: the midpoints `(j + 1/2) /
+/// worlds` of equal strata of [0, 1]. A world keeps the cells whose free
+/// probability is above its threshold, so the worlds are a stratified
+/// sample of one uniform draw shared by every cell of a world: a cell is
+/// free in a share of them equal to its probability (to `1 / worlds`), and
+/// each world stays as coherent as one thresholded prediction (a doorway
+/// opens together with the room behind it). One world is the usual 0.5.
+pub fn world_thresholds(worlds: usize) -> Vec<f32> {
+    (0..worlds)
+        .map(|j| ((2 * j + 1) as f64 / (2 * worlds) as f64) as f32)
+        .collect()
 }
 
 /// The 4-connected breadth-first depth, in cells, of every unknown cell
@@ -101,15 +132,50 @@ pub(crate) fn predicted_belief(
 ) -> Result<OccupancyGrid, SimError> {
     crate::check_imagined_horizon(horizon_m)?;
     let free = predictor.predict_free(joint)?;
-    if free.len() != joint.cells().len() {
-        return Err(SimError::Prediction(format!(
-            "{} predicted {} cells for a joint map of {}",
-            predictor.name(),
-            free.len(),
-            joint.cells().len()
-        )));
-    }
+    check_answer(predictor, "flags", free.len(), joint)?;
     Ok(imagine(joint, horizon_m, |i| free[i]))
+}
+
+/// A predictor's answer has one `what` per cell of `joint`.
+fn check_answer(
+    predictor: &dyn OccupancyPredictor,
+    what: &str,
+    len: usize,
+    joint: &OccupancyGrid,
+) -> Result<(), SimError> {
+    if len == joint.cells().len() {
+        return Ok(());
+    }
+    Err(SimError::Prediction(format!(
+        "{} predicted {len} {what} for a joint map of {} cells",
+        predictor.name(),
+        joint.cells().len()
+    )))
+}
+
+/// `joint` with the band as `worlds` predicted worlds ([`world_thresholds`]
+/// over one [`OccupancyPredictor::free_probability`] pass). One world is
+/// [`predicted_belief`] (the predictor's own threshold). Zero worlds, a bad
+/// horizon, a failed prediction or one of the wrong size is an error.
+pub(crate) fn predicted_beliefs(
+    joint: &OccupancyGrid,
+    horizon_m: f64,
+    predictor: &dyn OccupancyPredictor,
+    worlds: usize,
+) -> Result<Vec<OccupancyGrid>, SimError> {
+    if worlds <= 1 {
+        if worlds == 0 {
+            return Err(SimError::Prediction("zero predicted worlds".into()));
+        }
+        return Ok(vec![predicted_belief(joint, horizon_m, predictor)?]);
+    }
+    crate::check_imagined_horizon(horizon_m)?;
+    let p = predictor.free_probability(joint)?;
+    check_answer(predictor, "probabilities", p.len(), joint)?;
+    Ok(world_thresholds(worlds)
+        .into_iter()
+        .map(|t| imagine(joint, horizon_m, |i| p[i] > t))
+        .collect())
 }
 
 /// The joint map with the unknown cells within `horizon_m` of a known free

@@ -20,7 +20,7 @@ use aim_planners::{PlannerView, Privileged};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::{imagine, predicted_belief, OccupancyPredictor};
+use crate::belief::{imagine, predicted_belief, predicted_beliefs, OccupancyPredictor};
 use crate::sensor::SensorConfig;
 use crate::{
     EpisodeMetrics, HorizonTracker, SimError, Simulator, World, NAV_INFLATION_M, ROBOT_RADIUS_M,
@@ -191,6 +191,22 @@ impl ExplorationEnv {
         self.continued_in(belief, "predicted")
     }
 
+    /// [`ExplorationEnv::predicted`] in `worlds` predicted worlds, one per
+    /// threshold of [`crate::world_thresholds`] over one probability pass
+    /// (one world: [`ExplorationEnv::predicted`] itself). Zero worlds is an
+    /// error.
+    pub fn predicted_worlds(
+        &self,
+        horizon_m: f64,
+        predictor: &dyn OccupancyPredictor,
+        worlds: usize,
+    ) -> Result<Vec<Self>, SimError> {
+        predicted_beliefs(&self.joint, horizon_m, predictor, worlds)?
+            .into_iter()
+            .map(|belief| self.continued_in(belief, "predicted"))
+            .collect()
+    }
+
     /// The episode a planner can simulate from what it sees: `view`'s joint
     /// map with the unknown cells within `horizon_m` of known free space
     /// imagined free (as [`ExplorationEnv::imagined`]), the robots at the
@@ -217,6 +233,20 @@ impl ExplorationEnv {
     ) -> Result<Self, SimError> {
         let belief = predicted_belief(view.joint, horizon_m, predictor)?;
         Self::believed(view, belief, "predicted", cfg)
+    }
+
+    /// [`ExplorationEnv::predicted_worlds`] from a planner's view.
+    pub fn predicted_worlds_from(
+        view: &PlannerView<'_>,
+        horizon_m: f64,
+        predictor: &dyn OccupancyPredictor,
+        worlds: usize,
+        cfg: EnvConfig,
+    ) -> Result<Vec<Self>, SimError> {
+        predicted_beliefs(view.joint, horizon_m, predictor, worlds)?
+            .into_iter()
+            .map(|belief| Self::believed(view, belief, "predicted", cfg))
+            .collect()
     }
 
     /// The episode state at `step` in `world` with the robots at `poses`

@@ -314,10 +314,12 @@ impl OccupancyPredictor for MapPredictor {
     }
 
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
-        let p = self
-            .free_probability(joint)
-            .map_err(|e| SimError::Prediction(e.to_string()))?;
+        let p = OccupancyPredictor::free_probability(self, joint)?;
         let t = self.meta.net.threshold;
         Ok(p.into_iter().map(|p| p > t).collect())
+    }
+
+    fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
+        MapPredictor::free_probability(self, joint).map_err(|e| SimError::Prediction(e.to_string()))
     }
 }
