@@ -105,7 +105,8 @@ pub trait Transport: Send + Sync {
     fn kind(&self) -> &'static str;
 
     /// This process's id on the transport (a Zenoh session's ZID, in
-    /// Zenoh's own text form; what ROS 2's graph tokens name a node by).
+    /// Zenoh's own text form: lowercase hex without leading zeros, so 1 to
+    /// 32 digits; what ROS 2's graph tokens name a node by).
     fn session_id(&self) -> String;
 
     fn publisher(&self, key: &str) -> Result<Box<dyn Publisher>, TransportError>;

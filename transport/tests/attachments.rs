@@ -17,7 +17,19 @@ fn a_zenoh_sample_carries_its_attachment() {
     let a = aim_transport::open(&listen).expect("listener");
     let b = aim_transport::open(&connect).expect("connector");
     assert_ne!(a.session_id(), b.session_id());
-    assert_eq!(a.session_id().len(), 32, "{}", a.session_id());
+    // Zenoh's text form of a ZID: its 128 bits in lowercase hex without
+    // leading zeros (uhlc's `{:x}`), so 1 to 32 digits; one in 16 random
+    // ZIDs has fewer than 32.
+    for id in [a.session_id(), b.session_id()] {
+        assert!(
+            (1..=32).contains(&id.len())
+                && !id.starts_with('0')
+                && id
+                    .bytes()
+                    .all(|c| c.is_ascii_digit() || (b'a'..=b'f').contains(&c)),
+            "{id}"
+        );
+    }
     let key = "0/robot1/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_64c1";
     let (tx, rx) = mpsc::channel();
     let _sub = b
