@@ -163,11 +163,10 @@ pub(crate) fn predicted_beliefs(
     predictor: &dyn OccupancyPredictor,
     worlds: usize,
 ) -> Result<Vec<OccupancyGrid>, SimError> {
-    if worlds <= 1 {
-        if worlds == 0 {
-            return Err(SimError::Prediction("zero predicted worlds".into()));
-        }
-        return Ok(vec![predicted_belief(joint, horizon_m, predictor)?]);
+    match worlds {
+        0 => return Err(SimError::Prediction("zero predicted worlds".into())),
+        1 => return Ok(vec![predicted_belief(joint, horizon_m, predictor)?]),
+        _ => {}
     }
     crate::check_imagined_horizon(horizon_m)?;
     let p = predictor.free_probability(joint)?;
