@@ -59,6 +59,12 @@ pub struct EvalArgs {
     /// 5/6); the default is one world at the predictor's own threshold.
     #[arg(long, requires = "predictor")]
     predicted_worlds: Option<usize>,
+    /// Teacher rows: what a rollout is scored by: `total` (steps to 95 %
+    /// coverage of its world, the default), `remaining` (steps to 95 % of
+    /// what was unexplored at the decision) or `area` (the area under the
+    /// uncovered share of that space, in steps).
+    #[arg(long)]
+    rollout_target: Option<aim_eval::RolloutTarget>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`).
     #[arg(long)]
@@ -97,6 +103,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         imagined_horizon_m: args.imagined_horizon_m,
         teacher_candidates: args.teacher_candidates,
         predicted_worlds: args.predicted_worlds,
+        rollout_target: args.rollout_target,
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

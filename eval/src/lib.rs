@@ -17,8 +17,8 @@ pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use search::{deployable, SearchPlanner, WithSearch};
 pub use teacher::{
-    row_base, Advice, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX, PEEK_PREFIX,
-    PREDICT_PREFIX, TEACHER_PREFIX,
+    row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX,
+    PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -48,6 +48,9 @@ pub struct EvalOptions {
     /// The predicted worlds each trial of a `predict-<base>` row is scored
     /// over (`None`: [`TeacherConfig`]'s default, one).
     pub predicted_worlds: Option<usize>,
+    /// What a teacher row's rollouts are scored by (`None`:
+    /// [`TeacherConfig`]'s default, steps to 95 % coverage).
+    pub rollout_target: Option<RolloutTarget>,
     /// The map predictor of `predict-<base>` rows.
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
@@ -60,6 +63,7 @@ impl EvalOptions {
             imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
             candidates: self.teacher_candidates.unwrap_or(t.candidates),
             predicted_worlds: self.predicted_worlds.unwrap_or(t.predicted_worlds),
+            target: self.rollout_target.unwrap_or(t.target),
             ..t
         })
     }

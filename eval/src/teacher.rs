@@ -55,6 +55,40 @@ pub enum RolloutWorld {
     Predicted,
 }
 
+/// What a rollout is scored by.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutTarget {
+    /// Steps until the rollout's world is 95 % covered (the T95 metric; in
+    /// a world built from the joint map, 95 % of the known space plus the
+    /// band, which the known space alone may nearly reach).
+    #[default]
+    Total,
+    /// Steps until 95 % of what was unexplored at the decision is covered:
+    /// the same 95 % of the band whether the known space is small or large.
+    Remaining,
+    /// The area under the rollout's uncovered share of that same remaining
+    /// space, in steps (each step adds the share still uncovered after it),
+    /// until it is 95 % covered: a trial that covers most of the band early
+    /// beats one that covers it late, even when both finish together.
+    Area,
+}
+
+impl std::str::FromStr for RolloutTarget {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "total" => Ok(Self::Total),
+            "remaining" => Ok(Self::Remaining),
+            "area" => Ok(Self::Area),
+            other => Err(format!(
+                "unknown rollout target {other:?} (total, remaining or area)"
+            )),
+        }
+    }
+}
+
 /// `aim eval` rows of the teacher: `rollout-<base>` on the ground truth.
 pub const TEACHER_PREFIX: &str = "rollout-";
 /// `lookahead-<base>`: the teacher in the imagined world.
@@ -88,6 +122,8 @@ pub struct TeacherConfig {
     /// strata of the free probability ([`aim_sim::world_thresholds`]); 1 is
     /// one world at the predictor's own threshold.
     pub predicted_worlds: usize,
+    /// What each rollout is scored by.
+    pub target: RolloutTarget,
 }
 
 impl Default for TeacherConfig {
@@ -99,6 +135,7 @@ impl Default for TeacherConfig {
             world: RolloutWorld::Truth,
             imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
             predicted_worlds: 1,
+            target: RolloutTarget::Total,
         }
     }
 }
@@ -265,10 +302,11 @@ impl<'f> RolloutTeacher<'f> {
             .expect("the base planner was checked in RolloutTeacher::with_factory")
     }
 
-    /// Steps from `env`'s state, after one decision with `decision`, until the
-    /// base planner reaches 95 % coverage; an episode that ends or hits the
-    /// rollout cap below it scores its steps plus the shortfall times the step
-    /// limit.
+    /// The score of a rollout of the base planner from `env`'s state after
+    /// one decision with `decision`, by the config's [`RolloutTarget`]:
+    /// with [`RolloutTarget::Total`], the steps until 95 % coverage; an
+    /// episode that ends or hits the rollout cap below its target scores its
+    /// score so far plus the shortfall times the step limit.
     ///
     /// `env` is where the rollout runs: [`RolloutTeacher::advise`] passes the
     /// episode itself, its imagined or its peeked twin, as the config says.
@@ -279,20 +317,36 @@ impl<'f> RolloutTeacher<'f> {
             0 => u64::MAX,
             n => start + n,
         };
+        let start_coverage = sim.coverage();
+        let (target, remaining) = match self.cfg.target {
+            RolloutTarget::Total => (ROLLOUT_TARGET_COVERAGE, 1.0 - start_coverage),
+            RolloutTarget::Remaining | RolloutTarget::Area => (
+                start_coverage + ROLLOUT_TARGET_COVERAGE * (1.0 - start_coverage),
+                1.0 - start_coverage,
+            ),
+        };
         let mut base = self.base();
         let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
+        let mut area = 0.0;
         loop {
             if sim.step(&goals).is_err() {
                 return f64::INFINITY;
             }
             let step = sim.step_count();
             let coverage = sim.coverage();
-            if coverage >= ROLLOUT_TARGET_COVERAGE {
-                return (step - start) as f64;
+            if remaining > 0.0 {
+                area += ((1.0 - coverage) / remaining).max(0.0);
+            }
+            let score = match self.cfg.target {
+                RolloutTarget::Total | RolloutTarget::Remaining => (step - start) as f64,
+                RolloutTarget::Area => area,
+            };
+            if coverage >= target {
+                return score;
             }
             if sim.is_done() || step >= cap {
                 let limit = sim.config().max_steps as f64;
-                return (step - start) as f64 + (ROLLOUT_TARGET_COVERAGE - coverage) * limit;
+                return score + (target - coverage) * limit;
             }
             goals = base
                 .decide(&sim.view(false))

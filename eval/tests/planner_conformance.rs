@@ -28,6 +28,7 @@ fn same_seeds_give_the_same_csv() {
         imagined_horizon_m: None,
         teacher_candidates: None,
         predicted_worlds: None,
+        rollout_target: None,
         predictor: None,
     };
     let run = || {

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use aim_eval::{RolloutTeacher, RolloutWorld, TeacherConfig};
+use aim_eval::{RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig};
 use aim_mapping::generator::SizeClass;
 use aim_planners::PlannerConfig;
 use aim_sim::{EnvConfig, ExplorationEnv, World};
@@ -76,6 +76,81 @@ fn the_base_proposal_rollout_is_the_base_planners_episode() {
     assert!(e.coverage() >= 0.95, "the base planner reaches 95 %");
     let steps = e.step_count() - start.step_count();
     assert_eq!(predicted, steps as f64);
+}
+
+#[test]
+fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
+    // In the peeked world, mid-episode: the known space is a large share of
+    // that world, so 95 % of it is near and 95 % of the rest is farther.
+    let mut e = env(SizeClass::Medium, 2, 3);
+    let mut base = aim_planners::classical("coscan", planner_config()).expect("coscan");
+    for _ in 0..6 {
+        let goals: Vec<_> = base
+            .decide(&e.view(false))
+            .iter()
+            .map(|g| g.target)
+            .collect();
+        e.step(&goals).expect("step");
+    }
+    let world = e.peeked(3.0).expect("peeked");
+    let start_coverage = world.coverage();
+    assert!(
+        start_coverage > 0.3 && start_coverage < 0.95,
+        "{start_coverage}"
+    );
+    let decision = base.decide(&world.view(false));
+    let teacher = |target| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                target,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let score = |target| teacher(target).rollout(&world, &decision);
+
+    // Step the base planner by hand: the steps to 95 % of the world and to
+    // 95 % of what was unexplored, and the area under the uncovered share.
+    let goal_coverage = start_coverage + 0.95 * (1.0 - start_coverage);
+    let (mut to_total, mut to_remaining, mut area) = (None, None, 0.0);
+    let mut sim = world.clone();
+    let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
+    while to_remaining.is_none() {
+        sim.step(&goals).expect("step");
+        assert!(!sim.is_done() || sim.coverage() >= goal_coverage);
+        let steps = (sim.step_count() - world.step_count()) as f64;
+        area += (1.0 - sim.coverage()) / (1.0 - start_coverage);
+        if to_total.is_none() && sim.coverage() >= 0.95 {
+            to_total = Some(steps);
+        }
+        if sim.coverage() >= goal_coverage {
+            to_remaining = Some(steps);
+        }
+        goals = base
+            .decide(&sim.view(false))
+            .iter()
+            .map(|g| g.target)
+            .collect();
+    }
+    let (to_total, to_remaining) = (to_total.expect("95 %"), to_remaining.expect("reached"));
+    assert_eq!(score(RolloutTarget::Total), to_total);
+    assert_eq!(score(RolloutTarget::Remaining), to_remaining);
+    assert!(to_remaining > to_total, "{to_remaining} vs {to_total}");
+    let by_area = score(RolloutTarget::Area);
+    assert!((by_area - area).abs() < 1e-9, "{by_area} vs {area}");
+    // Each step adds a share below one: the area is below the steps.
+    assert!(by_area > 0.0 && by_area < to_remaining);
+
+    for (text, target) in [
+        ("total", RolloutTarget::Total),
+        ("remaining", RolloutTarget::Remaining),
+        ("area", RolloutTarget::Area),
+    ] {
+        assert_eq!(text.parse::<RolloutTarget>(), Ok(target));
+    }
+    assert!("t95".parse::<RolloutTarget>().is_err());
 }
 
 #[test]
@@ -581,6 +656,7 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         imagined_horizon_m: None,
         teacher_candidates: candidates,
         predicted_worlds: None,
+        rollout_target: None,
         predictor: None,
     };
     let run = |o: &aim_eval::EvalOptions| {

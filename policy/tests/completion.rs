@@ -50,6 +50,7 @@ fn run(
         imagined_horizon_m: None,
         teacher_candidates: None,
         predicted_worlds: None,
+        rollout_target: None,
         predictor: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
