@@ -61,10 +61,16 @@ pub struct EvalArgs {
     predicted_worlds: Option<usize>,
     /// Teacher rows: what a rollout is scored by: `total` (steps to 95 %
     /// coverage of its world, the default), `remaining` (steps to 95 % of
-    /// what was unexplored at the decision) or `area` (the area under the
-    /// uncovered share of that space, in steps).
+    /// what was unexplored at the decision), `area` (the area under the
+    /// uncovered share of that space, in steps) or `decision-area` (that
+    /// area counted in the rollout's decisions).
     #[arg(long)]
     rollout_target: Option<aim_eval::RolloutTarget>,
+    /// `--rollout-target area` / `decision-area`: the area's k-th term (the
+    /// rollout's k-th step / decision) weighs this to the power k - 1, in
+    /// (0, 1] (default 1).
+    #[arg(long)]
+    area_discount: Option<f64>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`).
     #[arg(long)]
@@ -104,6 +110,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         teacher_candidates: args.teacher_candidates,
         predicted_worlds: args.predicted_worlds,
         rollout_target: args.rollout_target,
+        area_discount: args.area_discount,
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

@@ -72,6 +72,10 @@ pub enum RolloutTarget {
     /// until it is 95 % covered: a trial that covers most of the band early
     /// beats one that covers it late, even when both finish together.
     Area,
+    /// [`RolloutTarget::Area`] counted in the rollout's decisions, not its
+    /// steps: each decision adds the share still uncovered after its
+    /// planning horizon, however many steps the horizon took.
+    DecisionArea,
 }
 
 impl std::str::FromStr for RolloutTarget {
@@ -82,8 +86,9 @@ impl std::str::FromStr for RolloutTarget {
             "total" => Ok(Self::Total),
             "remaining" => Ok(Self::Remaining),
             "area" => Ok(Self::Area),
+            "decision-area" => Ok(Self::DecisionArea),
             other => Err(format!(
-                "unknown rollout target {other:?} (total, remaining or area)"
+                "unknown rollout target {other:?} (total, remaining, area or decision-area)"
             )),
         }
     }
@@ -124,6 +129,10 @@ pub struct TeacherConfig {
     pub predicted_worlds: usize,
     /// What each rollout is scored by.
     pub target: RolloutTarget,
+    /// [`RolloutTarget::Area`] / [`RolloutTarget::DecisionArea`]: the
+    /// area's k-th term (the rollout's k-th step / decision) weighs
+    /// `area_discount^(k-1)`, in (0, 1] (1: every term alike).
+    pub area_discount: f64,
 }
 
 impl Default for TeacherConfig {
@@ -136,6 +145,7 @@ impl Default for TeacherConfig {
             imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
             predicted_worlds: 1,
             target: RolloutTarget::Total,
+            area_discount: 1.0,
         }
     }
 }
@@ -231,6 +241,12 @@ impl<'f> RolloutTeacher<'f> {
                 reason: format!("imagined_horizon_m: {e}"),
             }
         })?;
+        if !(cfg.area_discount > 0.0 && cfg.area_discount <= 1.0) {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: format!("area_discount {} must be in (0, 1]", cfg.area_discount),
+            });
+        }
         if cfg.predicted_worlds == 0 {
             return Err(PlannerError::Failed {
                 planner: "rollout teacher",
@@ -320,26 +336,39 @@ impl<'f> RolloutTeacher<'f> {
         let start_coverage = sim.coverage();
         let (target, remaining) = match self.cfg.target {
             RolloutTarget::Total => (ROLLOUT_TARGET_COVERAGE, 1.0 - start_coverage),
-            RolloutTarget::Remaining | RolloutTarget::Area => (
+            RolloutTarget::Remaining | RolloutTarget::Area | RolloutTarget::DecisionArea => (
                 start_coverage + ROLLOUT_TARGET_COVERAGE * (1.0 - start_coverage),
                 1.0 - start_coverage,
             ),
         };
         let mut base = self.base();
         let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
-        let mut area = 0.0;
+        let (mut area, mut weight, mut last) = (0.0, 1.0, start);
         loop {
             if sim.step(&goals).is_err() {
                 return f64::INFINITY;
             }
             let step = sim.step_count();
             let coverage = sim.coverage();
-            if remaining > 0.0 {
-                area += ((1.0 - coverage) / remaining).max(0.0);
+            let uncovered = if remaining > 0.0 {
+                ((1.0 - coverage) / remaining).max(0.0)
+            } else {
+                0.0
+            };
+            // The weights of this horizon's terms: one per step (`Area`) or
+            // one for the decision (`DecisionArea`), discounted in turn.
+            let terms = match self.cfg.target {
+                RolloutTarget::DecisionArea => 1,
+                _ => step - last,
+            };
+            for _ in 0..terms {
+                area += weight * uncovered;
+                weight *= self.cfg.area_discount;
             }
+            last = step;
             let score = match self.cfg.target {
                 RolloutTarget::Total | RolloutTarget::Remaining => (step - start) as f64,
-                RolloutTarget::Area => area,
+                RolloutTarget::Area | RolloutTarget::DecisionArea => area,
             };
             if coverage >= target {
                 return score;

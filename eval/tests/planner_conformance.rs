@@ -29,6 +29,7 @@ fn same_seeds_give_the_same_csv() {
         teacher_candidates: None,
         predicted_worlds: None,
         rollout_target: None,
+        area_discount: None,
         predictor: None,
     };
     let run = || {

@@ -112,16 +112,21 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
     let score = |target| teacher(target).rollout(&world, &decision);
 
     // Step the base planner by hand: the steps to 95 % of the world and to
-    // 95 % of what was unexplored, and the area under the uncovered share.
+    // 95 % of what was unexplored, and the area under the uncovered share
+    // counted in steps and in decisions.
     let goal_coverage = start_coverage + 0.95 * (1.0 - start_coverage);
-    let (mut to_total, mut to_remaining, mut area) = (None, None, 0.0);
+    let (mut to_total, mut to_remaining) = (None, None);
+    let (mut area, mut decision_area, mut last) = (0.0, 0.0, world.step_count());
     let mut sim = world.clone();
     let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
     while to_remaining.is_none() {
         sim.step(&goals).expect("step");
         assert!(!sim.is_done() || sim.coverage() >= goal_coverage);
         let steps = (sim.step_count() - world.step_count()) as f64;
-        area += (1.0 - sim.coverage()) / (1.0 - start_coverage);
+        let uncovered = (1.0 - sim.coverage()) / (1.0 - start_coverage);
+        area += uncovered * (sim.step_count() - last) as f64;
+        decision_area += uncovered;
+        last = sim.step_count();
         if to_total.is_none() && sim.coverage() >= 0.95 {
             to_total = Some(steps);
         }
@@ -142,11 +147,35 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
     assert!((by_area - area).abs() < 1e-9, "{by_area} vs {area}");
     // Each step adds a share below one: the area is below the steps.
     assert!(by_area > 0.0 && by_area < to_remaining);
+    let by_decisions = score(RolloutTarget::DecisionArea);
+    assert!((by_decisions - decision_area).abs() < 1e-9);
+    // A horizon takes more than one step: fewer terms than the steps'.
+    assert!(by_decisions > 0.0 && by_decisions < by_area);
+    // A discount weighs the later terms less.
+    let discounted = RolloutTeacher::new(
+        TeacherConfig {
+            target: RolloutTarget::Area,
+            area_discount: 0.9,
+            ..TeacherConfig::default()
+        },
+        planner_config(),
+    )
+    .expect("teacher")
+    .rollout(&world, &decision);
+    assert!(discounted > 0.0 && discounted < by_area);
+    for bad in [0.0, 1.5, f64::NAN] {
+        let cfg = TeacherConfig {
+            area_discount: bad,
+            ..TeacherConfig::default()
+        };
+        assert!(RolloutTeacher::new(cfg, planner_config()).is_err(), "{bad}");
+    }
 
     for (text, target) in [
         ("total", RolloutTarget::Total),
         ("remaining", RolloutTarget::Remaining),
         ("area", RolloutTarget::Area),
+        ("decision-area", RolloutTarget::DecisionArea),
     ] {
         assert_eq!(text.parse::<RolloutTarget>(), Ok(target));
     }
@@ -657,6 +686,7 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         teacher_candidates: candidates,
         predicted_worlds: None,
         rollout_target: None,
+        area_discount: None,
         predictor: None,
     };
     let run = |o: &aim_eval::EvalOptions| {

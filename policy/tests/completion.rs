@@ -51,6 +51,7 @@ fn run(
         teacher_candidates: None,
         predicted_worlds: None,
         rollout_target: None,
+        area_discount: None,
         predictor: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
