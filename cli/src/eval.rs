@@ -53,6 +53,11 @@ pub struct EvalArgs {
     /// nearest reachable ones (default 3).
     #[arg(long)]
     teacher_candidates: Option<usize>,
+    /// Teacher rows: rounds of the robot-by-robot search; on a later round
+    /// each robot tries its candidates again against the others' kept
+    /// choices (default 1).
+    #[arg(long)]
+    teacher_passes: Option<usize>,
     /// `predict-<planner>` rows: score every trial by its mean over this
     /// many predicted worlds, thresholded at the midpoints of equal strata
     /// of the predictor's free probability (2: 0.25 and 0.75; 3: 1/6, 1/2,
@@ -108,6 +113,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         planner: PlannerConfig::default(),
         imagined_horizon_m: args.imagined_horizon_m,
         teacher_candidates: args.teacher_candidates,
+        teacher_passes: args.teacher_passes,
         predicted_worlds: args.predicted_worlds,
         rollout_target: args.rollout_target,
         area_discount: args.area_discount,

@@ -51,6 +51,8 @@ pub struct EvalOptions {
     /// What a teacher row's rollouts are scored by (`None`:
     /// [`TeacherConfig`]'s default, steps to 95 % coverage).
     pub rollout_target: Option<RolloutTarget>,
+    /// [`TeacherConfig::passes`] (`None`: its default, 1).
+    pub teacher_passes: Option<usize>,
     /// [`TeacherConfig::area_discount`] (`None`: its default, 1).
     pub area_discount: Option<f64>,
     /// The map predictor of `predict-<base>` rows.
@@ -67,6 +69,7 @@ impl EvalOptions {
             predicted_worlds: self.predicted_worlds.unwrap_or(t.predicted_worlds),
             target: self.rollout_target.unwrap_or(t.target),
             area_discount: self.area_discount.unwrap_or(t.area_discount),
+            passes: self.teacher_passes.unwrap_or(t.passes),
             ..t
         })
     }

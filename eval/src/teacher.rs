@@ -127,6 +127,11 @@ pub struct TeacherConfig {
     /// strata of the free probability ([`aim_sim::world_thresholds`]); 1 is
     /// one world at the predictor's own threshold.
     pub predicted_worlds: usize,
+    /// Rounds of the robot-by-robot search: on a later one each robot
+    /// tries its candidates again against the others' kept choices (a round
+    /// that changes nothing ends the search). The advice's per-robot scores
+    /// are the last round's.
+    pub passes: usize,
     /// What each rollout is scored by.
     pub target: RolloutTarget,
     /// [`RolloutTarget::Area`] / [`RolloutTarget::DecisionArea`]: the
@@ -144,6 +149,7 @@ impl Default for TeacherConfig {
             world: RolloutWorld::Truth,
             imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
             predicted_worlds: 1,
+            passes: 1,
             target: RolloutTarget::Total,
             area_discount: 1.0,
         }
@@ -245,6 +251,12 @@ impl<'f> RolloutTeacher<'f> {
             return Err(PlannerError::Failed {
                 planner: "rollout teacher",
                 reason: format!("area_discount {} must be in (0, 1]", cfg.area_discount),
+            });
+        }
+        if cfg.passes == 0 {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: "passes is 0: the search needs at least one round".into(),
             });
         }
         if cfg.predicted_worlds == 0 {
@@ -471,44 +483,61 @@ impl<'f> RolloutTeacher<'f> {
     pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
         let mut decision = self.base().decide(view);
         let base_score = self.score(worlds, &decision);
+        let proposals: Vec<Option<usize>> = decision
+            .iter()
+            .map(|g| {
+                g.cluster
+                    .and_then(|id| view.clusters.iter().position(|c| c.id == id))
+            })
+            .collect();
         let mut best = base_score;
         let mut rollouts = 1;
-        let mut robots = Vec::with_capacity(decision.len());
-        for r in 0..decision.len() {
-            let proposed = decision[r]
-                .cluster
-                .and_then(|id| view.clusters.iter().position(|c| c.id == id));
-            let mut scores = Vec::new();
-            if let Some(p) = proposed {
-                scores.push((p, best));
-            }
-            let mut near: Vec<usize> = (0..view.clusters.len())
-                .filter(|&c| view.reachable(r, c) && Some(c) != proposed)
-                .collect();
-            near.sort_by(|&a, &b| {
-                view.distance_m[r][a]
-                    .total_cmp(&view.distance_m[r][b])
-                    .then(a.cmp(&b))
-            });
-            near.truncate(self.cfg.candidates);
-            let mut chosen = proposed;
-            for c in near {
-                let mut trial = decision.clone();
-                trial[r] = view.goal_for(c);
-                let s = self.score(worlds, &trial);
-                rollouts += 1;
-                scores.push((c, s));
-                if s < best {
-                    best = s;
-                    chosen = Some(c);
-                    decision = trial;
+        let mut robots = Vec::new();
+        for _ in 0..self.cfg.passes {
+            let before = best;
+            robots = Vec::with_capacity(decision.len());
+            for r in 0..decision.len() {
+                // What the robot does now: the base proposal on the first
+                // pass, its kept choice on later ones.
+                let current = decision[r]
+                    .cluster
+                    .and_then(|id| view.clusters.iter().position(|c| c.id == id));
+                let mut scores = Vec::new();
+                if let Some(p) = current {
+                    scores.push((p, best));
                 }
+                let mut near: Vec<usize> = (0..view.clusters.len())
+                    .filter(|&c| view.reachable(r, c) && Some(c) != current)
+                    .collect();
+                near.sort_by(|&a, &b| {
+                    view.distance_m[r][a]
+                        .total_cmp(&view.distance_m[r][b])
+                        .then(a.cmp(&b))
+                });
+                near.truncate(self.cfg.candidates);
+                let mut chosen = current;
+                for c in near {
+                    let mut trial = decision.clone();
+                    trial[r] = view.goal_for(c);
+                    let s = self.score(worlds, &trial);
+                    rollouts += 1;
+                    scores.push((c, s));
+                    if s < best {
+                        best = s;
+                        chosen = Some(c);
+                        decision = trial;
+                    }
+                }
+                robots.push(RobotAdvice {
+                    scores,
+                    chosen,
+                    proposal: proposals[r],
+                });
             }
-            robots.push(RobotAdvice {
-                scores,
-                chosen,
-                proposal: proposed,
-            });
+            // A round that kept every robot's choice leaves the next the same.
+            if best >= before {
+                break;
+            }
         }
         Advice {
             decision,

@@ -30,6 +30,7 @@ fn same_seeds_give_the_same_csv() {
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_passes: None,
         predictor: None,
     };
     let run = || {

@@ -218,6 +218,49 @@ fn the_teacher_never_scores_worse_than_its_base() {
 }
 
 #[test]
+fn a_second_round_of_the_search_keeps_the_first_or_improves_it() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let teacher = |passes| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                candidates: 2,
+                passes,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let (one, two) = (teacher(1), teacher(2));
+    let mut improved = 0;
+    for _ in 0..6 {
+        if e.is_done() {
+            break;
+        }
+        let (a, b) = (one.advise(&e), two.advise(&e));
+        // The second round starts from the first round's decision.
+        assert_eq!(a.base_score, b.base_score);
+        assert!(b.score <= a.score, "{} > {}", b.score, a.score);
+        assert!(b.rollouts >= a.rollouts);
+        if b.score < a.score {
+            improved += 1;
+            assert!(b.rollouts > a.rollouts);
+        } else {
+            assert_eq!(a.decision, b.decision);
+        }
+        assert_eq!(two.rollout(&e, &b.decision), b.score);
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    eprintln!("the second round improved {improved} of the decisions");
+    let cfg = TeacherConfig {
+        passes: 0,
+        ..TeacherConfig::default()
+    };
+    assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
+}
+
+#[test]
 fn an_unknown_base_planner_is_an_error() {
     let cfg = TeacherConfig {
         base: "oracle".into(),
@@ -687,6 +730,7 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_passes: None,
         predictor: None,
     };
     let run = |o: &aim_eval::EvalOptions| {

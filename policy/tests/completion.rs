@@ -52,6 +52,7 @@ fn run(
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_passes: None,
         predictor: None,
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
