@@ -65,10 +65,11 @@ pub struct EvalArgs {
     #[arg(long, requires = "predictor")]
     predicted_worlds: Option<usize>,
     /// Teacher rows: what a rollout is scored by: `total` (steps to 95 %
-    /// coverage of its world, the default), `remaining` (steps to 95 % of
-    /// what was unexplored at the decision), `area` (the area under the
-    /// uncovered share of that space, in steps) or `decision-area` (that
-    /// area counted in the rollout's decisions).
+    /// coverage of its world), `remaining` (steps to 95 % of what was
+    /// unexplored at the decision), `area` (the area under the uncovered
+    /// share of that space, in steps) or `decision-area` (that area counted
+    /// in the rollout's decisions). Default: `area` for `predict-` rows,
+    /// `total` for the others.
     #[arg(long)]
     rollout_target: Option<aim_eval::RolloutTarget>,
     /// `--rollout-target area` / `decision-area`: the area's k-th term (the

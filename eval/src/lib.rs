@@ -48,8 +48,8 @@ pub struct EvalOptions {
     /// The predicted worlds each trial of a `predict-<base>` row is scored
     /// over (`None`: [`TeacherConfig`]'s default, one).
     pub predicted_worlds: Option<usize>,
-    /// What a teacher row's rollouts are scored by (`None`:
-    /// [`TeacherConfig`]'s default, steps to 95 % coverage).
+    /// What a teacher row's rollouts are scored by (`None`: the row's
+    /// world's default, [`RolloutWorld::default_target`]).
     pub rollout_target: Option<RolloutTarget>,
     /// [`TeacherConfig::passes`] (`None`: its default, 1).
     pub teacher_passes: Option<usize>,
@@ -67,7 +67,7 @@ impl EvalOptions {
             imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
             candidates: self.teacher_candidates.unwrap_or(t.candidates),
             predicted_worlds: self.predicted_worlds.unwrap_or(t.predicted_worlds),
-            target: self.rollout_target.unwrap_or(t.target),
+            target: self.rollout_target.or(t.target),
             area_discount: self.area_discount.unwrap_or(t.area_discount),
             passes: self.teacher_passes.unwrap_or(t.passes),
             ..t

@@ -55,6 +55,26 @@ pub enum RolloutWorld {
     Predicted,
 }
 
+impl RolloutWorld {
+    /// What a rollout in this world is scored by unless the config says:
+    /// [`RolloutTarget::Area`] in a predicted world, [`RolloutTarget::Total`]
+    /// elsewhere. A predicted world ends at the band, so 95 % of it is the
+    /// known space plus a share of the band that shrinks as the known space
+    /// grows; the area under the uncovered share of the band is the search's
+    /// fastest measured target there (session 18, BENCHMARKS "What a
+    /// rollout is scored by"). The truth keeps the T95 metric itself;
+    /// the imagined and peeked worlds were not measured with the area
+    /// in steps, so they keep the target they were measured with.
+    pub fn default_target(self) -> RolloutTarget {
+        match self {
+            RolloutWorld::Predicted => RolloutTarget::Area,
+            RolloutWorld::Truth | RolloutWorld::Imagined | RolloutWorld::Peeked => {
+                RolloutTarget::Total
+            }
+        }
+    }
+}
+
 /// What a rollout is scored by.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -132,8 +152,9 @@ pub struct TeacherConfig {
     /// that changes nothing ends the search). The advice's per-robot scores
     /// are the last round's.
     pub passes: usize,
-    /// What each rollout is scored by.
-    pub target: RolloutTarget,
+    /// What each rollout is scored by (`None`: the world's own,
+    /// [`RolloutWorld::default_target`]).
+    pub target: Option<RolloutTarget>,
     /// [`RolloutTarget::Area`] / [`RolloutTarget::DecisionArea`]: the
     /// area's k-th term (the rollout's k-th step / decision) weighs
     /// `area_discount^(k-1)`, in (0, 1] (1: every term alike).
@@ -150,7 +171,7 @@ impl Default for TeacherConfig {
             imagined_horizon_m: aim_sim::sensor::SensorConfig::default().range_m,
             predicted_worlds: 1,
             passes: 1,
-            target: RolloutTarget::Total,
+            target: None,
             area_discount: 1.0,
         }
     }
@@ -163,6 +184,12 @@ impl TeacherConfig {
             base: base.to_owned(),
             ..Self::default()
         }
+    }
+
+    /// What each rollout is scored by: the config's target, or its world's
+    /// default.
+    pub fn target(&self) -> RolloutTarget {
+        self.target.unwrap_or(self.world.default_target())
     }
 
     /// The teacher an `aim eval` row names (`rollout-<base>`,
@@ -346,7 +373,7 @@ impl<'f> RolloutTeacher<'f> {
             n => start + n,
         };
         let start_coverage = sim.coverage();
-        let (target, remaining) = match self.cfg.target {
+        let (target, remaining) = match self.cfg.target() {
             RolloutTarget::Total => (ROLLOUT_TARGET_COVERAGE, 1.0 - start_coverage),
             RolloutTarget::Remaining | RolloutTarget::Area | RolloutTarget::DecisionArea => (
                 start_coverage + ROLLOUT_TARGET_COVERAGE * (1.0 - start_coverage),
@@ -369,7 +396,7 @@ impl<'f> RolloutTeacher<'f> {
             };
             // The weights of this horizon's terms: one per step (`Area`) or
             // one for the decision (`DecisionArea`), discounted in turn.
-            let terms = match self.cfg.target {
+            let terms = match self.cfg.target() {
                 RolloutTarget::DecisionArea => 1,
                 _ => step - last,
             };
@@ -378,7 +405,7 @@ impl<'f> RolloutTeacher<'f> {
                 weight *= self.cfg.area_discount;
             }
             last = step;
-            let score = match self.cfg.target {
+            let score = match self.cfg.target() {
                 RolloutTarget::Total | RolloutTarget::Remaining => (step - start) as f64,
                 RolloutTarget::Area | RolloutTarget::DecisionArea => area,
             };

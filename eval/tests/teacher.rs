@@ -102,7 +102,7 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
     let teacher = |target| {
         RolloutTeacher::new(
             TeacherConfig {
-                target,
+                target: Some(target),
                 ..TeacherConfig::default()
             },
             planner_config(),
@@ -154,7 +154,7 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
     // A discount weighs the later terms less.
     let discounted = RolloutTeacher::new(
         TeacherConfig {
-            target: RolloutTarget::Area,
+            target: Some(RolloutTarget::Area),
             area_discount: 0.9,
             ..TeacherConfig::default()
         },
@@ -180,6 +180,23 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
         assert_eq!(text.parse::<RolloutTarget>(), Ok(target));
     }
     assert!("t95".parse::<RolloutTarget>().is_err());
+
+    // Each world's default: the area in a predicted world, T95 elsewhere.
+    let row = |name| TeacherConfig::for_row(name).expect(name).target();
+    assert_eq!(row("predict-coscan"), RolloutTarget::Area);
+    for name in ["rollout-coscan", "lookahead-coscan", "peek-coscan"] {
+        assert_eq!(row(name), RolloutTarget::Total, "{name}");
+    }
+    let predicted = TeacherConfig {
+        world: RolloutWorld::Predicted,
+        ..TeacherConfig::default()
+    };
+    assert_eq!(predicted.target(), RolloutTarget::Area);
+    let pinned = TeacherConfig {
+        target: Some(RolloutTarget::Total),
+        ..predicted
+    };
+    assert_eq!(pinned.target(), RolloutTarget::Total);
 }
 
 #[test]
@@ -608,8 +625,13 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
         ..Fixed::new(vec![true; n])
     };
     assert!(check(fine).contains("0.05 m"));
+    // The same search in the same world (a peek row scored as the predict
+    // row is: their worlds' default targets differ).
     let peek = RolloutTeacher::new(
-        TeacherConfig::for_row("peek-coscan").expect("row"),
+        TeacherConfig {
+            target: Some(row.target()),
+            ..TeacherConfig::for_row("peek-coscan").expect("row")
+        },
         planner_config(),
     )
     .expect("teacher");
