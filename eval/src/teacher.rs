@@ -77,7 +77,7 @@ impl RolloutWorld {
 
 /// What a rollout is scored by.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum RolloutTarget {
     /// Steps until the rollout's world is 95 % covered (the T95 metric; in
     /// a world built from the joint map, 95 % of the known space plus the

@@ -178,6 +178,12 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
         ("decision-area", RolloutTarget::DecisionArea),
     ] {
         assert_eq!(text.parse::<RolloutTarget>(), Ok(target));
+        // A config file spells it as the command line does.
+        let json = format!("{text:?}");
+        assert_eq!(
+            serde_json::from_str::<RolloutTarget>(&json).ok(),
+            Some(target)
+        );
     }
     assert!("t95".parse::<RolloutTarget>().is_err());
 
