@@ -1,6 +1,7 @@
 """Paired T95 of two rows on the same episodes: mean T95 per size class and
 over all, the relative difference of the first to the second, a bootstrap
-95 % interval (2,000 resamples, seed 0) and how many episodes differ.
+95 % interval (2,000 resamples, seed 0), how many episodes differ, and the
+median T95s.
 
 usage: python3 benchmarks/eval-predict/pair_rows.py A=EPISODES.csv[:PLANNER] B=EPISODES.csv[:PLANNER]
 (PLANNER defaults to predict-coscan)"""
@@ -30,4 +31,4 @@ for grp in ['small', 'medium', 'large', None]:
     bs.sort()
     ma, mb = statistics.mean(x for x, _ in ps), statistics.mean(y for _, y in ps)
     differ = sum(1 for x, y in ps if x != y)
-    print(f"{la} vs {lb} {grp or 'all':7s} n={len(ps):2d} {ma:6.1f} vs {mb:6.1f} {100 * (ma / mb - 1):+5.1f}% [{bs[50]:+5.1f}, {bs[1949]:+5.1f}] ({differ} differ)")
+    print(f"{la} vs {lb} {grp or 'all':7s} n={len(ps):2d} {ma:6.1f} vs {mb:6.1f} {100 * (ma / mb - 1):+5.1f}% [{bs[50]:+5.1f}, {bs[1949]:+5.1f}] ({differ} differ; medians {statistics.median(x for x, _ in ps):g} vs {statistics.median(y for _, y in ps):g})")
