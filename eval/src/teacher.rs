@@ -76,13 +76,12 @@ impl RolloutWorld {
 }
 
 /// What a rollout is scored by.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RolloutTarget {
     /// Steps until the rollout's world is 95 % covered (the T95 metric; in
     /// a world built from the joint map, 95 % of the known space plus the
     /// band, which the known space alone may nearly reach).
-    #[default]
     Total,
     /// Steps until 95 % of what was unexplored at the decision is covered:
     /// the same 95 % of the band whether the known space is small or large.
@@ -225,8 +224,9 @@ pub fn row_base(name: &str) -> Option<&str> {
 /// One robot's tried goals and their rollout scores.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotAdvice {
-    /// `(cluster index in the view, steps to 95 % coverage)` per candidate,
-    /// the base proposal included; lower is better.
+    /// `(cluster index in the view, rollout score)` per candidate, the base
+    /// proposal included (steps to 95 % coverage, or the area of the
+    /// config's [`RolloutTarget`]); lower is better.
     pub scores: Vec<(usize, f64)>,
     /// The kept cluster (`None`: the robot holds).
     pub chosen: Option<usize>,
@@ -372,8 +372,9 @@ impl<'f> RolloutTeacher<'f> {
             0 => u64::MAX,
             n => start + n,
         };
+        let kind = self.cfg.target();
         let start_coverage = sim.coverage();
-        let (target, remaining) = match self.cfg.target() {
+        let (target, remaining) = match kind {
             RolloutTarget::Total => (ROLLOUT_TARGET_COVERAGE, 1.0 - start_coverage),
             RolloutTarget::Remaining | RolloutTarget::Area | RolloutTarget::DecisionArea => (
                 start_coverage + ROLLOUT_TARGET_COVERAGE * (1.0 - start_coverage),
@@ -396,7 +397,7 @@ impl<'f> RolloutTeacher<'f> {
             };
             // The weights of this horizon's terms: one per step (`Area`) or
             // one for the decision (`DecisionArea`), discounted in turn.
-            let terms = match self.cfg.target() {
+            let terms = match kind {
                 RolloutTarget::DecisionArea => 1,
                 _ => step - last,
             };
@@ -405,7 +406,7 @@ impl<'f> RolloutTeacher<'f> {
                 weight *= self.cfg.area_discount;
             }
             last = step;
-            let score = match self.cfg.target() {
+            let score = match kind {
                 RolloutTarget::Total | RolloutTarget::Remaining => (step - start) as f64,
                 RolloutTarget::Area | RolloutTarget::DecisionArea => area,
             };
@@ -510,13 +511,12 @@ impl<'f> RolloutTeacher<'f> {
     pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
         let mut decision = self.base().decide(view);
         let base_score = self.score(worlds, &decision);
-        let proposals: Vec<Option<usize>> = decision
-            .iter()
-            .map(|g| {
-                g.cluster
-                    .and_then(|id| view.clusters.iter().position(|c| c.id == id))
-            })
-            .collect();
+        // The view's index of the cluster a goal stands for.
+        let index = |g: &aim_planners::Goal| {
+            g.cluster
+                .and_then(|id| view.clusters.iter().position(|c| c.id == id))
+        };
+        let proposals: Vec<Option<usize>> = decision.iter().map(index).collect();
         let mut best = base_score;
         let mut rollouts = 1;
         let mut robots = Vec::new();
@@ -526,9 +526,7 @@ impl<'f> RolloutTeacher<'f> {
             for r in 0..decision.len() {
                 // What the robot does now: the base proposal on the first
                 // pass, its kept choice on later ones.
-                let current = decision[r]
-                    .cluster
-                    .and_then(|id| view.clusters.iter().position(|c| c.id == id));
+                let current = index(&decision[r]);
                 let mut scores = Vec::new();
                 if let Some(p) = current {
                     scores.push((p, best));
