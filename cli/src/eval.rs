@@ -77,6 +77,16 @@ pub struct EvalArgs {
     /// (0, 1] (default 1).
     #[arg(long)]
     area_discount: Option<f64>,
+    /// Teacher rows: other planners (comma-separated) whose whole
+    /// decisions are scored beside the base proposal; the robot-by-robot
+    /// search starts from the best of them (default: none).
+    #[arg(long, value_delimiter = ',')]
+    teacher_starts: Option<Vec<String>>,
+    /// Teacher rows: a rollout stops this many steps past the decision
+    /// (an `area` target then scores the area so far; the others add the
+    /// coverage shortfall times the step limit); default 0, no cap.
+    #[arg(long)]
+    rollout_steps: Option<u64>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`).
     #[arg(long)]
@@ -118,6 +128,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         predicted_worlds: args.predicted_worlds,
         rollout_target: args.rollout_target,
         area_discount: args.area_discount,
+        teacher_starts: args.teacher_starts.clone(),
+        rollout_steps: args.rollout_steps,
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

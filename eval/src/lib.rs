@@ -55,6 +55,10 @@ pub struct EvalOptions {
     pub teacher_passes: Option<usize>,
     /// [`TeacherConfig::area_discount`] (`None`: its default, 1).
     pub area_discount: Option<f64>,
+    /// [`TeacherConfig::starts`] (`None`: its default, none).
+    pub teacher_starts: Option<Vec<String>>,
+    /// [`TeacherConfig::rollout_steps`] (`None`: its default, 0: no cap).
+    pub rollout_steps: Option<u64>,
     /// The map predictor of `predict-<base>` rows.
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
@@ -70,6 +74,8 @@ impl EvalOptions {
             target: self.rollout_target.or(t.target),
             area_discount: self.area_discount.unwrap_or(t.area_discount),
             passes: self.teacher_passes.unwrap_or(t.passes),
+            starts: self.teacher_starts.clone().unwrap_or(t.starts.clone()),
+            rollout_steps: self.rollout_steps.unwrap_or(t.rollout_steps),
             ..t
         })
     }

@@ -25,6 +25,7 @@
 //! approximate policy iteration).
 
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
+use rayon::prelude::*;
 use std::sync::Arc;
 
 use aim_sim::{ExplorationEnv, OccupancyPredictor};
@@ -158,6 +159,11 @@ pub struct TeacherConfig {
     /// area's k-th term (the rollout's k-th step / decision) weighs
     /// `area_discount^(k-1)`, in (0, 1] (1: every term alike).
     pub area_discount: f64,
+    /// Other planners (names the factory knows, as `base`) whose whole
+    /// decisions are scored beside the base proposal before the
+    /// robot-by-robot search, which then starts from the best of them (the
+    /// base proposal on ties). Empty: the search starts from the base.
+    pub starts: Vec<String>,
 }
 
 impl Default for TeacherConfig {
@@ -172,6 +178,7 @@ impl Default for TeacherConfig {
             passes: 1,
             target: None,
             area_discount: 1.0,
+            starts: Vec::new(),
         }
     }
 }
@@ -266,8 +273,12 @@ impl<'f> RolloutTeacher<'f> {
         planner: PlannerConfig,
         factory: &'f dyn PlannerFactory,
     ) -> Result<Self, PlannerError> {
-        // Fail on an unknown base or a bad horizon now, not inside a rollout.
+        // Fail on an unknown base or start or a bad horizon now, not inside
+        // a rollout.
         factory.create(&cfg.base, planner)?;
+        for start in &cfg.starts {
+            factory.create(start, planner)?;
+        }
         aim_sim::check_imagined_horizon(cfg.imagined_horizon_m).map_err(|e| {
             PlannerError::Failed {
                 planner: "rollout teacher",
@@ -352,16 +363,24 @@ impl<'f> RolloutTeacher<'f> {
     }
 
     fn base(&self) -> Box<dyn Planner> {
+        self.planner_named(&self.cfg.base)
+    }
+
+    /// The base planner or one of the starts (checked in
+    /// [`RolloutTeacher::with_factory`]).
+    fn planner_named(&self, name: &str) -> Box<dyn Planner> {
         self.factory
-            .create(&self.cfg.base, self.planner)
-            .expect("the base planner was checked in RolloutTeacher::with_factory")
+            .create(name, self.planner)
+            .expect("the base planner and the starts were checked in RolloutTeacher::with_factory")
     }
 
     /// The score of a rollout of the base planner from `env`'s state after
     /// one decision with `decision`, by the config's [`RolloutTarget`]:
     /// with [`RolloutTarget::Total`], the steps until 95 % coverage; an
-    /// episode that ends or hits the rollout cap below its target scores its
-    /// score so far plus the shortfall times the step limit.
+    /// episode that ends below its target scores its score so far plus the
+    /// shortfall times the step limit, and so does a rollout that hits the
+    /// cap (`rollout_steps`), except that an area target's scores its area
+    /// so far (a finite-horizon area).
     ///
     /// `env` is where the rollout runs: [`RolloutTeacher::advise`] passes the
     /// episode itself, its imagined or its peeked twin, as the config says.
@@ -411,6 +430,12 @@ impl<'f> RolloutTeacher<'f> {
                 RolloutTarget::Area | RolloutTarget::DecisionArea => area,
             };
             if coverage >= target {
+                return score;
+            }
+            // An area rollout that reaches the cap scores the area so far:
+            // every trial that reaches it has as many terms.
+            let area_kind = matches!(kind, RolloutTarget::Area | RolloutTarget::DecisionArea);
+            if step >= cap && area_kind && !sim.is_done() {
                 return score;
             }
             if sim.is_done() || step >= cap {
@@ -519,13 +544,33 @@ impl<'f> RolloutTeacher<'f> {
         let proposals: Vec<Option<usize>> = decision.iter().map(index).collect();
         let mut best = base_score;
         let mut rollouts = 1;
+        // Other planners' whole decisions; the first strictly better one of
+        // the best score is where the search starts. Scored in parallel,
+        // kept in order, so the result is the sequential one.
+        let starts: Vec<(Decision, f64)> = self
+            .cfg
+            .starts
+            .par_iter()
+            .map(|name| {
+                let d = self.planner_named(name).decide(view);
+                let s = self.score(worlds, &d);
+                (d, s)
+            })
+            .collect();
+        for (d, s) in starts {
+            rollouts += 1;
+            if s < best {
+                best = s;
+                decision = d;
+            }
+        }
         let mut robots = Vec::new();
         for _ in 0..self.cfg.passes {
             let before = best;
             robots = Vec::with_capacity(decision.len());
             for r in 0..decision.len() {
-                // What the robot does now: the base proposal on the first
-                // pass, its kept choice on later ones.
+                // What the robot does now: the base proposal (or the best
+                // start) on the first pass, its kept choice on later ones.
                 let current = index(&decision[r]);
                 let mut scores = Vec::new();
                 if let Some(p) = current {
@@ -540,11 +585,22 @@ impl<'f> RolloutTeacher<'f> {
                         .then(a.cmp(&b))
                 });
                 near.truncate(self.cfg.candidates);
+                // Each trial changes robot `r` only, so the trials are
+                // independent: scored in parallel, compared in order.
+                let trials: Vec<(usize, Decision)> = near
+                    .into_iter()
+                    .map(|c| {
+                        let mut trial = decision.clone();
+                        trial[r] = view.goal_for(c);
+                        (c, trial)
+                    })
+                    .collect();
+                let trial_scores: Vec<f64> = trials
+                    .par_iter()
+                    .map(|(_, trial)| self.score(worlds, trial))
+                    .collect();
                 let mut chosen = current;
-                for c in near {
-                    let mut trial = decision.clone();
-                    trial[r] = view.goal_for(c);
-                    let s = self.score(worlds, &trial);
+                for ((c, trial), s) in trials.into_iter().zip(trial_scores) {
                     rollouts += 1;
                     scores.push((c, s));
                     if s < best {

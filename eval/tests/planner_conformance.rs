@@ -30,6 +30,8 @@ fn same_seeds_give_the_same_csv() {
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_starts: None,
+        rollout_steps: None,
         teacher_passes: None,
         predictor: None,
     };

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use aim_eval::{RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig};
 use aim_mapping::generator::SizeClass;
-use aim_planners::PlannerConfig;
+use aim_planners::{Classical, PlannerConfig, PlannerFactory};
 use aim_sim::{EnvConfig, ExplorationEnv, World};
 
 fn env(class: SizeClass, index: u64, robots: usize) -> ExplorationEnv {
@@ -281,6 +281,80 @@ fn a_second_round_of_the_search_keeps_the_first_or_improves_it() {
         ..TeacherConfig::default()
     };
     assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
+}
+
+#[test]
+fn a_search_from_other_planners_decisions_is_no_worse_than_any_of_them() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let cfg = |starts: &[&str]| TeacherConfig {
+        candidates: 2,
+        starts: starts.iter().map(|s| s.to_string()).collect(),
+        ..TeacherConfig::default()
+    };
+    let plain = RolloutTeacher::new(cfg(&[]), planner_config()).expect("teacher");
+    let started =
+        RolloutTeacher::new(cfg(&["hungarian", "nearest"]), planner_config()).expect("teacher");
+    let mut moved = 0;
+    for _ in 0..5 {
+        if e.is_done() {
+            break;
+        }
+        let (a, b) = (plain.advise(&e), started.advise(&e));
+        assert_eq!(
+            a.base_score, b.base_score,
+            "the base proposal is scored alike"
+        );
+        assert!(b.rollouts >= 3, "the base and one rollout per start");
+        // The search never ends above a start's decision or the base's.
+        let view = e.view(false);
+        for name in ["hungarian", "nearest"] {
+            let d = Classical
+                .create(name, planner_config())
+                .expect("planner")
+                .decide(&view);
+            let s = started.rollout(&e, &d);
+            assert!(b.score <= s, "{name}: {} > {s}", b.score);
+        }
+        assert!(b.score <= b.base_score);
+        assert_eq!(started.rollout(&e, &b.decision), b.score);
+        if b.decision != a.decision {
+            moved += 1;
+        }
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    eprintln!("the starts changed {moved} of the decisions");
+    assert!(RolloutTeacher::new(cfg(&["oracle"]), planner_config()).is_err());
+}
+
+#[test]
+fn an_area_rollout_at_its_cap_scores_the_area_so_far() {
+    let e = env(SizeClass::Medium, 1, 4);
+    let teacher = |rollout_steps| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                target: Some(RolloutTarget::Area),
+                rollout_steps,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let decision = Classical
+        .create("coscan", planner_config())
+        .expect("coscan")
+        .decide(&e.view(false));
+    let (short, long, whole) = (teacher(20), teacher(60), teacher(0));
+    let (a, b, c) = (
+        short.rollout(&e, &decision),
+        long.rollout(&e, &decision),
+        whole.rollout(&e, &decision),
+    );
+    // Every term is a share in [0, 1]: the area grows with the cap and is
+    // at most one per step; 20 steps do not cover 95 % of a medium world.
+    assert!(a > 0.0 && a <= 20.0 + 15.0, "{a}");
+    assert!(a < b && b <= c, "{a} {b} {c}");
 }
 
 #[test]
@@ -758,6 +832,8 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_starts: None,
+        rollout_steps: None,
         teacher_passes: None,
         predictor: None,
     };

@@ -52,6 +52,8 @@ fn run(
         predicted_worlds: None,
         rollout_target: None,
         area_discount: None,
+        teacher_starts: None,
+        rollout_steps: None,
         teacher_passes: None,
         predictor: None,
     };
