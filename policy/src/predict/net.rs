@@ -7,6 +7,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{conv2d, Conv2d, Conv2dConfig, VarBuilder};
 
+use crate::nets::conv2d_gemm;
+
 /// Input planes per cell: known free, known occupied, unknown, and whether
 /// the cell is an unknown cell of the imagined band (the cells predicted).
 pub const INPUT_CHANNELS: usize = 4;
@@ -87,7 +89,7 @@ impl Module for OccupancyNet {
         let mut x = xs.clone();
         for level in &self.down {
             for c in level {
-                x = c.forward(&x)?.relu()?;
+                x = conv2d_gemm(c, &x)?.relu()?;
             }
             skips.push(x.clone());
         }
@@ -95,8 +97,8 @@ impl Module for OccupancyNet {
         for (c, skip) in self.up.iter().zip(skips.iter().rev().skip(1)) {
             let (_, _, h, w) = skip.dims4()?;
             let up = x.upsample_nearest2d(h, w)?;
-            x = c.forward(&Tensor::cat(&[&up, skip], 1)?)?.relu()?;
+            x = conv2d_gemm(c, &Tensor::cat(&[&up, skip], 1)?)?.relu()?;
         }
-        self.out.forward(&x)
+        conv2d_gemm(&self.out, &x)
     }
 }
