@@ -143,10 +143,12 @@ mod tests {
         };
         let conv = candle_nn::conv2d(48, 4, 3, cfg, vb.pp("tall")).expect("conv");
         let x = Tensor::randn(0f32, 1.0, (1, 48, 600, 600), &dev).expect("input");
-        assert!(
-            4 * 48 * 9 * 600 * 600 > STRIP_BYTES,
-            "the case spans strips"
-        );
+        const {
+            assert!(
+                4 * 48 * 9 * 600 * 600 > STRIP_BYTES,
+                "the case spans strips"
+            )
+        };
         let want = conv.forward(&x).expect("candle");
         let got = conv2d_gemm(&conv, &x).expect("gemm");
         let diff = (got - want)
