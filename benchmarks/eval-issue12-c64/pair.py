@@ -3,7 +3,9 @@ episodes.csv files given) against the rows of benchmarks/eval-issue12-cosine
 (CoScan and the shipped models): mean T95 per group, the relative
 difference, and a bootstrap 95 % interval (2,000 resamples, seed 0).
 Pairs to compare: `--pair A:B` arguments (default: the session-7 pairs)."""
-import csv, random, sys, statistics
+import csv, os, random, sys
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+from paired import compare as paired_compare, t95
 def load(p):
     rows={}
     for r in csv.DictReader(open(p)):
@@ -17,9 +19,6 @@ for p in sys.argv[1:]:
         pairs.append(tuple(p[len('--pair='):].split(':')))
     else:
         new.update(load(p))
-def t95(r):
-    v=r['t95']; 
-    return float(v) if v not in ('','-1') else float(r['steps'])
 def rows(label):
     src = new if any(k[0]==label for k in new) else old
     return {(k[1],k[2],k[3]):v for k,v in src.items() if k[0]==label}
@@ -32,15 +31,9 @@ def compare(a,b,key):
         groups.setdefault(g,[]).append((t95(A[k]),t95(B[k])))
     rnd=random.Random(0)
     res={}
+    # One generator across the groups, as this script always did.
     for g,ps in sorted(groups.items()):
-        ma=statistics.mean(x for x,_ in ps); mb=statistics.mean(y for _,y in ps)
-        d=100*(ma/mb-1)
-        bs=[]
-        for _ in range(2000):
-            s=[ps[rnd.randrange(len(ps))] for _ in ps]
-            bs.append(100*(statistics.mean(x for x,_ in s)/statistics.mean(y for _,y in s)-1))
-        bs.sort()
-        res[g]=(len(ps),ma,mb,d,bs[50],bs[1949])
+        res[g]=(len(ps),)+paired_compare(ps, rnd)
     return res
 for a,b in pairs or [('aim-c64','aim'),('aim-c64','coscan'),('ncm-c64','ncm'),('ncm-c64','coscan')]:
     for name,key in [('size',lambda r:r['size_class']),('robots',lambda r:r['robots'])]:

@@ -5,30 +5,21 @@ median T95s.
 
 usage: python3 benchmarks/eval-predict/pair_rows.py A=EPISODES.csv[:PLANNER] B=EPISODES.csv[:PLANNER]
 (PLANNER defaults to predict-coscan)"""
-import csv, random, statistics, sys
+import os, sys
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from paired import compare, episodes, missed, t95
+import statistics
 
 def load(spec):
     label, rest = spec.split('=', 1)
     path, _, planner = rest.partition(':')
-    planner = planner or 'predict-coscan'
-    rows = {(r['map'], r['robots'], r['seed']): r for r in csv.DictReader(open(path)) if r['planner'] == planner}
-    return label, rows
-
-def t95(r):
-    v = r['t95']
-    return float(v) if v not in ('', '-1') else float(r['steps'])
+    return label, episodes(path, planner or 'predict-coscan')
 
 (la, A), (lb, B) = load(sys.argv[1]), load(sys.argv[2])
 for grp in ['small', 'medium', 'large', None]:
     ps = [(t95(A[k]), t95(B[k])) for k in A if k in B and (grp is None or A[k]['size_class'] == grp)]
     if not ps:
         continue
-    rnd = random.Random(0)
-    bs = []
-    for _ in range(2000):
-        s = [ps[rnd.randrange(len(ps))] for _ in ps]
-        bs.append(100 * (statistics.mean(x for x, _ in s) / statistics.mean(y for _, y in s) - 1))
-    bs.sort()
-    ma, mb = statistics.mean(x for x, _ in ps), statistics.mean(y for _, y in ps)
+    ma, mb, d, lo, hi = compare(ps)
     differ = sum(1 for x, y in ps if x != y)
-    print(f"{la} vs {lb} {grp or 'all':7s} n={len(ps):2d} {ma:6.1f} vs {mb:6.1f} {100 * (ma / mb - 1):+5.1f}% [{bs[50]:+5.1f}, {bs[1949]:+5.1f}] ({differ} differ; medians {statistics.median(x for x, _ in ps):g} vs {statistics.median(y for _, y in ps):g})")
+    print(f"{la} vs {lb} {grp or 'all':7s} n={len(ps):2d} {ma:6.1f} vs {mb:6.1f} {d:+5.1f}% [{lo:+5.1f}, {hi:+5.1f}] ({differ} differ; medians {statistics.median(x for x, _ in ps):g} vs {statistics.median(y for _, y in ps):g})")

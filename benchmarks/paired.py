@@ -1,0 +1,35 @@
+"""The paired comparison every benchmark analysis script uses: T95 read from
+an episodes.csv row (an episode that missed 95 % counts its step limit), rows
+keyed by episode (map, robots, seed), and the relative difference of two
+paired means with its bootstrap 95 % interval (2,000 resamples).
+
+Scripts in a benchmarks/<dir>/ import it with
+`sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))`."""
+import csv, random, statistics
+
+RESAMPLES = 2000
+
+def t95(r):
+    """An episode's T95, or its steps when it missed 95 %."""
+    v = r['t95']
+    return float(v) if v not in ('', '-1') else float(r['steps'])
+
+def missed(r):
+    return r['t95'] in ('', '-1')
+
+def episodes(path, planner):
+    """`planner`'s rows of an episodes.csv by (map, robots, seed)."""
+    return {(r['map'], r['robots'], r['seed']): r for r in csv.DictReader(open(path)) if r['planner'] == planner}
+
+def compare(ps, rnd=None):
+    """(mean a, mean b, a / b - 1 in %, interval low, interval high) of the
+    pairs `ps` = [(a, b), ...]; `rnd` is a fresh Random(0) unless given."""
+    rnd = rnd or random.Random(0)
+    bs = []
+    for _ in range(RESAMPLES):
+        s = [ps[rnd.randrange(len(ps))] for _ in ps]
+        bs.append(100 * (statistics.mean(x for x, _ in s) / statistics.mean(y for _, y in s) - 1))
+    bs.sort()
+    ma, mb = statistics.mean(x for x, _ in ps), statistics.mean(y for _, y in ps)
+    lo, hi = bs[int(0.025 * RESAMPLES)], bs[int(0.975 * RESAMPLES) - 1]
+    return ma, mb, 100 * (ma / mb - 1), lo, hi
