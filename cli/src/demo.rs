@@ -36,8 +36,8 @@ pub struct DemoArgs {
     #[arg(long, default_value = "medium")]
     size_class: SizeClass,
     /// A classical planner, aim / ncm (the shipped models), or a search on a
-    /// classical planner: `lookahead-<planner>`, `predict-<planner>` (with
-    /// --predictor).
+    /// classical planner: `lookahead-<planner>`, `predict-<planner>` (on
+    /// the shipped occupancy predictor, or --predictor).
     #[arg(long, default_value = "hungarian")]
     planner: String,
     /// Weights of a learned planner (`.safetensors` with its `.json`),
@@ -45,8 +45,8 @@ pub struct DemoArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// The occupancy predictor of a `predict-<planner>` search
-    /// (`aim predictor train`'s `predictor.safetensors`, e.g.
-    /// benchmarks/predictor/predictor.safetensors).
+    /// (`aim predictor train`'s `predictor.safetensors`; default: the one
+    /// shipped in the binary, a copy of benchmarks/predictor).
     #[arg(long)]
     predictor: Option<PathBuf>,
     /// Seed of the procedural world and the start positions.

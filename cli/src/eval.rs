@@ -62,7 +62,7 @@ pub struct EvalArgs {
     /// many predicted worlds, thresholded at the midpoints of equal strata
     /// of the predictor's free probability (2: 0.25 and 0.75; 3: 1/6, 1/2,
     /// 5/6); the default is one world at the predictor's own threshold.
-    #[arg(long, requires = "predictor")]
+    #[arg(long)]
     predicted_worlds: Option<usize>,
     /// Teacher rows: what a rollout is scored by: `total` (steps to 95 %
     /// coverage of its world), `remaining` (steps to 95 % of what was
@@ -88,12 +88,13 @@ pub struct EvalArgs {
     #[arg(long)]
     rollout_steps: Option<u64>,
     /// The occupancy predictor of `predict-<planner>` rows
-    /// (`aim predictor train`'s `predictor.safetensors`).
+    /// (`aim predictor train`'s `predictor.safetensors`; default: the one
+    /// shipped in the binary, a copy of benchmarks/predictor).
     #[arg(long)]
     predictor: Option<PathBuf>,
     /// Replaces the predictor's own threshold: a cell is predicted free
     /// above this probability.
-    #[arg(long, requires = "predictor")]
+    #[arg(long)]
     predictor_threshold: Option<f32>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,

@@ -50,16 +50,19 @@ pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn
     Ok(Box::new(aim_planners::Classical))
 }
 
-/// The occupancy predictor at `path` (`aim eval --predictor`), with
-/// `threshold` in place of its own when given.
+/// The occupancy predictor at `path` (`aim eval --predictor`), or the one
+/// shipped in the binary when none is named, with `threshold` in place of
+/// its own when given.
 #[cfg(feature = "learned")]
 pub fn predictor(
     path: Option<&std::path::Path>,
     threshold: Option<f32>,
 ) -> anyhow::Result<Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>> {
-    let Some(path) = path else { return Ok(None) };
-    let mut p = aim_policy::predict::MapPredictor::load(path)
-        .map_err(|e| anyhow::anyhow!("predictor {}: {e}", path.display()))?;
+    let mut p = match path {
+        Some(path) => aim_policy::predict::MapPredictor::load(path)
+            .map_err(|e| anyhow::anyhow!("predictor {}: {e}", path.display()))?,
+        None => aim_policy::predict::MapPredictor::shipped()?,
+    };
     if let Some(t) = threshold {
         p.meta.net.threshold = t;
         p.meta.net.validate()?;
@@ -86,11 +89,8 @@ pub fn predictor(
 /// in-process environment's sensor and horizon: the service does not know
 /// the robots'), so an operator can switch to one (`SetPlanner`).
 pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn PlannerFactory>> {
-    let predictor = (!cfg.predictor.is_empty())
-        .then(|| std::path::Path::new(&cfg.predictor))
-        .map(|p| predictor(Some(p), None))
-        .transpose()?
-        .flatten();
+    let path = (!cfg.predictor.is_empty()).then(|| std::path::Path::new(&cfg.predictor));
+    let predictor = predictor(path, None)?;
     let search_base = aim_eval::deployable(&cfg.planner)
         .map_err(|e| anyhow::anyhow!("[planner] planner: {e}"))?
         .map(|(_, base)| base);

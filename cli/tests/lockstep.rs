@@ -202,14 +202,22 @@ fn lockstep_over_iceoryx2_equals_the_in_process_environment() {
 }
 
 /// A search planner the service cannot run is a config error at start-up,
-/// with the reason: a `predict-` search without a predictor, a search that
-/// reads the ground truth, one on a learned base, a predictor file that is
+/// with the reason: a `predict-` search on a file that is no predictor (a
+/// policy's weights), a search that reads the ground truth, one on a learned base, a predictor file that is
 /// not there, one with a model, a sensor range its rollouts cannot simulate.
 #[test]
 fn a_search_the_service_cannot_run_is_refused_at_start_up() {
     let net = TestNet::new(TransportKind::Zenoh);
     for (k, (planner, extra, reason)) in [
-        ("predict-coscan", "", "needs a map predictor"),
+        (
+            "predict-coscan",
+            concat!(
+                "predictor = \"",
+                env!("CARGO_MANIFEST_DIR"),
+                "/../policy/models/aim.safetensors\"\n"
+            ),
+            "unknown field `raster_cells`",
+        ),
         ("peek-coscan", "", "ground truth"),
         ("lookahead-aim", "", "a search runs on a classical planner"),
         (

@@ -176,6 +176,21 @@ fn a_prediction_covers_the_band_and_survives_a_checkpoint() {
 }
 
 #[test]
+fn the_shipped_predictor_is_the_one_in_benchmarks() {
+    let shipped = MapPredictor::shipped().expect("the shipped predictor");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../benchmarks/predictor/predictor.safetensors"
+    );
+    let file = MapPredictor::load(std::path::Path::new(path)).expect("benchmarks/predictor");
+    assert_eq!(shipped.meta, file.meta);
+    let (_world, joint) = explored();
+    let p = shipped.free_probability(&joint).expect("predict");
+    assert!(p.iter().any(|&q| q > 0.0), "the band is predicted");
+    assert_eq!(p, file.free_probability(&joint).expect("predict"));
+}
+
+#[test]
 fn a_short_run_learns_and_resumes() {
     let cfg = tiny();
     let dir = tempfile::tempdir().expect("tempdir");

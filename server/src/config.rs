@@ -17,7 +17,8 @@ pub struct ServiceConfig {
     /// planner; empty = the shipped model of `planner`.
     pub model: String,
     /// The occupancy predictor of a `predict-<planner>` search (`aim
-    /// predictor train`'s `predictor.safetensors`); empty = none.
+    /// predictor train`'s `predictor.safetensors`); empty = the one shipped
+    /// in the binary (none in a build without the learned planners).
     pub predictor: String,
     /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,

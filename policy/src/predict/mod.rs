@@ -35,6 +35,10 @@ use net::{OccupancyNet, INPUT_CHANNELS, STRIDE};
 
 pub const FORMAT: &str = "aim-predictor/1";
 
+/// The shipped predictor's weights and metadata ([`MapPredictor::shipped`]).
+const SHIPPED_WEIGHTS: &[u8] = include_bytes!("../../models/predictor.safetensors");
+const SHIPPED_META: &str = include_str!("../../models/predictor.json");
+
 /// The predictor's shape and how it is read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -181,28 +185,49 @@ impl MapPredictor {
         let meta_file = meta_path(weights);
         let text = std::fs::read_to_string(&meta_file)
             .map_err(|e| err(format!("reading {}: {e}", meta_file.display())))?;
-        let meta: PredictorMeta = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
-        if meta.format != FORMAT {
-            return Err(err(format!(
-                "format {:?}, this build reads {FORMAT:?}",
-                meta.format
-            )));
-        }
-        let predictor = Self::init(meta, 0).map_err(|e| err(e.to_string()))?;
         let tensors = candle_core::safetensors::load(weights, &Device::Cpu)
             .map_err(|e| err(e.to_string()))?;
-        for (name, var) in named_vars(&predictor.varmap)? {
+        Self::from_parts(&text, &tensors).map_err(err)
+    }
+
+    /// The predictor shipped in the binary (`policy/models/predictor.*`, a
+    /// copy of `benchmarks/predictor`, session 14's): what a `predict-`
+    /// search uses when no predictor file is named.
+    pub fn shipped() -> Result<Self, PolicyError> {
+        let err = |reason: String| PolicyError::Checkpoint {
+            path: "the shipped predictor (policy/models/predictor.safetensors)".into(),
+            reason,
+        };
+        let tensors = candle_core::safetensors::load_buffer(SHIPPED_WEIGHTS, &Device::Cpu)
+            .map_err(|e| err(e.to_string()))?;
+        Self::from_parts(SHIPPED_META, &tensors).map_err(err)
+    }
+
+    /// The predictor of a metadata text and its tensors by name, or why not.
+    fn from_parts(
+        meta: &str,
+        tensors: &std::collections::HashMap<String, Tensor>,
+    ) -> Result<Self, String> {
+        let meta: PredictorMeta = serde_json::from_str(meta).map_err(|e| e.to_string())?;
+        if meta.format != FORMAT {
+            return Err(format!(
+                "format {:?}, this build reads {FORMAT:?}",
+                meta.format
+            ));
+        }
+        let predictor = Self::init(meta, 0).map_err(|e| e.to_string())?;
+        for (name, var) in named_vars(&predictor.varmap).map_err(|e| e.to_string())? {
             let t = tensors
                 .get(&name)
-                .ok_or_else(|| err(format!("weights lack tensor {name}")))?;
+                .ok_or_else(|| format!("weights lack tensor {name}"))?;
             if t.dims() != var.dims() {
-                return Err(err(format!(
+                return Err(format!(
                     "tensor {name} has shape {:?}, the config expects {:?}",
                     t.dims(),
                     var.dims()
-                )));
+                ));
             }
-            var.set(t)?;
+            var.set(t).map_err(|e| e.to_string())?;
         }
         Ok(predictor)
     }
