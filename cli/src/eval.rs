@@ -98,6 +98,11 @@ pub struct EvalArgs {
     predictor_threshold: Option<f32>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,
+    /// Go on with the run in --out: its journal (`episodes.jsonl`, every
+    /// finished episode, written as each ends) must be of the same command
+    /// line, and only the episodes it lacks are run.
+    #[arg(long)]
+    resume: bool,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -149,11 +154,28 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             eprintln!("eval: {done}/{total} episodes");
         }
     };
+    // The journal names the run by its command line without --resume.
+    let options = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--resume")
+        .collect::<Vec<_>>()
+        .join(" ");
+    let journal = if args.resume {
+        let j = aim_eval::Journal::resume(&args.out, &options)?;
+        eprintln!(
+            "eval: resuming {}: {} episodes done",
+            args.out.join(aim_eval::journal::JOURNAL_FILE).display(),
+            j.len()
+        );
+        j
+    } else {
+        aim_eval::Journal::create(&args.out, &options)?
+    };
     let aim_eval::Evaluation {
         records,
         pictures,
         skipped,
-    } = aim_eval::evaluate(&opts, factory.as_ref(), &progress)?;
+    } = aim_eval::evaluate_journaled(&opts, factory.as_ref(), &progress, Some(&journal))?;
     bar.finish_and_clear();
     for s in &skipped {
         match s.robots {

@@ -7,12 +7,12 @@ use std::time::Instant;
 use aim_mapping::render::Canvas;
 use aim_planners::Planner;
 use aim_sim::{EnvConfig, ExplorationEnv, World};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
 
 /// One row of `episodes.csv` (plus what the summary and plots need).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     pub planner: String,
     pub map: String,

@@ -10,4 +10,6 @@ pub enum EvalError {
     Planner(#[from] aim_planners::PlannerError),
     #[error("cannot write {path}: {reason}")]
     Write { path: String, reason: String },
+    #[error("cannot resume from {path}: {reason}")]
+    Resume { path: String, reason: String },
 }

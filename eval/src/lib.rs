@@ -6,6 +6,7 @@ pub mod compare;
 pub mod conformance;
 pub mod episode;
 pub mod error;
+pub mod journal;
 pub mod mapset;
 pub mod report;
 pub mod search;
@@ -13,6 +14,7 @@ pub mod teacher;
 
 pub use episode::{run_episode, run_episode_with, EpisodeRecord};
 pub use error::EvalError;
+pub use journal::Journal;
 pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use search::{deployable, SearchPlanner, WithSearch};
@@ -130,6 +132,19 @@ pub fn evaluate(
     factory: &dyn PlannerFactory,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Evaluation, EvalError> {
+    evaluate_journaled(opts, factory, progress, None)
+}
+
+/// [`evaluate`] with a [`Journal`]: the episodes it holds are not run again
+/// (their records are the journal's, in job order as the others; a
+/// planner whose first episode is journaled has no trajectory picture),
+/// and every episode run is appended to it as it ends.
+pub fn evaluate_journaled(
+    opts: &EvalOptions,
+    factory: &dyn PlannerFactory,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    journal: Option<&Journal>,
+) -> Result<Evaluation, EvalError> {
     let mut worlds: Vec<Arc<World>> = Vec::new();
     let mut skipped = Vec::new();
     for set in &opts.map_sets {
@@ -166,11 +181,25 @@ pub fn evaluate(
             }
         }
     }
-    let done = AtomicUsize::new(0);
+    let journaled = |pi: usize, world: &World, robots: usize, seed: u64| {
+        let key = (opts.planners[pi].clone(), world.name.clone(), robots, seed);
+        journal.and_then(|j| j.done(&key))
+    };
+    let before = jobs
+        .iter()
+        .filter(|(pi, w, n, seed, _)| journaled(*pi, w, *n, *seed).is_some())
+        .count();
+    let done = AtomicUsize::new(before);
     let total = jobs.len();
+    if before > 0 {
+        progress(before, total);
+    }
     let results: Vec<Result<(EpisodeRecord, Option<Canvas>), EvalError>> = jobs
         .into_par_iter()
         .map(|(pi, world, robots, seed, render)| {
+            if let Some(r) = journaled(pi, &world, robots, seed) {
+                return Ok((r.clone(), None));
+            }
             let config = PlannerConfig {
                 seed,
                 ..opts.planner
@@ -187,6 +216,9 @@ pub fn evaluate(
                     run_episode(world, robots, seed, planner.as_mut(), opts.env, render)
                 }
             };
+            if let (Ok((rec, _)), Some(j)) = (&r, journal) {
+                j.append(rec)?;
+            }
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
             r
         })
