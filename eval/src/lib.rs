@@ -65,6 +65,32 @@ pub struct EvalOptions {
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
+impl Default for EvalOptions {
+    /// No planners and no maps; one episode per map with 3 robots, seed 0,
+    /// the default environment and planner config, every teacher knob at
+    /// its default and no predictor.
+    fn default() -> Self {
+        Self {
+            planners: Vec::new(),
+            map_sets: Vec::new(),
+            robots: vec![3],
+            episodes: 1,
+            seed: 0,
+            env: EnvConfig::default(),
+            planner: PlannerConfig::default(),
+            imagined_horizon_m: None,
+            teacher_candidates: None,
+            predicted_worlds: None,
+            rollout_target: None,
+            teacher_passes: None,
+            area_discount: None,
+            teacher_starts: None,
+            rollout_steps: None,
+            predictor: None,
+        }
+    }
+}
+
 impl EvalOptions {
     /// The teacher a row names, with these options' horizon and candidates.
     fn teacher_config(&self, row: &str) -> Option<TeacherConfig> {

@@ -20,15 +20,7 @@ fn opts() -> EvalOptions {
             ..EnvConfig::default()
         },
         planner: PlannerConfig::default(),
-        imagined_horizon_m: None,
-        teacher_candidates: None,
-        predicted_worlds: None,
-        rollout_target: None,
-        area_discount: None,
-        teacher_starts: None,
-        rollout_steps: None,
-        teacher_passes: None,
-        predictor: None,
+        ..EvalOptions::default()
     }
 }
 

@@ -25,15 +25,7 @@ fn same_seeds_give_the_same_csv() {
         seed: 7,
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
-        imagined_horizon_m: None,
-        teacher_candidates: None,
-        predicted_worlds: None,
-        rollout_target: None,
-        area_discount: None,
-        teacher_starts: None,
-        rollout_steps: None,
-        teacher_passes: None,
-        predictor: None,
+        ..aim_eval::EvalOptions::default()
     };
     let run = || {
         let records = aim_eval::evaluate(&opts, &aim_planners::Classical, &|_, _| {})

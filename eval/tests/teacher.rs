@@ -827,15 +827,8 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         seed: 3,
         env: EnvConfig::default(),
         planner: planner_config(),
-        imagined_horizon_m: None,
         teacher_candidates: candidates,
-        predicted_worlds: None,
-        rollout_target: None,
-        area_discount: None,
-        teacher_starts: None,
-        rollout_steps: None,
-        teacher_passes: None,
-        predictor: None,
+        ..aim_eval::EvalOptions::default()
     };
     let run = |o: &aim_eval::EvalOptions| {
         let r = aim_eval::evaluate(o, &aim_planners::Classical, &|_, _| {})

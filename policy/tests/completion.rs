@@ -47,15 +47,7 @@ fn run(
         seed,
         env: EnvConfig::default(),
         planner: PlannerConfig::default(),
-        imagined_horizon_m: None,
-        teacher_candidates: None,
-        predicted_worlds: None,
-        rollout_target: None,
-        area_discount: None,
-        teacher_starts: None,
-        rollout_steps: None,
-        teacher_passes: None,
-        predictor: None,
+        ..EvalOptions::default()
     };
     let out = evaluate(&opts, registry, &|_, _| {}).expect("the evaluation runs");
     assert!(

@@ -90,6 +90,16 @@ mod tests {
     use candle_core::{DType, Device};
     use candle_nn::{Conv2dConfig, VarBuilder, VarMap};
 
+    /// The largest absolute difference of two tensors of one shape.
+    fn max_difference(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .and_then(|d| d.abs())
+            .and_then(|d| d.flatten_all())
+            .and_then(|d| d.max(0))
+            .and_then(|d| d.to_scalar::<f32>())
+            .expect("the difference")
+    }
+
     #[test]
     fn the_gemm_convolution_matches_candles() {
         let dev = Device::Cpu;
@@ -117,16 +127,7 @@ mod tests {
             let want = conv.forward(&x).expect("candle");
             let got = conv2d_gemm(&conv, &x).expect("gemm");
             assert_eq!(got.dims(), want.dims(), "case {i}");
-            let diff = (got - want)
-                .expect("diff")
-                .abs()
-                .expect("abs")
-                .flatten_all()
-                .expect("flat")
-                .max(0)
-                .expect("max")
-                .to_scalar::<f32>()
-                .expect("scalar");
+            let diff = max_difference(&got, &want);
             assert!(diff < 1e-4, "case {i}: max difference {diff}");
         }
     }
@@ -151,16 +152,7 @@ mod tests {
         };
         let want = conv.forward(&x).expect("candle");
         let got = conv2d_gemm(&conv, &x).expect("gemm");
-        let diff = (got - want)
-            .expect("diff")
-            .abs()
-            .expect("abs")
-            .flatten_all()
-            .expect("flat")
-            .max(0)
-            .expect("max")
-            .to_scalar::<f32>()
-            .expect("scalar");
+        let diff = max_difference(&got, &want);
         assert!(diff < 1e-4, "max difference {diff}");
     }
 }
