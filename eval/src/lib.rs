@@ -102,7 +102,10 @@ impl EvalOptions {
             target: self.rollout_target.or(t.target),
             area_discount: self.area_discount.unwrap_or(t.area_discount),
             passes: self.teacher_passes.unwrap_or(t.passes),
-            starts: self.teacher_starts.clone().unwrap_or(t.starts.clone()),
+            starts: self
+                .teacher_starts
+                .clone()
+                .unwrap_or_else(|| t.starts.clone()),
             rollout_steps: self.rollout_steps.unwrap_or(t.rollout_steps),
             ..t
         })

@@ -131,8 +131,9 @@ pub struct TeacherConfig {
     /// Frontier clusters each robot tries besides the base proposal (its
     /// nearest reachable ones).
     pub candidates: usize,
-    /// A rollout stops after this many steps past the decision and is scored
-    /// by its coverage shortfall (0: run to the episode's step limit).
+    /// A rollout stops after this many steps past the decision (0: run to
+    /// the episode's step limit); an area target then scores the area so
+    /// far, the others add the coverage shortfall times the step limit.
     pub rollout_steps: u64,
     /// Where the rollouts run.
     pub world: RolloutWorld,
