@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use aim_mapping::follow::GoalFollower;
 use aim_mapping::inflate::costmap;
-use aim_mapping::navigate::{Action, MotionConfig};
+use aim_mapping::navigate::{Action, MotionConfig, Steer};
 use aim_mapping::raycast::integrate_scan;
 use aim_mapping::{CellRegion, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
 use aim_proto::encode::{self, MapUpdateParts};
@@ -196,8 +196,8 @@ impl Agent {
                 self.backend.hold().map_err(AgentError::Backend)?;
             }
             Drive::Actions => {
-                let action = self.choose_action();
-                self.backend.act(action).map_err(AgentError::Backend)?;
+                let steer = self.choose_action();
+                self.backend.steer(steer).map_err(AgentError::Backend)?;
             }
             Drive::Goals => {
                 let goal = if self.complete || self.holding {
@@ -269,10 +269,10 @@ impl Agent {
         }
     }
 
-    fn choose_action(&mut self) -> Action {
+    fn choose_action(&mut self) -> Steer {
         let Some((goal, _)) = self.goal else {
             // No goal yet: look around, which also maps the surroundings.
-            return Action::TurnLeft;
+            return Steer::step(Action::TurnLeft, &self.motion);
         };
         if !self.has_path() || self.ticks_since_plan >= self.cfg.replan_every_ticks {
             self.replan(goal);
@@ -281,17 +281,18 @@ impl Agent {
         self.horizon_action()
     }
 
-    /// The action towards the goal on the current path (no replanning).
-    fn horizon_action(&self) -> Action {
+    /// The action towards the goal on the current path (no replanning),
+    /// with the heading change it is for.
+    fn horizon_action(&self) -> Steer {
         match (&self.goal, &self.follower) {
-            (Some(_), Some(follower)) => follower.action(
+            (Some(_), Some(follower)) => follower.steer(
                 self.pose,
                 &self.joint,
                 &self.local,
                 self.cfg.footprint_m,
                 &self.motion,
             ),
-            _ => Action::TurnLeft,
+            _ => Steer::step(Action::TurnLeft, &self.motion),
         }
     }
 

@@ -1,4 +1,4 @@
-use aim_mapping::navigate::Action;
+use aim_mapping::navigate::{Action, Steer};
 use aim_mapping::raycast::RangeScan;
 use aim_mapping::{CellRegion, OccupancyGrid, Pose2, WorldPoint};
 
@@ -61,6 +61,15 @@ pub trait RobotBackend: Send {
     /// [`Drive::Actions`]: executes one action; returns whether the robot
     /// moved.
     fn act(&mut self, action: Action) -> Result<bool, String>;
+
+    /// [`Drive::Actions`] in real time: `steer.action` with the heading
+    /// change it is for. A robot driven by velocities turns in proportion
+    /// to it (the agent decides on a pose that does not yet show its last
+    /// command, so turning at full rate until the next one overshoots and
+    /// can swing back and forth for ever); a discrete robot just acts.
+    fn steer(&mut self, steer: Steer) -> Result<bool, String> {
+        self.act(steer.action)
+    }
 
     /// [`Drive::Actions`]: stay where you are this tick (nothing to do: the
     /// exploration is complete). A real base is told to stop.

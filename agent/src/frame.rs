@@ -6,7 +6,7 @@
 //! frame. Scans and the discrete actions are relative to the robot, so they
 //! need no transform.
 
-use aim_mapping::navigate::Action;
+use aim_mapping::navigate::{Action, Steer};
 use aim_mapping::{CellRegion, OccupancyGrid, Pose2, WorldPoint};
 use nalgebra::{Isometry2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -117,6 +117,11 @@ impl<B: RobotBackend> RobotBackend for Framed<B> {
 
     fn act(&mut self, action: Action) -> Result<bool, String> {
         self.inner.act(action)
+    }
+
+    fn steer(&mut self, steer: Steer) -> Result<bool, String> {
+        // A turn is the same in either frame.
+        self.inner.steer(steer)
     }
 
     fn hold(&mut self) -> Result<(), String> {

@@ -7,7 +7,7 @@
 use crate::fmm::Watch;
 use crate::navigate::{
     follow_clear, goal_cell, look_towards_unknown, passable_components, touches_occupied, Action,
-    MotionConfig,
+    MotionConfig, Steer,
 };
 use crate::{DistanceField, FastMarching, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
 
@@ -130,9 +130,22 @@ impl GoalFollower {
         footprint_m: f64,
         motion: &MotionConfig,
     ) -> Action {
+        self.steer(pose, decision_map, own, footprint_m, motion)
+            .action
+    }
+
+    /// [`GoalFollower::action`] with the heading change it is for.
+    pub fn steer(
+        &self,
+        pose: Pose2,
+        decision_map: &OccupancyGrid,
+        own: &OccupancyGrid,
+        footprint_m: f64,
+        motion: &MotionConfig,
+    ) -> Steer {
         let Some(field) = &self.field else {
             // No path: look around in place, which also reveals the map.
-            return Action::TurnLeft;
+            return Steer::step(Action::TurnLeft, motion);
         };
         if self.at_goal(pose.position()) {
             return look_towards_unknown(decision_map, own, pose, self.goal, motion);
@@ -140,7 +153,8 @@ impl GoalFollower {
         let blocked = |p: WorldPoint| {
             touches_occupied(decision_map, p, footprint_m) || touches_occupied(own, p, footprint_m)
         };
-        follow_clear(field, pose, motion, &blocked).unwrap_or(Action::TurnLeft)
+        follow_clear(field, pose, motion, &blocked)
+            .unwrap_or_else(|| Steer::step(Action::TurnLeft, motion))
     }
 }
 

@@ -45,17 +45,54 @@ pub fn wrap_angle(a: f64) -> f64 {
     a
 }
 
+/// An action and the heading change it is for: what a robot that turns
+/// continuously (velocity commands) needs to turn in proportion, where the
+/// discrete action alone would have it turn at full rate and overshoot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Steer {
+    pub action: Action,
+    /// The signed turn from the robot's heading to the one it is steering
+    /// for, radians (positive = left; small, within the forward cone, for
+    /// [`Action::Forward`]).
+    pub heading_error_rad: f64,
+}
+
+impl Steer {
+    /// `action` as one whole turn step (or none, forward), for an action
+    /// chosen without a heading in mind.
+    pub fn step(action: Action, motion: &MotionConfig) -> Self {
+        let heading_error_rad = match action {
+            Action::Forward => 0.0,
+            Action::TurnLeft => motion.turn_rad,
+            Action::TurnRight => -motion.turn_rad,
+        };
+        Self {
+            action,
+            heading_error_rad,
+        }
+    }
+}
+
 /// Face the target, else drive forward: turn while the heading error exceeds half
 /// a turn step.
 pub fn face_then_forward(pose: Pose2, target: WorldPoint, motion: &MotionConfig) -> Action {
+    steer_towards(pose, target, motion).action
+}
+
+/// [`face_then_forward`] with the heading error to the target.
+pub fn steer_towards(pose: Pose2, target: WorldPoint, motion: &MotionConfig) -> Steer {
     let bearing = (target.y_m - pose.y_m).atan2(target.x_m - pose.x_m);
     let error = wrap_angle(bearing - pose.yaw_rad);
-    if error.abs() <= motion.turn_rad / 2.0 {
+    let action = if error.abs() <= motion.turn_rad / 2.0 {
         Action::Forward
     } else if error > 0.0 {
         Action::TurnLeft
     } else {
         Action::TurnRight
+    };
+    Steer {
+        action,
+        heading_error_rad: error,
     }
 }
 
@@ -161,9 +198,10 @@ pub fn follow_clear(
     pose: Pose2,
     motion: &MotionConfig,
     blocked: &dyn Fn(WorldPoint) -> bool,
-) -> Option<Action> {
+) -> Option<Steer> {
     let waypoint = next_waypoint(field, pose, motion)?;
-    let action = face_then_forward(pose, waypoint, motion);
+    let steer = steer_towards(pose, waypoint, motion);
+    let action = steer.action;
     let bearing = (waypoint.y_m - pose.y_m).atan2(waypoint.x_m - pose.x_m);
     // The heading the robot will drive on: the one nearest the bearing that
     // whole turns reach (checking the exact bearing instead would let the
@@ -175,7 +213,7 @@ pub fn follow_clear(
         pose.yaw_rad + turns_to_bearing * motion.turn_rad
     };
     if !forward_blocked(pose, towards, motion, blocked) {
-        return Some(action);
+        return Some(steer);
     }
     let g = field.geometry();
     let here = field.cells_at(g.cell_of(pose.position()));
@@ -201,10 +239,17 @@ pub fn follow_clear(
             best = Some((off, k));
         }
     }
-    Some(match best {
-        Some((_, 0)) => Action::Forward,
-        Some((_, k)) if k < 0 => Action::TurnRight,
+    // The heading chosen is `k` whole turns away (none: drive on as it
+    // faces); without one, turn left a step.
+    let k = best.map_or(1, |(_, k)| k);
+    let action = match k {
+        0 => Action::Forward,
+        k if k < 0 => Action::TurnRight,
         _ => Action::TurnLeft,
+    };
+    Some(Steer {
+        action,
+        heading_error_rad: f64::from(k) * motion.turn_rad,
     })
 }
 
@@ -289,7 +334,7 @@ pub fn look_towards_unknown(
     pose: Pose2,
     goal: WorldPoint,
     motion: &MotionConfig,
-) -> Action {
+) -> Steer {
     let g = decision_map.geometry();
     let reach = (1.0 / g.resolution_m) as i32;
     let target = snap(g.cell_of(goal), reach, |c| {
@@ -298,8 +343,8 @@ pub fn look_towards_unknown(
             && own.get(c) == CellState::Unknown
     });
     match target {
-        Some(c) => face_then_forward(pose, g.center_of(c), motion),
-        None => Action::TurnLeft,
+        Some(c) => steer_towards(pose, g.center_of(c), motion),
+        None => Steer::step(Action::TurnLeft, motion),
     }
 }
 

@@ -16,7 +16,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use aim_agent::{Drive, NavState, Reading, RobotBackend};
-use aim_mapping::navigate::Action;
+use aim_mapping::navigate::{Action, Steer};
 use aim_mapping::raycast::RangeScan;
 use aim_mapping::{CellRegion, GridGeometry, OccupancyGrid, Pose2, WorldPoint};
 use aim_ros2::msg::{
@@ -34,6 +34,13 @@ use aim_ros2::convert::range_scan;
 
 /// A goal that comes this much closer counts as progress, metres.
 const PROGRESS_M: f64 = 0.1;
+
+/// `cmd_vel`: the share of the heading error a turn command makes up in one
+/// agent tick. Well below 1 so that, with the one tick by which the agent's
+/// pose lags its commands, the heading settles instead of oscillating: the
+/// error shrinks by about 0.6 a tick, and still settles when a tick runs
+/// twice as long as it should (the twist is then held twice as long).
+const TURN_SHARE_PER_TICK: f64 = 0.35;
 
 /// What the subscriptions have heard: the latest of each input.
 #[derive(Default)]
@@ -126,6 +133,10 @@ pub struct Ros2Backend {
     /// refused for want of a transform.
     slam_applied: u64,
     slam_refused: u64,
+    /// Twists published, how many were stops, and the stops for stale data.
+    twists_sent: u64,
+    stops_sent: u64,
+    stale_stops: u64,
 }
 
 impl Ros2Backend {
@@ -279,6 +290,9 @@ impl Ros2Backend {
             last: None,
             slam_applied: 0,
             slam_refused: 0,
+            twists_sent: 0,
+            stops_sent: 0,
+            stale_stops: 0,
         };
         backend.wait_for_data(distro)?;
         // The output is declared once the robot's network is reached (its
@@ -420,6 +434,17 @@ impl Ros2Backend {
                 },
             };
             p.put(&encode(&t)).map_err(|e| format!("cmd_vel: {e}"))?;
+            self.twists_sent += 1;
+            self.stops_sent += u64::from(linear_mps == 0.0 && angular_radps == 0.0);
+            if self.twists_sent.is_multiple_of(50) {
+                tracing::debug!(
+                    sent = self.twists_sent,
+                    stops = self.stops_sent,
+                    stale_stops = self.stale_stops,
+                    matched = p.has_subscribers(),
+                    "cmd_vel"
+                );
+            }
         }
         Ok(())
     }
@@ -456,6 +481,21 @@ impl Ros2Backend {
     }
 }
 
+/// The twist (linear m/s, angular rad/s) that carries out `steer`: a turn
+/// in place, or forward at full speed with a correction, turning by a share
+/// of the heading error each tick, not at full rate: the agent's next
+/// decision reads a pose that does not show this command yet, and full-rate
+/// turns then overshoot the forward cone both ways and can swing the robot
+/// back and forth for ever.
+fn cmd_vel(steer: Steer, cfg: &Ros2BackendConfig) -> (f64, f64) {
+    let angular_radps = (TURN_SHARE_PER_TICK * steer.heading_error_rad * cfg.rate_hz)
+        .clamp(-cfg.max_angular_radps, cfg.max_angular_radps);
+    match steer.action {
+        Action::Forward => (cfg.max_linear_mps, angular_radps),
+        Action::TurnLeft | Action::TurnRight => (0.0, angular_radps),
+    }
+}
+
 impl RobotBackend for Ros2Backend {
     fn read(&mut self) -> Result<Reading, String> {
         if let Some(r) = self.fresh() {
@@ -463,6 +503,14 @@ impl RobotBackend for Ros2Backend {
             return Ok(r);
         }
         // Stale: stop now, and give the robot as long again to come back.
+        self.stale_stops += 1;
+        if self.stale_stops.is_power_of_two() {
+            tracing::warn!(
+                stale_stops = self.stale_stops,
+                "the scan or the pose is older than {} s: the robot was stopped until both are fresh",
+                self.cfg.sensor_timeout_s
+            );
+        }
         self.stop()?;
         let deadline = Instant::now() + Duration::from_secs_f64(self.cfg.sensor_timeout_s);
         while Instant::now() < deadline {
@@ -495,6 +543,12 @@ impl RobotBackend for Ros2Backend {
             Action::TurnRight => self.twist(0.0, -w)?,
         }
         Ok(action == Action::Forward)
+    }
+
+    fn steer(&mut self, steer: Steer) -> Result<bool, String> {
+        let (linear_mps, angular_radps) = cmd_vel(steer, &self.cfg);
+        self.twist(linear_mps, angular_radps)?;
+        Ok(steer.action == Action::Forward)
     }
 
     fn hold(&mut self) -> Result<(), String> {
@@ -623,5 +677,89 @@ impl Drop for Ros2Backend {
         if let Err(e) = self.stop() {
             tracing::warn!("could not stop the robot: {e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aim_mapping::navigate::{steer_towards, wrap_angle, MotionConfig};
+
+    /// Ticks until a robot turning on the spot towards a far target faces
+    /// it (the agent's action is Forward), or `None` within 100 ticks. The
+    /// agent decides on the heading of one tick before (its pose does not
+    /// show its last command yet), and the robot carries out each twist for
+    /// `held` of a tick (the simulator's and the network's phase).
+    fn ticks_to_face(
+        start_error_rad: f64,
+        held: f64,
+        twist: &dyn Fn(Steer) -> (f64, f64),
+        rate_hz: f64,
+    ) -> Option<usize> {
+        let motion = MotionConfig::default();
+        let target = WorldPoint::new(100.0, 0.0);
+        let (mut yaw, mut seen) = (-start_error_rad, -start_error_rad);
+        for tick in 0..100 {
+            let steer = steer_towards(Pose2::new(0.0, 0.0, seen), target, &motion);
+            if steer.action == Action::Forward {
+                return Some(tick);
+            }
+            seen = yaw;
+            yaw = wrap_angle(yaw + twist(steer).1 * held / rate_hz);
+        }
+        None
+    }
+
+    #[test]
+    fn a_cmd_vel_robot_turns_to_face_its_waypoint_without_swinging_back_and_forth() {
+        let cfg = Ros2BackendConfig {
+            max_angular_radps: 1.5,
+            rate_hz: 10.0,
+            ..Ros2BackendConfig::default()
+        };
+        let proportional = |s: Steer| cmd_vel(s, &cfg);
+        // What it did before: a turn at full rate until the next command.
+        let full_rate = |s: Steer| match s.action {
+            Action::Forward => (cfg.max_linear_mps, 0.0),
+            Action::TurnLeft => (0.0, cfg.max_angular_radps),
+            Action::TurnRight => (0.0, -cfg.max_angular_radps),
+        };
+        let mut swung = 0;
+        for i in 0..=72 {
+            let error = -std::f64::consts::PI + f64::from(i) * 5f64.to_radians();
+            for held in [0.5, 1.0, 1.5, 2.0] {
+                let ticks = ticks_to_face(error, held, &proportional, cfg.rate_hz);
+                // As long as turning at full rate takes, and a little more
+                // to settle into the forward cone.
+                let at_full_rate = error.abs() / (cfg.max_angular_radps * held / cfg.rate_hz);
+                assert!(
+                    ticks.is_some_and(|t| t as f64 <= at_full_rate.ceil() + 10.0),
+                    "start {:.0} deg off, twists held {held} ticks: faced after {ticks:?} ticks",
+                    error.to_degrees()
+                );
+                swung += usize::from(ticks_to_face(error, held, &full_rate, cfg.rate_hz).is_none());
+            }
+        }
+        // The model shows the bug it guards against: at full rate some
+        // starts never face their waypoint.
+        assert!(swung > 0, "full-rate turns settled from every start");
+    }
+
+    #[test]
+    fn forward_drives_at_full_speed_and_turns_stay_within_the_limit() {
+        let cfg = Ros2BackendConfig::default();
+        let motion = MotionConfig::default();
+        let (v, w) = cmd_vel(Steer::step(Action::Forward, &motion), &cfg);
+        assert_eq!((v, w), (cfg.max_linear_mps, 0.0));
+        let (v, w) = cmd_vel(
+            Steer {
+                action: Action::TurnLeft,
+                heading_error_rad: 3.0,
+            },
+            &cfg,
+        );
+        assert_eq!((v, w), (0.0, cfg.max_angular_radps));
+        let (v, w) = cmd_vel(Steer::step(Action::TurnRight, &motion), &cfg);
+        assert!(v == 0.0 && w < 0.0 && w >= -cfg.max_angular_radps, "{w}");
     }
 }

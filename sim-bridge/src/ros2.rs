@@ -82,6 +82,12 @@ struct Commands {
     /// A goal in the world frame, and when it came.
     goal: Option<(WorldPoint, Instant)>,
     rejected: u64,
+    /// Twists taken, and how many of them were a stop (all zero).
+    twists: u64,
+    stops: u64,
+    /// When the first twist came, and the longest quiet between two.
+    first_twist: Option<Instant>,
+    longest_gap_s: f64,
 }
 
 struct SimRobot {
@@ -97,6 +103,7 @@ struct SimRobot {
     _node: RosNode,
     /// The Nav2 stand-in's path to the current goal.
     path: Option<(WorldPoint, GoalFollower)>,
+    steps_driven: u64,
 }
 
 /// What a run did, per robot.
@@ -108,6 +115,19 @@ pub struct SimRobotReport {
     pub distance_m: f64,
     pub collisions: u64,
     pub commands_rejected: u64,
+    /// `cmd_vel` twists taken, how many were a stop (all zero), and the
+    /// last one (linear m/s, angular rad/s) with its age at the end, s.
+    pub twists_received: u64,
+    pub stops_received: u64,
+    pub last_twist: Option<[f64; 3]>,
+    /// `cmd_vel` samples the subscription dropped as not newer than one
+    /// already taken from their publisher.
+    pub cmd_vel_duplicates: u64,
+    /// Seconds from the start to the first twist, the longest quiet
+    /// between two, and the steps in which a twist moved the robot.
+    pub first_twist_s: Option<f64>,
+    pub longest_twist_gap_s: f64,
+    pub steps_driven: u64,
 }
 
 /// Runs the robots of `sim` as ROS 2 robots until `stop` is set.
@@ -159,6 +179,14 @@ pub fn run(
                         let mut c = c.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                         match decode::<Twist>(payload) {
                             Ok(t) if t.linear.x.is_finite() && t.angular.z.is_finite() => {
+                                c.twists += 1;
+                                let now = Instant::now();
+                                c.first_twist.get_or_insert(now);
+                                if let Some((_, last)) = c.twist {
+                                    c.longest_gap_s =
+                                        c.longest_gap_s.max((now - last).as_secs_f64());
+                                }
+                                c.stops += u64::from(t.linear.x == 0.0 && t.angular.z == 0.0);
                                 c.twist = Some((t, Instant::now()));
                                 c.goal = None;
                             }
@@ -236,6 +264,7 @@ pub fn run(
             _subs: subs,
             _node: node,
             path: None,
+            steps_driven: 0,
         });
     }
     tracing::info!(
@@ -256,6 +285,7 @@ pub fn run(
     };
     let mut rng = rand_seed(sim.seed);
     let mut next = Instant::now();
+    let began = next;
     let mut step: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
         for r in &mut robots {
@@ -281,6 +311,7 @@ pub fn run(
                     nav_velocity(r, &world, cfg)
                 }
                 (None, Some((t, at))) if at.elapsed().as_secs_f64() <= cfg.cmd_vel_timeout_s => {
+                    r.steps_driven += u64::from(t.linear.x != 0.0 || t.angular.z != 0.0);
                     (t.linear.x, t.angular.z)
                 }
                 _ => (0.0, 0.0),
@@ -316,17 +347,26 @@ pub fn run(
         .iter()
         .map(|r| {
             let p = r.state.pose;
+            let c = *r
+                .commands
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             SimRobotReport {
                 namespace: r._node.settings().namespace.clone(),
                 start: [r.start.x_m, r.start.y_m, r.start.yaw_rad],
                 pose: [p.x_m, p.y_m, p.yaw_rad],
                 distance_m: r.state.distance_m,
                 collisions: r.state.collisions,
-                commands_rejected: r
-                    .commands
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .rejected,
+                commands_rejected: c.rejected,
+                twists_received: c.twists,
+                stops_received: c.stops,
+                last_twist: c
+                    .twist
+                    .map(|(t, at)| [t.linear.x, t.angular.z, at.elapsed().as_secs_f64()]),
+                first_twist_s: c.first_twist.map(|t| (t - began).as_secs_f64()),
+                longest_twist_gap_s: c.longest_gap_s,
+                steps_driven: r.steps_driven,
+                cmd_vel_duplicates: r._subs[0].counters().duplicates.load(Ordering::Relaxed),
             }
         })
         .collect())

@@ -65,7 +65,7 @@ impl Agent {
     /// Lockstep: one step of the horizon without replanning (act, sense,
     /// publish); returns the distance to the goal afterwards, cells.
     pub fn step_in_horizon(&mut self) -> Result<f32, AgentError> {
-        let action = self.horizon_action();
+        let action = self.horizon_action().action;
         let before = self.pose.position();
         self.backend.act(action).map_err(AgentError::Backend)?;
         self.counters.steps += 1;
