@@ -128,14 +128,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             ..EnvConfig::default()
         },
         planner: PlannerConfig::default(),
-        imagined_horizon_m: args.imagined_horizon_m,
-        teacher_candidates: args.teacher_candidates,
-        teacher_passes: args.teacher_passes,
-        predicted_worlds: args.predicted_worlds,
-        rollout_target: args.rollout_target,
-        area_discount: args.area_discount,
-        teacher_starts: args.teacher_starts.clone(),
-        rollout_steps: args.rollout_steps,
+        teacher: aim_eval::TeacherOverrides {
+            imagined_horizon_m: args.imagined_horizon_m,
+            candidates: args.teacher_candidates,
+            passes: args.teacher_passes,
+            predicted_worlds: args.predicted_worlds,
+            target: args.rollout_target,
+            area_discount: args.area_discount,
+            starts: args.teacher_starts.clone(),
+            rollout_steps: args.rollout_steps,
+        },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
     let bar = indicatif::ProgressBar::new(0);

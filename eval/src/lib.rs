@@ -19,8 +19,8 @@ pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use search::{deployable, SearchPlanner, WithSearch};
 pub use teacher::{
-    row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig, LOOKAHEAD_PREFIX,
-    PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
+    row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig, TeacherOverrides,
+    LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -41,34 +41,17 @@ pub struct EvalOptions {
     pub seed: u64,
     pub env: EnvConfig,
     pub planner: PlannerConfig,
-    /// The horizon of `lookahead-<base>` and `peek-<base>` rows' world, metres
-    /// (`None`: [`TeacherConfig`]'s default).
-    pub imagined_horizon_m: Option<f64>,
-    /// Frontier clusters each robot of a teacher row tries besides the base
-    /// proposal (`None`: [`TeacherConfig`]'s default).
-    pub teacher_candidates: Option<usize>,
-    /// The predicted worlds each trial of a `predict-<base>` row is scored
-    /// over (`None`: [`TeacherConfig`]'s default, one).
-    pub predicted_worlds: Option<usize>,
-    /// What a teacher row's rollouts are scored by (`None`: the row's
-    /// world's default, [`RolloutWorld::default_target`]).
-    pub rollout_target: Option<RolloutTarget>,
-    /// [`TeacherConfig::passes`] (`None`: its default, 1).
-    pub teacher_passes: Option<usize>,
-    /// [`TeacherConfig::area_discount`] (`None`: its default, 1).
-    pub area_discount: Option<f64>,
-    /// [`TeacherConfig::starts`] (`None`: its default, none).
-    pub teacher_starts: Option<Vec<String>>,
-    /// [`TeacherConfig::rollout_steps`] (`None`: its default, 0: no cap).
-    pub rollout_steps: Option<u64>,
+    /// Teacher settings over each teacher row's own
+    /// ([`TeacherConfig::for_row`]); the default overrides nothing.
+    pub teacher: TeacherOverrides,
     /// The map predictor of `predict-<base>` rows.
     pub predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
 impl Default for EvalOptions {
     /// No planners and no maps; one episode per map with 3 robots, seed 0,
-    /// the default environment and planner config, every teacher knob at
-    /// its default and no predictor.
+    /// the default environment and planner config, no teacher overrides
+    /// and no predictor.
     fn default() -> Self {
         Self {
             planners: Vec::new(),
@@ -78,37 +61,16 @@ impl Default for EvalOptions {
             seed: 0,
             env: EnvConfig::default(),
             planner: PlannerConfig::default(),
-            imagined_horizon_m: None,
-            teacher_candidates: None,
-            predicted_worlds: None,
-            rollout_target: None,
-            teacher_passes: None,
-            area_discount: None,
-            teacher_starts: None,
-            rollout_steps: None,
+            teacher: TeacherOverrides::default(),
             predictor: None,
         }
     }
 }
 
 impl EvalOptions {
-    /// The teacher a row names, with these options' horizon and candidates.
+    /// The teacher a row names, with these options' teacher settings.
     fn teacher_config(&self, row: &str) -> Option<TeacherConfig> {
-        let t = TeacherConfig::for_row(row)?;
-        Some(TeacherConfig {
-            imagined_horizon_m: self.imagined_horizon_m.unwrap_or(t.imagined_horizon_m),
-            candidates: self.teacher_candidates.unwrap_or(t.candidates),
-            predicted_worlds: self.predicted_worlds.unwrap_or(t.predicted_worlds),
-            target: self.rollout_target.or(t.target),
-            area_discount: self.area_discount.unwrap_or(t.area_discount),
-            passes: self.teacher_passes.unwrap_or(t.passes),
-            starts: self
-                .teacher_starts
-                .clone()
-                .unwrap_or_else(|| t.starts.clone()),
-            rollout_steps: self.rollout_steps.unwrap_or(t.rollout_steps),
-            ..t
-        })
+        TeacherConfig::for_row(row).map(|t| self.teacher.apply(t))
     }
 
     /// The teacher a row names, with these options' horizon and predictor

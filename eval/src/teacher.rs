@@ -184,6 +184,41 @@ impl Default for TeacherConfig {
     }
 }
 
+/// Teacher settings given for a whole evaluation (`aim eval`'s teacher
+/// options), over each row's own [`TeacherConfig`]; `None` keeps the row's.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TeacherOverrides {
+    pub imagined_horizon_m: Option<f64>,
+    pub candidates: Option<usize>,
+    pub predicted_worlds: Option<usize>,
+    pub target: Option<RolloutTarget>,
+    pub passes: Option<usize>,
+    pub area_discount: Option<f64>,
+    pub starts: Option<Vec<String>>,
+    pub rollout_steps: Option<u64>,
+}
+
+impl TeacherOverrides {
+    /// `row` with these settings where they are given.
+    pub fn apply(&self, row: TeacherConfig) -> TeacherConfig {
+        TeacherConfig {
+            imagined_horizon_m: self.imagined_horizon_m.unwrap_or(row.imagined_horizon_m),
+            candidates: self.candidates.unwrap_or(row.candidates),
+            predicted_worlds: self.predicted_worlds.unwrap_or(row.predicted_worlds),
+            target: self.target.or(row.target),
+            passes: self.passes.unwrap_or(row.passes),
+            area_discount: self.area_discount.unwrap_or(row.area_discount),
+            rollout_steps: self.rollout_steps.unwrap_or(row.rollout_steps),
+            starts: match &self.starts {
+                Some(starts) => starts.clone(),
+                None => row.starts,
+            },
+            base: row.base,
+            world: row.world,
+        }
+    }
+}
+
 impl TeacherConfig {
     /// The default teacher on `base`.
     pub fn on(base: &str) -> Self {

@@ -827,7 +827,10 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
         seed: 3,
         env: EnvConfig::default(),
         planner: planner_config(),
-        teacher_candidates: candidates,
+        teacher: aim_eval::TeacherOverrides {
+            candidates,
+            ..aim_eval::TeacherOverrides::default()
+        },
         ..aim_eval::EvalOptions::default()
     };
     let run = |o: &aim_eval::EvalOptions| {
@@ -984,4 +987,31 @@ fn a_search_that_cannot_build_its_world_reports_a_fallback() {
     let mut coscan = aim_planners::classical("coscan", planner_config()).expect("coscan");
     coscan.decide(&view);
     assert_eq!(coscan.fallback_decisions(), 0);
+}
+
+/// `aim eval`'s teacher options replace a row's settings where given and
+/// leave the rest as the row has them.
+#[test]
+fn teacher_overrides_replace_only_the_settings_they_give() {
+    let row = TeacherConfig::for_row("predict-coscan").expect("a teacher row");
+    assert_eq!(
+        aim_eval::TeacherOverrides::default().apply(row.clone()),
+        row
+    );
+    let given = aim_eval::TeacherOverrides {
+        candidates: Some(row.candidates + 2),
+        starts: Some(vec!["nearest".into()]),
+        ..aim_eval::TeacherOverrides::default()
+    };
+    let t = given.apply(row.clone());
+    assert_eq!(t.candidates, row.candidates + 2);
+    assert_eq!(t.starts, vec!["nearest".to_owned()]);
+    assert_eq!(
+        TeacherConfig {
+            candidates: row.candidates,
+            starts: row.starts.clone(),
+            ..t
+        },
+        row
+    );
 }
