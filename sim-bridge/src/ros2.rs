@@ -124,7 +124,9 @@ pub struct SimRobotReport {
     /// already taken from their publisher.
     pub cmd_vel_duplicates: u64,
     /// Seconds from the start to the first twist, the longest quiet
-    /// between two, and the steps in which a twist moved the robot.
+    /// between two, and the steps in which a non-zero twist was applied
+    /// (whether or not the robot got anywhere: a robot turning left and
+    /// right in turn is driven on every step and moves nothing).
     pub first_twist_s: Option<f64>,
     pub longest_twist_gap_s: f64,
     pub steps_driven: u64,
@@ -366,6 +368,7 @@ pub fn run(
                 first_twist_s: c.first_twist.map(|t| (t - began).as_secs_f64()),
                 longest_twist_gap_s: c.longest_gap_s,
                 steps_driven: r.steps_driven,
+                // `cmd_vel` is the first subscription each robot makes.
                 cmd_vel_duplicates: r._subs[0].counters().duplicates.load(Ordering::Relaxed),
             }
         })
