@@ -24,8 +24,10 @@ pub struct EvalArgs {
     /// the label can then be listed in --planners).
     #[arg(long = "model")]
     models: Vec<crate::planners::ModelArg>,
-    /// Map sets: `procedural:small|medium|large:N`, a directory of maps, or a map
-    /// file; comma-separated or repeated.
+    /// Map sets: `procedural:small|medium|large:N` (the worlds seeded from
+    /// `--seed`), `procedural:<class>:FROM..TO` (those worlds' shard FROM to
+    /// TO - 1), a directory of maps, or a map file; comma-separated or
+    /// repeated.
     #[arg(
         long,
         value_delimiter = ',',
