@@ -109,7 +109,7 @@ pub struct Skipped {
 pub struct Evaluation {
     /// In job order (deterministic).
     pub records: Vec<EpisodeRecord>,
-    /// One per planner (its first episode).
+    /// One per planner that simulated an episode in this run: its first.
     pub pictures: Vec<Picture>,
     /// Maps that did not load, and maps without room for a robot count
     /// (reported, the others run).
@@ -160,22 +160,26 @@ pub fn evaluate_journaled(
             }
         }
     }
-    let mut jobs = Vec::new();
-    for pi in 0..opts.planners.len() {
-        let mut first = true;
-        for w in &worlds {
-            for &n in &opts.robots {
-                for e in 0..opts.episodes {
-                    jobs.push((pi, Arc::clone(w), n, opts.seed + e as u64, first));
-                    first = false;
-                }
-            }
-        }
-    }
     let journaled = |pi: usize, world: &World, robots: usize, seed: u64| {
         let key = (opts.planners[pi].clone(), world.name.clone(), robots, seed);
         journal.and_then(|j| j.done(&key))
     };
+    // Each planner's picture is of the first episode this run simulates: the
+    // set's first, unless a resumed run finds that one in its journal.
+    let mut jobs = Vec::new();
+    for pi in 0..opts.planners.len() {
+        let mut render = true;
+        for w in &worlds {
+            for &n in &opts.robots {
+                for e in 0..opts.episodes {
+                    let seed = opts.seed + e as u64;
+                    let simulated = journaled(pi, w, n, seed).is_none();
+                    jobs.push((pi, Arc::clone(w), n, seed, render && simulated));
+                    render &= !simulated;
+                }
+            }
+        }
+    }
     let before = jobs
         .iter()
         .filter(|(pi, w, n, seed, _)| journaled(*pi, w, *n, *seed).is_some())

@@ -236,7 +236,7 @@ pub fn report_markdown(
         let [r, g, b] = robot_colour(k);
         let _ = write!(out, "{p} = rgb({r},{g},{b}); ");
     }
-    out.push_str("\n\n`trajectory-<planner>.png`: the first episode of each planner at its end (grey unknown, white free, black occupied, blue frontiers, one colour per robot).\n");
+    out.push_str("\n\n`trajectory-<planner>.png`: the first episode each planner simulated in this run (the set's first, unless a resumed run found it in its journal) at its end (grey unknown, white free, black occupied, blue frontiers, one colour per robot).\n");
     out
 }
 

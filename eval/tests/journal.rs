@@ -139,3 +139,34 @@ fn a_stopped_evaluation_resumes_with_the_episodes_it_lacks() {
     let empty = tempfile::tempdir().expect("tempdir");
     assert!(Journal::resume(empty.path(), "run A").is_err());
 }
+
+/// A resumed run draws each planner's first episode that it simulates, even
+/// when the set's first episode of every planner is in the journal.
+#[test]
+fn a_resumed_evaluation_draws_the_first_episode_it_runs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = opts();
+    let journal = Journal::create(dir.path(), "run A").expect("journal");
+    let whole =
+        evaluate_journaled(&o, &aim_planners::Classical, &|_, _| {}, Some(&journal)).expect("eval");
+    assert_eq!(whole.pictures.len(), 2, "one per planner");
+    drop(journal);
+    // Keep only each planner's first episode (world 3 of worlds 3 and 4).
+    let path = dir.path().join(JOURNAL_FILE);
+    let text = std::fs::read_to_string(&path).expect("journal");
+    let mut kept: Vec<&str> = text.lines().take(1).collect();
+    kept.extend(text.lines().skip(1).filter(|l| {
+        let v: serde_json::Value = serde_json::from_str(l).expect("a record");
+        v["map"] == "procedural-small-3"
+    }));
+    assert_eq!(kept.len(), 1 + 2);
+    std::fs::write(&path, kept.join("\n") + "\n").expect("rewrite the journal");
+
+    let journal = Journal::resume(dir.path(), "run A").expect("resume");
+    let resumed =
+        evaluate_journaled(&o, &aim_planners::Classical, &|_, _| {}, Some(&journal)).expect("eval");
+    assert_eq!(rows(&resumed.records), rows(&whole.records));
+    let mut drawn: Vec<&str> = resumed.pictures.iter().map(|(p, _)| p.as_str()).collect();
+    drawn.sort();
+    assert_eq!(drawn, ["coscan", "nearest"], "each planner ran world 4");
+}
