@@ -19,9 +19,15 @@ pub struct TrainArgs {
     config: Option<PathBuf>,
     #[arg(long, default_value = "aim-predictor")]
     out: PathBuf,
-    /// Continue after the last finished epoch of `<out>/predictor.safetensors`.
+    /// Continue where `<out>` stopped: after its last finished epoch
+    /// (`predictor.safetensors`), or inside the next one from its last
+    /// checkpoint (`checkpoint.safetensors`).
     #[arg(long)]
     resume: bool,
+    /// Minutes between checkpoints inside an epoch (SIGINT or SIGTERM also
+    /// takes one, then stops).
+    #[arg(long, default_value_t = 10.0)]
+    checkpoint_minutes: f64,
     #[arg(long)]
     epochs: Option<usize>,
     /// Training episodes (examples are collected from them).
@@ -48,12 +54,20 @@ pub fn run(which: PredictorCommand) -> anyhow::Result<()> {
     cfg.validate()?;
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join("train.toml"), toml::to_string(&cfg)?)?;
-    let opts = TrainOptions {
-        out: args.out.clone(),
-        resume: args.resume,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
-        commit: crate::cli::commit(),
-    };
+    if !(args.checkpoint_minutes.is_finite() && args.checkpoint_minutes > 0.0) {
+        anyhow::bail!(
+            "--checkpoint-minutes {} must be a positive number",
+            args.checkpoint_minutes
+        );
+    }
+    let mut opts = TrainOptions::new(
+        args.out.clone(),
+        args.resume,
+        std::env::args().collect::<Vec<_>>().join(" "),
+        crate::cli::commit(),
+    );
+    opts.checkpoint_every = std::time::Duration::from_secs_f64(args.checkpoint_minutes * 60.0);
+    opts.stop = crate::services::stop_on_signal()?;
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -91,6 +105,22 @@ pub fn run(which: PredictorCommand) -> anyhow::Result<()> {
                 eprintln!("predictor: epoch {epoch} batch {done}/{total}, loss {loss:.4}");
             }
         }
+        Progress::Checkpoint {
+            epoch,
+            done,
+            stopped,
+        } => {
+            let line = format!(
+                "checkpoint inside epoch {epoch} after {done} batches: {}",
+                aim_policy::predict::train::checkpoint_path(&args.out).display()
+            );
+            if stopped {
+                bar.println(format!("{line}; stopped, --resume goes on from it"));
+            }
+            if !tty {
+                eprintln!("predictor: {line}");
+            }
+        }
         Progress::Epoch(r) => {
             let v = &r.validation;
             let line = format!(
@@ -106,6 +136,15 @@ pub fn run(which: PredictorCommand) -> anyhow::Result<()> {
     };
     let predictor = aim_policy::predict::train::train(&cfg, &opts, &mut on_progress)?;
     bar.finish_and_clear();
+    if let Some(p) = &predictor.meta.partial {
+        println!(
+            "stopped inside epoch {} after {} batches; wrote {}; the same command with --resume goes on from there",
+            predictor.meta.epochs_done + 1,
+            p.batches_done,
+            aim_policy::predict::train::checkpoint_path(&args.out).display()
+        );
+        return Ok(());
+    }
     println!(
         "trained {} parameters ({} epochs); wrote {}, curves.csv and curves.png to {}",
         predictor.parameter_count(),

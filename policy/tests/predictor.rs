@@ -194,12 +194,12 @@ fn the_shipped_predictor_is_the_one_in_benchmarks() {
 fn a_short_run_learns_and_resumes() {
     let cfg = tiny();
     let dir = tempfile::tempdir().expect("tempdir");
-    let opts = TrainOptions {
-        out: dir.path().to_path_buf(),
-        resume: false,
-        command: "test".into(),
-        commit: "test".into(),
-    };
+    let opts = TrainOptions::new(
+        dir.path().to_path_buf(),
+        false,
+        "test".into(),
+        "test".into(),
+    );
     let val = cfg
         .data
         .collect(cfg.net.horizon_m, true, &|_, _| {})
@@ -267,6 +267,111 @@ fn a_short_run_learns_and_resumes() {
     };
     let e = train(&other_data, &resumed, &mut |_| {}).expect_err("other data");
     assert!(e.to_string().contains("[data]"), "{e}");
+}
+
+/// A run stopped inside an epoch checkpoints and returns; resumed, it skips
+/// the minibatches done and ends as a run of its epochs, the checkpoint
+/// gone. Without the stop it takes checkpoints as it goes.
+#[test]
+fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
+    use aim_policy::predict::train::{checkpoint_path, weights_path, Progress};
+    use std::sync::atomic::Ordering;
+    let cfg = tiny();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = TrainOptions::new(
+        dir.path().to_path_buf(),
+        false,
+        "test".into(),
+        "test".into(),
+    );
+    let stop = std::sync::Arc::clone(&opts.stop);
+    let (mut total, mut checkpoints) = (0, Vec::new());
+    let stopped = train(&cfg, &opts, &mut |p| match p {
+        Progress::Batch {
+            epoch,
+            done,
+            total: t,
+            ..
+        } => {
+            total = t;
+            if (epoch, done) == (2, 2) {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+        Progress::Checkpoint {
+            epoch,
+            done,
+            stopped,
+        } => checkpoints.push((epoch, done, stopped)),
+        _ => {}
+    })
+    .expect("stopped");
+    assert!(total > 3, "the test needs an epoch of several minibatches");
+    assert_eq!(checkpoints, [(2, 2, true)]);
+    let partial = stopped
+        .meta
+        .partial
+        .clone()
+        .expect("stopped inside epoch 2");
+    assert_eq!((stopped.meta.epochs_done, partial.batches_done), (1, 2));
+    assert!(partial.cells_sum > 0.0 && partial.loss_sum > 0.0);
+    let checkpoint = checkpoint_path(dir.path());
+    let on_disk = MapPredictor::load(&checkpoint).expect("the checkpoint");
+    assert_eq!(on_disk.meta, stopped.meta);
+    let finished = MapPredictor::load(&weights_path(dir.path())).expect("epoch 1");
+    assert_eq!(
+        (finished.meta.epochs_done, finished.meta.partial),
+        (1, None)
+    );
+
+    // Resumed: the rest of epoch 2 only, from the checkpoint's weights.
+    let resumed = TrainOptions::new(dir.path().to_path_buf(), true, "test".into(), "test".into());
+    let mut batches = Vec::new();
+    let p = train(&cfg, &resumed, &mut |p| {
+        if let Progress::Batch { epoch, done, .. } = p {
+            batches.push((epoch, done));
+        }
+    })
+    .expect("resume");
+    let expected: Vec<_> = (3..=total).map(|b| (2, b)).collect();
+    assert_eq!(batches, expected);
+    assert_eq!((p.meta.epochs_done, p.meta.partial.clone()), (2, None));
+    assert!(
+        !checkpoint.exists(),
+        "a finished epoch removes the checkpoint"
+    );
+    let csv = std::fs::read_to_string(dir.path().join("curves.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let row2: Vec<f64> = csv
+        .lines()
+        .nth(2)
+        .expect("epoch 2")
+        .split(',')
+        .map(|v| v.parse().expect("a number"))
+        .collect();
+    assert!(
+        row2[2].is_finite() && row2[2] > 0.0,
+        "epoch 2's train loss counts its first minibatches: {csv}"
+    );
+
+    // Checkpoints as it goes: every minibatch at a zero interval, none after
+    // an epoch's last.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut opts = TrainOptions::new(
+        dir.path().to_path_buf(),
+        false,
+        "test".into(),
+        "test".into(),
+    );
+    opts.checkpoint_every = std::time::Duration::ZERO;
+    let mut taken = 0;
+    let p = train(&cfg, &opts, &mut |p| {
+        taken += usize::from(matches!(p, Progress::Checkpoint { stopped: false, .. }));
+    })
+    .expect("train");
+    assert_eq!(taken, 2 * (total - 1));
+    assert_eq!(p.meta.epochs_done, 2);
+    assert!(!checkpoint_path(dir.path()).exists());
 }
 
 #[test]

@@ -118,6 +118,24 @@ pub struct PredictorMeta {
     pub validation: Option<BandMetrics>,
     /// The full training configuration.
     pub train: serde_json::Value,
+    /// A checkpoint taken inside epoch `epochs_done + 1`: how far it got
+    /// (`aim predictor train` writes these to `checkpoint.safetensors`; a
+    /// finished epoch's file has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialEpoch>,
+}
+
+/// Where a checkpoint inside an epoch stopped: a resumed run skips the
+/// minibatches done (drawing the same shuffle and symmetries) and goes on
+/// with the running loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialEpoch {
+    pub batches_done: usize,
+    /// Summed cross-entropy of the band cells so far, nats, and those cells.
+    pub loss_sum: f64,
+    pub cells_sum: f64,
+    /// Seconds spent in the epoch so far.
+    pub secs: f64,
 }
 
 impl PredictorMeta {
@@ -131,6 +149,7 @@ impl PredictorMeta {
             epochs_done: 0,
             validation: None,
             train: serde_json::Value::Null,
+            partial: None,
         }
     }
 }

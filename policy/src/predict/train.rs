@@ -5,11 +5,15 @@
 //! random one of the square's 8 symmetries, with a cosine learning rate.
 //! After every epoch: the validation windows' [`BandMetrics`], a checkpoint
 //! (`predictor.safetensors` + `.json`), `curves.csv` and `curves.svg`/`.png`.
-//! A resumed run continues after the last finished epoch with fresh Adam
-//! moments.
+//! Inside an epoch, every `checkpoint_every` and when `stop` is set:
+//! `checkpoint.safetensors` + `.json`, the weights so far with the
+//! minibatches done ([`PartialEpoch`]). A resumed run continues from the
+//! later of the two with fresh Adam moments, skipping the minibatches done.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use aim_mapping::render::{line_plot, Series};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
@@ -19,7 +23,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::data::{DataConfig, Window};
-use super::{BandMetrics, MapPredictor, PredictorConfig, PredictorMeta};
+use super::{BandMetrics, MapPredictor, PartialEpoch, PredictorConfig, PredictorMeta};
 use crate::PolicyError;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -81,6 +85,26 @@ pub struct TrainOptions {
     /// Recorded in the metadata.
     pub command: String,
     pub commit: String,
+    /// How often a checkpoint is taken inside an epoch.
+    pub checkpoint_every: Duration,
+    /// Set (e.g. at SIGINT): checkpoint after the minibatch in flight and
+    /// return, with [`PredictorMeta::partial`] saying where it stopped.
+    pub stop: Arc<AtomicBool>,
+}
+
+impl TrainOptions {
+    /// Into `out`, afresh or resumed; a checkpoint every 10 minutes, never
+    /// stopped.
+    pub fn new(out: PathBuf, resume: bool, command: String, commit: String) -> Self {
+        Self {
+            out,
+            resume,
+            command,
+            commit,
+            checkpoint_every: Duration::from_secs(600),
+            stop: Arc::new(AtomicBool::new(false)),
+        }
+    }
 }
 
 /// What training reports as it goes.
@@ -99,6 +123,13 @@ pub enum Progress {
         total: usize,
         loss: f64,
     },
+    /// A checkpoint inside `epoch` after `done` minibatches; `stopped`: the
+    /// run was asked to stop and returns now.
+    Checkpoint {
+        epoch: usize,
+        done: usize,
+        stopped: bool,
+    },
     Epoch(EpochReport),
 }
 
@@ -114,6 +145,32 @@ pub struct EpochReport {
 
 pub fn weights_path(out: &Path) -> PathBuf {
     out.join("predictor.safetensors")
+}
+
+/// The checkpoint taken inside an epoch (removed when the epoch ends).
+pub fn checkpoint_path(out: &Path) -> PathBuf {
+    out.join("checkpoint.safetensors")
+}
+
+/// The predictor to resume from: the checkpoint inside an epoch if it is
+/// past the last finished epoch and inside the run's `epochs`, else that
+/// epoch's weights, else none.
+fn resume_from(out: &Path, epochs: usize) -> Result<Option<MapPredictor>, PolicyError> {
+    let weights = weights_path(out);
+    let finished = weights
+        .exists()
+        .then(|| MapPredictor::load(&weights))
+        .transpose()?;
+    let checkpoint = checkpoint_path(out);
+    if checkpoint.exists() {
+        let partial = MapPredictor::load(&checkpoint)?;
+        let done = finished.as_ref().map_or(0, |p| p.meta.epochs_done);
+        let inside = partial.meta.epochs_done >= done && partial.meta.epochs_done < epochs;
+        if partial.meta.partial.is_some() && inside {
+            return Ok(Some(partial));
+        }
+    }
+    Ok(finished)
 }
 
 const CSV_HEADER: &str =
@@ -206,24 +263,32 @@ pub fn train(
     cfg.validate()?;
     std::fs::create_dir_all(&opts.out)?;
     let weights = weights_path(&opts.out);
-    let mut predictor = if opts.resume && weights.exists() {
-        let p = MapPredictor::load(&weights)?;
-        if p.meta.net != cfg.net || p.meta.data != cfg.data {
-            return Err(PolicyError::Train(format!(
-                "--resume: {} was trained with another [net] or [data] than this config",
-                weights.display()
-            )));
-        }
-        p
+    let resumed = if opts.resume {
+        resume_from(&opts.out, cfg.epochs)?
     } else {
-        let mut meta = PredictorMeta::new(cfg.net.clone());
-        meta.data = cfg.data.clone();
-        MapPredictor::init(meta, cfg.seed)?
+        None
+    };
+    let mut predictor = match resumed {
+        Some(p) => {
+            if p.meta.net != cfg.net || p.meta.data != cfg.data {
+                return Err(PolicyError::Train(format!(
+                    "--resume: {} was trained with another [net] or [data] than this config",
+                    opts.out.display()
+                )));
+            }
+            p
+        }
+        None => {
+            let mut meta = PredictorMeta::new(cfg.net.clone());
+            meta.data = cfg.data.clone();
+            MapPredictor::init(meta, cfg.seed)?
+        }
     };
     predictor.meta.training_command = opts.command.clone();
     predictor.meta.commit = opts.commit.clone();
     predictor.meta.train = serde_json::to_value(cfg)?;
     let start_epoch = predictor.meta.epochs_done;
+    let mut partial = predictor.meta.partial.take();
     let csv = opts.out.join("curves.csv");
     let mut rows = read_csv(&csv, start_epoch);
     if start_epoch >= cfg.epochs {
@@ -268,19 +333,35 @@ pub fn train(
             ..Default::default()
         },
     )?;
+    let checkpoint = checkpoint_path(&opts.out);
+    let mut last_checkpoint = Instant::now();
     for epoch in start_epoch..cfg.epochs {
         let started = Instant::now();
         let mut rng =
             ChaCha8Rng::seed_from_u64(cfg.seed ^ (epoch as u64 + 1).wrapping_mul(0x9e37_79b9));
         let mut order: Vec<usize> = (0..train_windows.len()).collect();
         order.shuffle(&mut rng);
-        let (mut loss_sum, mut cells_sum) = (0.0f64, 0.0f64);
+        // A checkpoint inside this epoch: go on where it stopped.
+        let resumed = partial.take().unwrap_or(PartialEpoch {
+            batches_done: 0,
+            loss_sum: 0.0,
+            cells_sum: 0.0,
+            secs: 0.0,
+        });
+        let (mut loss_sum, mut cells_sum) = (resumed.loss_sum, resumed.cells_sum);
         for (b, chunk) in order.chunks(cfg.batch).enumerate() {
+            // The symmetries are drawn for skipped minibatches too, so the
+            // rest of the epoch sees what an unbroken one would.
+            let symmetries: Vec<u8> = chunk.iter().map(|_| rng.random_range(0..8u8)).collect();
+            if b < resumed.batches_done {
+                continue;
+            }
             let done = epoch * batches_per_epoch + b;
             opt.set_learning_rate(cfg.lr_at(done as f64 / total_batches as f64));
             let items: Vec<_> = chunk
                 .iter()
-                .map(|&i| (&train_windows[i], rng.random_range(0..8u8)))
+                .zip(symmetries)
+                .map(|(&i, s)| (&train_windows[i], s))
                 .collect();
             let (logits, target, mask) = predictor.batch(&items)?;
             let cells: f32 = mask.iter().sum();
@@ -298,6 +379,28 @@ pub fn train(
                 total: batches_per_epoch,
                 loss: loss_sum / cells_sum,
             });
+            let stop = opts.stop.load(Ordering::Relaxed);
+            if (stop || last_checkpoint.elapsed() >= opts.checkpoint_every)
+                && b + 1 < batches_per_epoch
+            {
+                last_checkpoint = Instant::now();
+                predictor.meta.partial = Some(PartialEpoch {
+                    batches_done: b + 1,
+                    loss_sum,
+                    cells_sum,
+                    secs: resumed.secs + started.elapsed().as_secs_f64(),
+                });
+                predictor.save(&checkpoint)?;
+                on_progress(Progress::Checkpoint {
+                    epoch: epoch + 1,
+                    done: b + 1,
+                    stopped: stop,
+                });
+                if stop {
+                    return Ok(predictor);
+                }
+                predictor.meta.partial = None;
+            }
         }
         let validation = evaluate(&predictor, &val_windows, cfg.batch)?;
         let r = EpochReport {
@@ -306,17 +409,33 @@ pub fn train(
             train_windows: train_windows.len(),
             train_loss: loss_sum / cells_sum.max(1.0),
             validation: validation.clone(),
-            secs: started.elapsed().as_secs_f64(),
+            secs: resumed.secs + started.elapsed().as_secs_f64(),
         };
         predictor.meta.epochs_done = epoch + 1;
         predictor.meta.validation = Some(validation);
         predictor.save(&weights)?;
+        remove_checkpoint(&checkpoint)?;
+        last_checkpoint = Instant::now();
         rows.push(csv_row(&r));
         std::fs::write(&csv, format!("{CSV_HEADER}\n{}\n", rows.join("\n")))?;
         write_plot(&opts.out.join("curves.png"), &rows)?;
         on_progress(Progress::Epoch(r));
     }
     Ok(predictor)
+}
+
+/// Removes the checkpoint inside an epoch and its metadata, if present.
+fn remove_checkpoint(checkpoint: &Path) -> Result<(), PolicyError> {
+    for f in [
+        checkpoint.to_path_buf(),
+        crate::checkpoint::meta_path(checkpoint),
+    ] {
+        match std::fs::remove_file(&f) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e.into()),
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// `curves.png` and `curves.svg`: train and validation loss, validation
