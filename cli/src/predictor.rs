@@ -10,6 +10,24 @@ use clap::{Args, Subcommand};
 pub enum PredictorCommand {
     /// Train on windows of simulated exploration (resumable; curves.csv, curves.png).
     Train(TrainArgs),
+    /// Score a predictor on validation windows: the per-cell metrics against
+    /// its own target, and how far the world it predicts is the peeked one.
+    Eval(EvalArgs),
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// The predictor (`predictor.safetensors`; default: the shipped one).
+    #[arg(long)]
+    predictor: Option<PathBuf>,
+    /// A `PredictorTrainConfig` TOML whose `[data]` gives the validation
+    /// windows (default: the predictor's own `[data]`), so several
+    /// predictors can be scored on the same windows.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Also write the metrics here as JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -36,7 +54,59 @@ pub struct TrainArgs {
 }
 
 pub fn run(which: PredictorCommand) -> anyhow::Result<()> {
-    let PredictorCommand::Train(args) = which;
+    match which {
+        PredictorCommand::Train(args) => train(args),
+        PredictorCommand::Eval(args) => eval(args),
+    }
+}
+
+fn eval(args: EvalArgs) -> anyhow::Result<()> {
+    use aim_policy::predict::MapPredictor;
+    let predictor = match &args.predictor {
+        Some(p) => MapPredictor::load(p)?,
+        None => MapPredictor::shipped()?,
+    };
+    let data = match &args.config {
+        Some(path) => crate::services::read_config::<PredictorTrainConfig>(path)?.data,
+        None => predictor.meta.data.clone(),
+    };
+    data.validate()?;
+    eprintln!(
+        "predictor eval: collecting {} validation episodes",
+        data.validation_episodes
+    );
+    let windows = data.collect(predictor.meta.net.horizon_m, true, &|_, _| {})?;
+    anyhow::ensure!(
+        !windows.is_empty(),
+        "the validation episodes gave no windows"
+    );
+    let m = aim_policy::predict::train::evaluate(&predictor, &windows, 16)?;
+    let name = args
+        .predictor
+        .as_ref()
+        .map_or("the shipped predictor".to_owned(), |p| {
+            p.display().to_string()
+        });
+    println!(
+        "{name} (target {:?}), {} windows, {} band cells: loss {:.4}, accuracy {:.4} (all in the target {:.4}), precision {:.3} recall {:.3}; predicted world vs peeked world: IoU {:.4}, cells {:.3}x",
+        predictor.meta.data.target,
+        windows.len(),
+        m.band_cells,
+        m.loss,
+        m.accuracy,
+        m.free_fraction,
+        m.free_precision,
+        m.free_recall,
+        m.world_iou,
+        m.world_cells_ratio
+    );
+    if let Some(out) = &args.out {
+        std::fs::write(out, serde_json::to_string_pretty(&m)?)?;
+    }
+    Ok(())
+}
+
+fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut cfg: PredictorTrainConfig = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)

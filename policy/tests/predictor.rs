@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use aim_mapping::generator::SizeClass;
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
-use aim_policy::predict::data::{DataConfig, Window};
+use aim_policy::predict::data::{BandTarget, DataConfig, Truth, Window};
 use aim_policy::predict::train::{evaluate, train, PredictorTrainConfig, TrainOptions};
 use aim_policy::predict::{MapPredictor, PredictorConfig, PredictorMeta};
 use aim_sim::{imagined_band, EnvConfig, ExplorationEnv, OccupancyPredictor, World};
@@ -31,6 +31,11 @@ fn tiny() -> PredictorTrainConfig {
         batch: 8,
         ..PredictorTrainConfig::default()
     }
+}
+
+/// Training into `dir`, as a test names it.
+fn options(dir: &std::path::Path, resume: bool) -> TrainOptions {
+    TrainOptions::new(dir.to_path_buf(), resume, "test".into(), "test".into())
 }
 
 /// A joint map part-way into an episode, with its world.
@@ -61,13 +66,12 @@ fn the_eight_symmetries_permute_a_window() {
         .find(|&i| depth[i] == 1)
         .expect("a frontier cell");
     let c = g.cell_at_index(centre);
-    let w = Window::cut(
-        &joint,
-        &depth,
-        Some(&world.truth),
-        (c.x - 16, c.y - 16),
-        (32, 32),
-    );
+    let peeked = Truth::peeked_depth(&joint, &world.truth, 3.0);
+    let truth = Truth {
+        grid: &world.truth,
+        peeked_depth: &peeked,
+    };
+    let w = Window::cut(&joint, &depth, Some(truth), (c.x - 16, c.y - 16), (32, 32));
     assert!(w.in_band(16, 16), "the centre is a frontier cell");
     let (band, free) = w.band_counts();
     assert!(
@@ -76,7 +80,7 @@ fn the_eight_symmetries_permute_a_window() {
     );
     let planes = |s: u8| {
         let (mut i, mut t, mut m) = (Vec::new(), Vec::new(), Vec::new());
-        w.planes(s, &mut i, &mut t, &mut m);
+        w.planes(s, BandTarget::Free, &mut i, &mut t, &mut m);
         (i, t, m)
     };
     let (i0, t0, m0) = planes(0);
@@ -190,16 +194,72 @@ fn the_shipped_predictor_is_the_one_in_benchmarks() {
     assert_eq!(p, file.free_probability(&joint).expect("predict"));
 }
 
+/// The peeked target is the part of the free target the truth's spread
+/// reaches; a window's world under the truth is the peek seen inside it.
+#[test]
+fn the_peeked_target_is_the_truly_free_band_the_spread_reaches() {
+    let (world, joint) = explored();
+    let depth = imagined_band(&joint, 3.0);
+    let peeked = Truth::peeked_depth(&joint, &world.truth, 3.0);
+    let truth = Truth {
+        grid: &world.truth,
+        peeked_depth: &peeked,
+    };
+    let g = joint.geometry();
+    let (mut free_cells, mut peeked_cells, mut walled_off) = (0, 0, 0);
+    for centre in (0..depth.len())
+        .filter(|&i| depth[i] == 1)
+        .step_by(7)
+        .take(12)
+    {
+        let c = g.cell_at_index(centre);
+        let w = Window::cut(&joint, &depth, Some(truth), (c.x - 16, c.y - 16), (32, 32));
+        let target = |t: BandTarget| {
+            let (mut i, mut y, mut m) = (Vec::new(), Vec::new(), Vec::new());
+            w.planes(0, t, &mut i, &mut y, &mut m);
+            (y, m)
+        };
+        let (free, mask) = target(BandTarget::Free);
+        let (peek, mask_peek) = target(BandTarget::Peeked);
+        assert_eq!(mask, mask_peek, "one band for both targets");
+        for k in 0..free.len() {
+            assert!(peek[k] <= free[k], "a peeked cell is truly free");
+            assert!(peek[k] <= mask[k], "peeked cells are band cells");
+        }
+        free_cells += (0..free.len()).filter(|&k| free[k] * mask[k] > 0.0).count();
+        peeked_cells += peek.iter().filter(|&&v| v > 0.0).count();
+        // Inside the window the truth's spread finds a part of the peek
+        // (a path through cells outside it is not seen).
+        let local = w.peeked_band(3.0, 0.1);
+        for k in 0..local.len() {
+            assert!(
+                !local[k] || peek[k] > 0.0,
+                "cell {k}: locally peeked, not peeked"
+            );
+        }
+        // Calling everything free spreads through the whole band reached;
+        // calling nothing free adds nothing.
+        let all = w.world_band(&vec![true; local.len()], 3.0, 0.1);
+        let none = w.world_band(&vec![false; local.len()], 3.0, 0.1);
+        for k in 0..local.len() {
+            assert!(!local[k] || all[k]);
+            assert!(!all[k] || mask[k] > 0.0);
+            assert!(!none[k]);
+            walled_off += usize::from(free[k] * mask[k] > 0.0 && peek[k] == 0.0);
+        }
+    }
+    assert!(peeked_cells > 0 && peeked_cells <= free_cells);
+    assert!(
+        walled_off > 0,
+        "some truly free band cells are behind walls"
+    );
+}
+
 #[test]
 fn a_short_run_learns_and_resumes() {
     let cfg = tiny();
     let dir = tempfile::tempdir().expect("tempdir");
-    let opts = TrainOptions::new(
-        dir.path().to_path_buf(),
-        false,
-        "test".into(),
-        "test".into(),
-    );
+    let opts = options(dir.path(), false);
     let val = cfg
         .data
         .collect(cfg.net.horizon_m, true, &|_, _| {})
@@ -224,6 +284,13 @@ fn a_short_run_learns_and_resumes() {
         before.loss
     );
     assert!(after.band_cells > 0 && after.free_fraction > 0.0);
+    assert!(
+        after.world_iou > before.world_iou && after.world_iou <= 1.0,
+        "the predicted world overlaps the peek more after training: {} after, {} before",
+        after.world_iou,
+        before.world_iou
+    );
+    assert!(after.world_cells_ratio > 0.0);
     let weights = aim_policy::predict::train::weights_path(dir.path());
     assert!(weights.exists() && dir.path().join("curves.png").exists());
     assert!(dir.path().join("curves.svg").exists());
@@ -278,12 +345,7 @@ fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
     use std::sync::atomic::Ordering;
     let cfg = tiny();
     let dir = tempfile::tempdir().expect("tempdir");
-    let opts = TrainOptions::new(
-        dir.path().to_path_buf(),
-        false,
-        "test".into(),
-        "test".into(),
-    );
+    let opts = options(dir.path(), false);
     let stop = std::sync::Arc::clone(&opts.stop);
     let (mut total, mut checkpoints) = (0, Vec::new());
     let stopped = train(&cfg, &opts, &mut |p| match p {
@@ -325,7 +387,7 @@ fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
     );
 
     // Resumed: the rest of epoch 2 only, from the checkpoint's weights.
-    let resumed = TrainOptions::new(dir.path().to_path_buf(), true, "test".into(), "test".into());
+    let resumed = options(dir.path(), true);
     let mut batches = Vec::new();
     let p = train(&cfg, &resumed, &mut |p| {
         if let Progress::Batch { epoch, done, .. } = p {
@@ -357,12 +419,7 @@ fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
     // Checkpoints as it goes: every minibatch at a zero interval, none after
     // an epoch's last.
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut opts = TrainOptions::new(
-        dir.path().to_path_buf(),
-        false,
-        "test".into(),
-        "test".into(),
-    );
+    let mut opts = options(dir.path(), false);
     opts.checkpoint_every = std::time::Duration::ZERO;
     let mut taken = 0;
     let p = train(&cfg, &opts, &mut |p| {

@@ -120,6 +120,19 @@ pub fn imagined_band(joint: &OccupancyGrid, horizon_m: f64) -> Vec<u32> {
     band(joint, horizon_m, |_| true)
 }
 
+/// [`imagined_band`] spreading on only from the unknown cells `free`
+/// accepts (the truth for the peeked world, a prediction for a predicted
+/// one): a reached cell that `free` refuses has its depth but the spread
+/// stops there. That world's band is the reached cells `free` accepts
+/// (the rest of what is reached it takes as obstacles).
+pub fn band_through(
+    joint: &OccupancyGrid,
+    horizon_m: f64,
+    free: impl Fn(usize) -> bool,
+) -> Vec<u32> {
+    band(joint, horizon_m, free)
+}
+
 /// `joint` with the band within `horizon_m` of known free space as
 /// `predictor` predicts it ([`imagine`] through the cells it calls free): the
 /// world of [`crate::ExplorationEnv::predicted`] and

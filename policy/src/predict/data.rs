@@ -6,9 +6,10 @@
 use std::sync::Arc;
 
 use aim_eval::MapSet;
+use aim_mapping::GridGeometry;
 use aim_mapping::{Cell, CellState, OccupancyGrid};
 use aim_planners::{PlannerConfig, PlannerFactory};
-use aim_sim::{imagined_band, EnvConfig, ExplorationEnv, World};
+use aim_sim::{band_through, imagined_band, EnvConfig, ExplorationEnv, World};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -30,6 +31,42 @@ const STATE: u8 = 0b11;
 const BAND: u8 = 0b100;
 /// The ground truth has the cell free (training windows only).
 const TRUTH_FREE: u8 = 0b1000;
+/// The cell is in the peeked world: truly free and reached from known free
+/// space through truly free cells within the horizon (training windows
+/// only; [`aim_sim::ExplorationEnv::peeked`]'s band).
+const PEEKED: u8 = 0b1_0000;
+
+/// What a band cell's target says.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BandTarget {
+    /// The cell is truly free.
+    #[default]
+    Free,
+    /// The cell is in the peeked world (truly free and reachable through
+    /// truly free cells within the horizon): the world the search would
+    /// roll out in if the prediction were perfect.
+    Peeked,
+}
+
+/// A training window's truth: the ground truth and the peeked band's depth
+/// ([`band_through`] over the truly free cells).
+#[derive(Debug, Clone, Copy)]
+pub struct Truth<'a> {
+    pub grid: &'a OccupancyGrid,
+    pub peeked_depth: &'a [u32],
+}
+
+impl<'a> Truth<'a> {
+    /// The peeked band of `joint` under `grid`, for [`Window::cut`].
+    pub fn peeked_depth(
+        joint: &OccupancyGrid,
+        grid: &'a OccupancyGrid,
+        horizon_m: f64,
+    ) -> Vec<u32> {
+        band_through(joint, horizon_m, |i| grid.cells()[i] == CellState::Free)
+    }
+}
 
 /// A window of a joint map, one byte per cell, row-major, `side` x `side`
 /// (training) or `width` x `height` (prediction).
@@ -47,7 +84,7 @@ impl Window {
     pub fn cut(
         joint: &OccupancyGrid,
         band_depth: &[u32],
-        truth: Option<&OccupancyGrid>,
+        truth: Option<Truth<'_>>,
         (x0, y0): (i32, i32),
         (width, height): (usize, usize),
     ) -> Self {
@@ -67,8 +104,13 @@ impl Window {
                 if state == CellState::Unknown && band_depth[i] != u32::MAX {
                     b |= BAND;
                 }
-                if truth.is_some_and(|t| t.cells()[i] == CellState::Free) {
-                    b |= TRUTH_FREE;
+                if let Some(t) = truth {
+                    if t.grid.cells()[i] == CellState::Free {
+                        b |= TRUTH_FREE;
+                        if state == CellState::Unknown && t.peeked_depth[i] != u32::MAX {
+                            b |= PEEKED;
+                        }
+                    }
                 }
                 cells[y * width + x] = b;
             }
@@ -92,13 +134,56 @@ impl Window {
         (band.count(), free)
     }
 
+    /// Whether band cell `i` (row-major) is in `target`.
+    fn is_target(&self, i: usize, target: BandTarget) -> bool {
+        let bit = match target {
+            BandTarget::Free => TRUTH_FREE,
+            BandTarget::Peeked => PEEKED,
+        };
+        self.cells[i] & bit != 0
+    }
+
+    /// The band cells of the world a search would roll out in if `free`
+    /// (row-major, per window cell) said which unknown cells are free: the
+    /// spread from the window's known free cells through cells `free`
+    /// accepts, at most `horizon_m` deep, inside the window (row-major).
+    pub fn world_band(&self, free: &[bool], horizon_m: f64, resolution_m: f64) -> Vec<bool> {
+        let g = GridGeometry::new(
+            self.width as u32,
+            self.height as u32,
+            resolution_m,
+            aim_mapping::WorldPoint::new(0.0, 0.0),
+        );
+        let mut grid = OccupancyGrid::unknown(g);
+        for (c, &b) in grid.cells_mut().iter_mut().zip(&self.cells) {
+            *c = match b & STATE {
+                FREE => CellState::Free,
+                OCCUPIED => CellState::Occupied,
+                _ => CellState::Unknown,
+            };
+        }
+        let band = |i: usize| self.cells[i] & BAND != 0;
+        let depth = band_through(&grid, horizon_m, |i| band(i) && free[i]);
+        (0..self.cells.len())
+            .map(|i| band(i) && free[i] && depth[i] != u32::MAX)
+            .collect()
+    }
+
+    /// [`Window::world_band`] under the truth: the peeked world's band cells
+    /// inside the window (training windows).
+    pub fn peeked_band(&self, horizon_m: f64, resolution_m: f64) -> Vec<bool> {
+        let free: Vec<bool> = self.cells.iter().map(|&b| b & TRUTH_FREE != 0).collect();
+        self.world_band(&free, horizon_m, resolution_m)
+    }
+
     /// Appends this window, seen through `symmetry` (one of the square's 8:
     /// bit 0 transposes, bit 1 mirrors x, bit 2 mirrors y; 0 for a window that
     /// is not square), to `input` (`INPUT_CHANNELS` planes), `target` (1:
-    /// truly free) and `mask` (1: a band cell), each plane row-major.
+    /// in `band_target`) and `mask` (1: a band cell), each plane row-major.
     pub fn planes(
         &self,
         symmetry: u8,
+        band_target: BandTarget,
         input: &mut Vec<f32>,
         target: &mut Vec<f32>,
         mask: &mut Vec<f32>,
@@ -118,6 +203,7 @@ impl Window {
                     b = h - 1 - b;
                 }
                 let c = self.cells[b * w + a];
+                let is_target = self.is_target(b * w + a, band_target);
                 let o = y * w + x;
                 match c & STATE {
                     FREE => input[start + o] = 1.0,
@@ -128,7 +214,7 @@ impl Window {
                 if band {
                     input[start + 3 * plane + o] = 1.0;
                 }
-                target.push(if c & TRUTH_FREE != 0 { 1.0 } else { 0.0 });
+                target.push(if is_target { 1.0 } else { 0.0 });
                 mask.push(if band { 1.0 } else { 0.0 });
             }
         }
@@ -162,6 +248,8 @@ pub struct DataConfig {
     pub windows_per_snapshot: usize,
     /// Window side, cells (a multiple of the network's stride).
     pub side_cells: usize,
+    /// What the band cells' targets say.
+    pub target: BandTarget,
 }
 
 impl Default for DataConfig {
@@ -188,6 +276,7 @@ impl Default for DataConfig {
             every_decisions: 2,
             windows_per_snapshot: 4,
             side_cells: 64,
+            target: BandTarget::Free,
         }
     }
 }
@@ -314,6 +403,11 @@ impl DataConfig {
             if decisions.is_multiple_of(self.every_decisions) {
                 let joint = view.joint;
                 let depth = imagined_band(joint, horizon_m);
+                let peeked = Truth::peeked_depth(joint, &truth, horizon_m);
+                let truth = Truth {
+                    grid: &truth,
+                    peeked_depth: &peeked,
+                };
                 let g = joint.geometry();
                 let mut frontier: Vec<usize> =
                     (0..depth.len()).filter(|&i| depth[i] == 1).collect();
@@ -324,7 +418,7 @@ impl DataConfig {
                     windows.push(Window::cut(
                         joint,
                         &depth,
-                        Some(&truth),
+                        Some(truth),
                         corner,
                         (side, side),
                     ));

@@ -103,6 +103,17 @@ pub struct BandMetrics {
     /// free.
     pub free_precision: f64,
     pub free_recall: f64,
+    /// What the search reads, whatever the target: the band of the world it
+    /// would roll out in (the spread through cells predicted free) against
+    /// the peeked world's band (the spread through truly free cells), both
+    /// inside each window. Of the cells in either, the share in both (1:
+    /// the search sees the peek), and the predicted world's cells per peeked
+    /// world's cell (below 1: the prediction closes doorways; above:
+    /// opens walls). 0 in metrics written before they were measured.
+    #[serde(default)]
+    pub world_iou: f64,
+    #[serde(default)]
+    pub world_cells_ratio: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -273,19 +284,33 @@ impl MapPredictor {
     }
 
     /// Logits `[B, 1, H, W]` of `windows` (all the same size), each seen
-    /// through its symmetry; with the targets and band masks.
+    /// through its symmetry; with the targets and band masks. `training`:
+    /// through [`OccupancyNet::forward_train`] (for a backward pass), else
+    /// the prediction's own forward pass.
     fn batch(
         &self,
         windows: &[(&Window, u8)],
+        training: bool,
     ) -> Result<(Tensor, Vec<f32>, Vec<f32>), PolicyError> {
         let (w, h) = (windows[0].0.width, windows[0].0.height);
         let mut input = Vec::with_capacity(windows.len() * INPUT_CHANNELS * w * h);
         let (mut target, mut mask) = (Vec::new(), Vec::new());
         for (win, symmetry) in windows {
-            win.planes(*symmetry, &mut input, &mut target, &mut mask);
+            win.planes(
+                *symmetry,
+                self.meta.data.target,
+                &mut input,
+                &mut target,
+                &mut mask,
+            );
         }
         let input = Tensor::from_vec(input, (windows.len(), INPUT_CHANNELS, h, w), &Device::Cpu)?;
-        Ok((self.net.forward(&input)?, target, mask))
+        let logits = if training {
+            self.net.forward_train(&input)?
+        } else {
+            self.net.forward(&input)?
+        };
+        Ok((logits, target, mask))
     }
 
     /// The probability that each cell of `joint` is free, for the unknown
@@ -314,7 +339,7 @@ impl MapPredictor {
         let (w, h) = (round_up(x1 - x0 + 1 + 2 * m), round_up(y1 - y0 + 1 + 2 * m));
         let corner = (x0 - m, y0 - m);
         let window = Window::cut(joint, &depth, None, corner, (w, h));
-        let (logits, _, _) = self.batch(&[(&window, 0)])?;
+        let (logits, _, _) = self.batch(&[(&window, 0)], false)?;
         let p = candle_nn::ops::sigmoid(&logits)?
             .flatten_all()?
             .to_vec1::<f32>()?;

@@ -83,13 +83,18 @@ impl OccupancyNet {
     }
 }
 
-impl Module for OccupancyNet {
-    fn forward(&self, xs: &Tensor) -> Result<Tensor> {
+impl OccupancyNet {
+    /// The forward pass with each convolution done by `conv`.
+    fn run(
+        &self,
+        xs: &Tensor,
+        conv: impl Fn(&Conv2d, &Tensor) -> Result<Tensor>,
+    ) -> Result<Tensor> {
         let mut skips = Vec::with_capacity(self.down.len());
         let mut x = xs.clone();
         for level in &self.down {
             for c in level {
-                x = conv2d_gemm(c, &x)?.relu()?;
+                x = conv(c, &x)?.relu()?;
             }
             skips.push(x.clone());
         }
@@ -97,8 +102,24 @@ impl Module for OccupancyNet {
         for (c, skip) in self.up.iter().zip(skips.iter().rev().skip(1)) {
             let (_, _, h, w) = skip.dims4()?;
             let up = x.upsample_nearest2d(h, w)?;
-            x = conv2d_gemm(c, &Tensor::cat(&[&up, skip], 1)?)?.relu()?;
+            x = conv(c, &Tensor::cat(&[&up, skip], 1)?)?.relu()?;
         }
-        conv2d_gemm(&self.out, &x)
+        conv(&self.out, &x)
+    }
+
+    /// The forward pass for training: candle's own convolutions, whose
+    /// backward pass is cheaper than that of [`conv2d_gemm`]'s slices and
+    /// concatenations on small windows (the same sums: test
+    /// `the_gemm_convolution_matches_candles`).
+    pub fn forward_train(&self, xs: &Tensor) -> Result<Tensor> {
+        self.run(xs, |c, x| c.forward(x))
+    }
+}
+
+impl Module for OccupancyNet {
+    /// The forward pass for prediction: [`conv2d_gemm`], several times
+    /// faster than candle's on a large map's band box.
+    fn forward(&self, xs: &Tensor) -> Result<Tensor> {
+        self.run(xs, conv2d_gemm)
     }
 }

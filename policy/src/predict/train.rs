@@ -174,12 +174,12 @@ fn resume_from(out: &Path, epochs: usize) -> Result<Option<MapPredictor>, Policy
 }
 
 const CSV_HEADER: &str =
-    "epoch,train_windows,train_loss,val_loss,val_accuracy,val_free_fraction,val_free_precision,val_free_recall,val_band_cells,secs";
+    "epoch,train_windows,train_loss,val_loss,val_accuracy,val_free_fraction,val_free_precision,val_free_recall,val_band_cells,secs,val_world_iou,val_world_cells_ratio";
 
 fn csv_row(r: &EpochReport) -> String {
     let v = &r.validation;
     format!(
-        "{},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.1}",
+        "{},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.1},{:.5},{:.5}",
         r.epoch,
         r.train_windows,
         r.train_loss,
@@ -189,7 +189,9 @@ fn csv_row(r: &EpochReport) -> String {
         v.free_precision,
         v.free_recall,
         v.band_cells,
-        r.secs
+        r.secs,
+        v.world_iou,
+        v.world_cells_ratio
     )
 }
 
@@ -222,13 +224,37 @@ pub fn evaluate(
     batch: usize,
 ) -> Result<BandMetrics, PolicyError> {
     let t = predictor.meta.net.threshold as f64;
+    let (horizon_m, resolution_m) = (
+        predictor.meta.net.horizon_m,
+        predictor.meta.net.resolution_m,
+    );
     let (mut cells, mut loss, mut right, mut free, mut said_free, mut both) =
         (0usize, 0.0f64, 0usize, 0usize, 0usize, 0usize);
+    let (mut world_both, mut world_either, mut world_predicted, mut world_peeked) =
+        (0usize, 0usize, 0usize, 0usize);
     for chunk in windows.chunks(batch.max(1)) {
         let items: Vec<_> = chunk.iter().map(|w| (w, 0u8)).collect();
-        let (logits, target, mask) = predictor.batch(&items)?;
+        let (logits, target, mask) = predictor.batch(&items, false)?;
         loss += bce_sum(&logits, &target, &mask)?.to_scalar::<f32>()? as f64;
         let x = logits.flatten_all()?.to_vec1::<f32>()?;
+        // Symmetry 0: the logits are in each window's own cell order.
+        let mut offset = 0;
+        for w in chunk {
+            let n = w.width * w.height;
+            let said: Vec<bool> = x[offset..offset + n]
+                .iter()
+                .map(|&l| 1.0 / (1.0 + (-(l as f64)).exp()) > t)
+                .collect();
+            offset += n;
+            let predicted = w.world_band(&said, horizon_m, resolution_m);
+            let peeked = w.peeked_band(horizon_m, resolution_m);
+            for (&p, &q) in predicted.iter().zip(&peeked) {
+                world_both += usize::from(p && q);
+                world_either += usize::from(p || q);
+                world_predicted += usize::from(p);
+                world_peeked += usize::from(q);
+            }
+        }
         for ((&x, &y), &m) in x.iter().zip(&target).zip(&mask) {
             if m == 0.0 {
                 continue;
@@ -250,6 +276,8 @@ pub fn evaluate(
         free_fraction: ratio(free, cells),
         free_precision: ratio(both, said_free),
         free_recall: ratio(both, free),
+        world_iou: ratio(world_both, world_either),
+        world_cells_ratio: ratio(world_predicted, world_peeked),
     })
 }
 
@@ -363,7 +391,7 @@ pub fn train(
                 .zip(symmetries)
                 .map(|(&i, s)| (&train_windows[i], s))
                 .collect();
-            let (logits, target, mask) = predictor.batch(&items)?;
+            let (logits, target, mask) = predictor.batch(&items, true)?;
             let cells: f32 = mask.iter().sum();
             if cells == 0.0 {
                 continue;
