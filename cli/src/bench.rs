@@ -23,6 +23,19 @@ pub enum BenchCommand {
         #[arg(long, default_value = "target")]
         work_dir: PathBuf,
     },
+    /// One occupancy-predictor training step with each convolution path (candle's, gemm, im2col).
+    #[cfg(feature = "learned")]
+    Predictor {
+        /// Timed steps per path.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        /// Windows per minibatch.
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// Window side, cells (a multiple of 8).
+        #[arg(long, default_value_t = 64)]
+        side: usize,
+    },
     /// Learned-planner decision latency on a 480 x 480 map; SCNet in candle vs PyTorch.
     #[cfg(feature = "learned")]
     Policy {
@@ -129,6 +142,19 @@ pub fn run(which: BenchCommand) -> anyhow::Result<()> {
             };
             let r = aim_policy::bench::run(&opts, &|s| eprintln!("bench policy: {s}"))?;
             print!("{}", aim_policy::bench::markdown(&r));
+            Ok(())
+        }
+        #[cfg(feature = "learned")]
+        BenchCommand::Predictor { steps, batch, side } => {
+            let opts = aim_policy::predict::bench::PredictorBenchOptions {
+                widths: aim_policy::predict::PredictorConfig::default().widths,
+                batch,
+                side,
+                steps,
+            };
+            let rows =
+                aim_policy::predict::bench::run(&opts, &|s| eprintln!("bench predictor: {s}"))?;
+            print!("{}", aim_policy::predict::bench::markdown(&opts, &rows));
             Ok(())
         }
         BenchCommand::Fleet(args) => crate::fleet::run(args),

@@ -20,16 +20,11 @@ pub fn conv2d_gemm(conv: &Conv2d, x: &Tensor) -> Result<Tensor> {
     let cfg = conv.config();
     let w = conv.weight();
     let (cout, cin, kh, kw) = w.dims4()?;
-    if cfg.groups != 1 || (kh == 1 && kw == 1) {
-        return conv.forward(x);
-    }
     let (b, c, h, wd) = x.dims4()?;
-    let (p, s, d) = (cfg.padding, cfg.stride, cfg.dilation);
-    let span = |n: usize, k: usize| (n + 2 * p).checked_sub(d * (k - 1) + 1);
-    let (Some(sh), Some(sw)) = (span(h, kh), span(wd, kw)) else {
-        return conv.forward(x); // smaller than the kernel: candle's error
+    let Some((oh, ow)) = own_output(conv, x)? else {
+        return conv.forward(x);
     };
-    let (oh, ow) = (sh / s + 1, sw / s + 1);
+    let (p, s, d) = (cfg.padding, cfg.stride, cfg.dilation);
     // Pad so every tap's slice of `o * s` rows / columns is in range.
     let extra = |n: usize, k: usize, o: usize| ((k - 1) * d + o * s).saturating_sub(n + 2 * p);
     let xp = x
@@ -49,6 +44,25 @@ pub fn conv2d_gemm(conv: &Conv2d, x: &Tensor) -> Result<Tensor> {
         Some(bias) => y.broadcast_add(&bias.reshape((1, cout, 1, 1))?),
         None => Ok(y),
     }
+}
+
+/// The output side of `conv` on `x` when this module computes it: `None`
+/// for what [`Conv2d::forward`] does itself (grouped convolutions, 1 x 1
+/// kernels, which candle already runs as a matrix product, and inputs
+/// smaller than the kernel, for candle's error).
+pub(crate) fn own_output(conv: &Conv2d, x: &Tensor) -> Result<Option<(usize, usize)>> {
+    let cfg = conv.config();
+    let (_, _, kh, kw) = conv.weight().dims4()?;
+    if cfg.groups != 1 || (kh == 1 && kw == 1) {
+        return Ok(None);
+    }
+    let (_, _, h, w) = x.dims4()?;
+    let (p, s, d) = (cfg.padding, cfg.stride, cfg.dilation);
+    let span = |n: usize, k: usize| (n + 2 * p).checked_sub(d * (k - 1) + 1);
+    Ok(match (span(h, kh), span(w, kw)) {
+        (Some(sh), Some(sw)) => Some((sh / s + 1, sw / s + 1)),
+        _ => None,
+    })
 }
 
 /// Output rows `r0 .. r0 + n` (each `ow` wide) of the convolution of the
@@ -90,15 +104,7 @@ mod tests {
     use candle_core::{DType, Device};
     use candle_nn::{Conv2dConfig, VarBuilder, VarMap};
 
-    /// The largest absolute difference of two tensors of one shape.
-    fn max_difference(a: &Tensor, b: &Tensor) -> f32 {
-        (a - b)
-            .and_then(|d| d.abs())
-            .and_then(|d| d.flatten_all())
-            .and_then(|d| d.max(0))
-            .and_then(|d| d.to_scalar::<f32>())
-            .expect("the difference")
-    }
+    use crate::nets::test_util::max_difference;
 
     #[test]
     fn the_gemm_convolution_matches_candles() {

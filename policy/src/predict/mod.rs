@@ -15,6 +15,7 @@
 //! - [`MapPredictor`]: weights + JSON on disk, and the [`OccupancyPredictor`]
 //!   the simulator's predicted world calls.
 
+pub mod bench;
 pub mod data;
 pub mod net;
 pub mod train;

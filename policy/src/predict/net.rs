@@ -7,7 +7,7 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{conv2d, Conv2d, Conv2dConfig, VarBuilder};
 
-use crate::nets::conv2d_gemm;
+use crate::nets::{conv2d_gemm, conv2d_im2col};
 
 /// Input planes per cell: known free, known occupied, unknown, and whether
 /// the cell is an unknown cell of the imagined band (the cells predicted).
@@ -84,8 +84,9 @@ impl OccupancyNet {
 }
 
 impl OccupancyNet {
-    /// The forward pass with each convolution done by `conv`.
-    fn run(
+    /// The forward pass with each convolution done by `conv` (the
+    /// convolution paths are compared in `aim bench predictor`).
+    pub fn forward_with(
         &self,
         xs: &Tensor,
         conv: impl Fn(&Conv2d, &Tensor) -> Result<Tensor>,
@@ -107,12 +108,13 @@ impl OccupancyNet {
         conv(&self.out, &x)
     }
 
-    /// The forward pass for training: candle's own convolutions, whose
-    /// backward pass is cheaper than that of [`conv2d_gemm`]'s slices and
-    /// concatenations on small windows (the same sums: test
-    /// `the_gemm_convolution_matches_candles`).
+    /// The forward pass for training: [`conv2d_im2col`], whose backward
+    /// pass is two matrix products and a scatter, where candle's own and
+    /// [`conv2d_gemm`]'s (slices and concatenations) are slower on training
+    /// windows (the same sums: tests `the_gemm_convolution_matches_candles`
+    /// and `the_unfolded_convolution_matches_candles_values_and_gradients`).
     pub fn forward_train(&self, xs: &Tensor) -> Result<Tensor> {
-        self.run(xs, |c, x| c.forward(x))
+        self.forward_with(xs, conv2d_im2col)
     }
 }
 
@@ -120,6 +122,6 @@ impl Module for OccupancyNet {
     /// The forward pass for prediction: [`conv2d_gemm`], several times
     /// faster than candle's on a large map's band box.
     fn forward(&self, xs: &Tensor) -> Result<Tensor> {
-        self.run(xs, conv2d_gemm)
+        self.forward_with(xs, conv2d_gemm)
     }
 }
