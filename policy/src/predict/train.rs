@@ -237,16 +237,17 @@ pub fn evaluate(
         let (logits, target, mask) = predictor.batch(&items, false)?;
         loss += bce_sum(&logits, &target, &mask)?.to_scalar::<f32>()? as f64;
         let x = logits.flatten_all()?.to_vec1::<f32>()?;
+        // Predicted free at the threshold, every cell of the chunk.
+        let said: Vec<bool> = x
+            .iter()
+            .map(|&l| 1.0 / (1.0 + (-(l as f64)).exp()) > t)
+            .collect();
         // Symmetry 0: the logits are in each window's own cell order.
         let mut offset = 0;
         for w in chunk {
             let n = w.width * w.height;
-            let said: Vec<bool> = x[offset..offset + n]
-                .iter()
-                .map(|&l| 1.0 / (1.0 + (-(l as f64)).exp()) > t)
-                .collect();
+            let predicted = w.world_band(&said[offset..offset + n], horizon_m, resolution_m);
             offset += n;
-            let predicted = w.world_band(&said, horizon_m, resolution_m);
             let peeked = w.peeked_band(horizon_m, resolution_m);
             for (&p, &q) in predicted.iter().zip(&peeked) {
                 world_both += usize::from(p && q);
@@ -255,12 +256,11 @@ pub fn evaluate(
                 world_peeked += usize::from(q);
             }
         }
-        for ((&x, &y), &m) in x.iter().zip(&target).zip(&mask) {
+        for ((&pf, &y), &m) in said.iter().zip(&target).zip(&mask) {
             if m == 0.0 {
                 continue;
             }
-            let p = 1.0 / (1.0 + (-(x as f64)).exp());
-            let (pf, tf) = (p > t, y > 0.5);
+            let tf = y > 0.5;
             cells += 1;
             right += usize::from(pf == tf);
             free += usize::from(tf);
