@@ -52,7 +52,8 @@ pub struct EvalArgs {
     imagined_horizon_m: Option<f64>,
     /// Teacher rows (`rollout-`, `lookahead-`, `peek-`, `predict-<planner>`):
     /// frontier clusters each robot tries besides the base proposal, its
-    /// nearest reachable ones (default 3).
+    /// nearest reachable ones (default: 5 for `predict-` rows, 3 for the
+    /// others).
     #[arg(long)]
     teacher_candidates: Option<usize>,
     /// Teacher rows: rounds of the robot-by-robot search; on a later round
@@ -89,6 +90,11 @@ pub struct EvalArgs {
     /// coverage shortfall times the step limit); default 0, no cap.
     #[arg(long)]
     rollout_steps: Option<u64>,
+    /// Teacher rows: a trial replaces the choice kept so far only when it
+    /// scores lower by more than this share of the kept score, in [0, 1)
+    /// (default 0: any lower score).
+    #[arg(long)]
+    teacher_margin: Option<f64>,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`; default: the one
     /// shipped in the binary, a copy of benchmarks/predictor).
@@ -139,6 +145,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             area_discount: args.area_discount,
             starts: args.teacher_starts.clone(),
             rollout_steps: args.rollout_steps,
+            margin: args.teacher_margin,
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };

@@ -74,6 +74,20 @@ impl RolloutWorld {
             }
         }
     }
+
+    /// How many frontier clusters each robot of a row in this world tries
+    /// besides the base proposal ([`TeacherConfig::for_row`]): 5 in a
+    /// predicted world, 3 elsewhere. Five against three is 5.4 % faster on
+    /// the 90 procedural episodes and 5.6 % on the dungeon test maps, and
+    /// seven are not faster than five (session 21, BENCHMARKS "What the
+    /// search reads from a prediction, and five candidates per robot");
+    /// the other worlds were measured with three, so they keep it.
+    pub fn default_candidates(self) -> usize {
+        match self {
+            RolloutWorld::Predicted => 5,
+            RolloutWorld::Truth | RolloutWorld::Imagined | RolloutWorld::Peeked => 3,
+        }
+    }
 }
 
 /// What a rollout is scored by.
@@ -129,7 +143,8 @@ pub struct TeacherConfig {
     /// The base policy (a classical planner's name).
     pub base: String,
     /// Frontier clusters each robot tries besides the base proposal (its
-    /// nearest reachable ones).
+    /// nearest reachable ones). 3 by default; a row's teacher takes its
+    /// world's count ([`RolloutWorld::default_candidates`]).
     pub candidates: usize,
     /// A rollout stops after this many steps past the decision (0: run to
     /// the episode's step limit); an area target then scores the area so
@@ -165,6 +180,11 @@ pub struct TeacherConfig {
     /// robot-by-robot search, which then starts from the best of them (the
     /// base proposal on ties). Empty: the search starts from the base.
     pub starts: Vec<String>,
+    /// A trial replaces the choice kept so far only when it scores below
+    /// it by more than this share of the kept score, in [0, 1) (0: any
+    /// strictly lower score): a guard against keeping a trial whose lead
+    /// is within the prediction's error.
+    pub margin: f64,
 }
 
 impl Default for TeacherConfig {
@@ -180,6 +200,7 @@ impl Default for TeacherConfig {
             target: None,
             area_discount: 1.0,
             starts: Vec::new(),
+            margin: 0.0,
         }
     }
 }
@@ -196,6 +217,7 @@ pub struct TeacherOverrides {
     pub area_discount: Option<f64>,
     pub starts: Option<Vec<String>>,
     pub rollout_steps: Option<u64>,
+    pub margin: Option<f64>,
 }
 
 impl TeacherOverrides {
@@ -209,6 +231,7 @@ impl TeacherOverrides {
             passes: self.passes.unwrap_or(row.passes),
             area_discount: self.area_discount.unwrap_or(row.area_discount),
             rollout_steps: self.rollout_steps.unwrap_or(row.rollout_steps),
+            margin: self.margin.unwrap_or(row.margin),
             starts: match &self.starts {
                 Some(starts) => starts.clone(),
                 None => row.starts,
@@ -236,11 +259,15 @@ impl TeacherConfig {
 
     /// The teacher an `aim eval` row names (`rollout-<base>`,
     /// `lookahead-<base>`, `peek-<base>`, `predict-<base>`), or `None` for a
-    /// plain planner.
+    /// plain planner: the default teacher in that world on that base, with
+    /// the world's [`RolloutWorld::default_candidates`]. Every search a
+    /// row name stands for starts here: `aim eval` rows, the planner
+    /// service's `[planner] planner` and a network's `residual_base`.
     pub fn for_row(name: &str) -> Option<Self> {
         let (world, base) = row_world(name)?;
         Some(Self {
             world,
+            candidates: world.default_candidates(),
             ..Self::on(base)
         })
     }
@@ -325,6 +352,12 @@ impl<'f> RolloutTeacher<'f> {
             return Err(PlannerError::Failed {
                 planner: "rollout teacher",
                 reason: format!("area_discount {} must be in (0, 1]", cfg.area_discount),
+            });
+        }
+        if !(cfg.margin >= 0.0 && cfg.margin < 1.0) {
+            return Err(PlannerError::Failed {
+                planner: "rollout teacher",
+                reason: format!("margin {} must be in [0, 1)", cfg.margin),
             });
         }
         if cfg.passes == 0 {
@@ -593,9 +626,10 @@ impl<'f> RolloutTeacher<'f> {
                 (d, s)
             })
             .collect();
+        let beats = |s: f64, best: f64| s < best - self.cfg.margin * best.abs();
         for (d, s) in starts {
             rollouts += 1;
-            if s < best {
+            if beats(s, best) {
                 best = s;
                 decision = d;
             }
@@ -639,7 +673,7 @@ impl<'f> RolloutTeacher<'f> {
                 for ((c, trial), s) in trials.into_iter().zip(trial_scores) {
                     rollouts += 1;
                     scores.push((c, s));
-                    if s < best {
+                    if beats(s, best) {
                         best = s;
                         chosen = Some(c);
                         decision = trial;

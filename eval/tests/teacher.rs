@@ -193,6 +193,18 @@ fn a_rollout_scored_on_the_remaining_space_covers_95_percent_of_it() {
     for name in ["rollout-coscan", "lookahead-coscan", "peek-coscan"] {
         assert_eq!(row(name), RolloutTarget::Total, "{name}");
     }
+    // And its candidates: five per robot in a predicted world, three
+    // elsewhere (the config's own default).
+    let candidates = |name| TeacherConfig::for_row(name).expect(name).candidates;
+    assert_eq!(candidates("predict-coscan"), 5);
+    for name in ["rollout-coscan", "lookahead-coscan", "peek-coscan"] {
+        assert_eq!(
+            candidates(name),
+            TeacherConfig::default().candidates,
+            "{name}"
+        );
+        assert_eq!(candidates(name), 3, "{name}");
+    }
     let predicted = TeacherConfig {
         world: RolloutWorld::Predicted,
         ..TeacherConfig::default()
@@ -281,6 +293,81 @@ fn a_second_round_of_the_search_keeps_the_first_or_improves_it() {
         ..TeacherConfig::default()
     };
     assert!(RolloutTeacher::new(cfg, planner_config()).is_err());
+}
+
+#[test]
+fn a_search_with_a_margin_keeps_only_trials_that_lead_by_it() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let margin = 0.05;
+    let teacher = |margin| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                candidates: 3,
+                margin,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let (plain, guarded) = (teacher(0.0), teacher(margin));
+    let mut moved = 0;
+    for _ in 0..6 {
+        if e.is_done() {
+            break;
+        }
+        let (a, b) = (plain.advise(&e), guarded.advise(&e));
+        assert_eq!(a.base_score, b.base_score);
+        assert!(b.score <= b.base_score);
+        // Every kept trial lowered the score by more than the margin of
+        // the score it replaced, so a changed decision leads the base by it.
+        if b.decision != a.decision || b.score < b.base_score {
+            assert!(
+                b.score < b.base_score * (1.0 - margin),
+                "{} against the base's {}",
+                b.score,
+                b.base_score
+            );
+        }
+        // A robot keeps a trial only when it leads the score the robot
+        // started from (its proposal's, listed first) by the margin.
+        for robot in &b.robots {
+            let Some(proposal) = robot.proposal else {
+                continue;
+            };
+            assert_eq!(robot.scores[0].0, proposal);
+            if robot.chosen == Some(proposal) {
+                continue;
+            }
+            let start = robot.scores[0].1;
+            let kept = robot
+                .scores
+                .iter()
+                .find(|(c, _)| Some(*c) == robot.chosen)
+                .expect("the kept trial is scored")
+                .1;
+            assert!(kept < start * (1.0 - margin), "{kept} against {start}");
+            moved += 1;
+        }
+        assert_eq!(guarded.rollout(&e, &b.decision), b.score);
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    eprintln!("{moved} robots moved off the base proposal with the margin");
+    assert!(
+        moved > 0,
+        "no robot left its proposal: the margin rule went untested"
+    );
+    for bad in [-0.1, 1.0, f64::NAN] {
+        let cfg = TeacherConfig {
+            margin: bad,
+            ..TeacherConfig::default()
+        };
+        let Err(err) = RolloutTeacher::new(cfg, planner_config()) else {
+            panic!("margin {bad} was accepted");
+        };
+        assert!(err.to_string().contains("margin"), "{err}");
+    }
 }
 
 #[test]
