@@ -95,6 +95,11 @@ pub struct EvalArgs {
     /// (default 0: any lower score).
     #[arg(long)]
     teacher_margin: Option<f64>,
+    /// Teacher rows: in a rollout every robot keeps the scored decision's
+    /// frontier (followed as it shifts, within 1.5 m) until it is gone,
+    /// and only then takes the base planner's goal.
+    #[arg(long)]
+    teacher_commit: bool,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`; default: the one
     /// shipped in the binary, a copy of benchmarks/predictor).
@@ -146,6 +151,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             starts: args.teacher_starts.clone(),
             rollout_steps: args.rollout_steps,
             margin: args.teacher_margin,
+            commit: args.teacher_commit.then_some(true),
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };

@@ -24,6 +24,7 @@
 //! default, or a learned one (rolling out the learner itself is one step of
 //! approximate policy iteration).
 
+use aim_mapping::WorldPoint;
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -185,7 +186,19 @@ pub struct TeacherConfig {
     /// strictly lower score): a guard against keeping a trial whose lead
     /// is within the prediction's error.
     pub margin: f64,
+    /// In a rollout, every robot keeps the scored decision's frontier (the
+    /// cluster nearest its goal, within [`COMMIT_RADIUS_M`], followed as
+    /// it shifts) until no cluster it can reach is left there; only then
+    /// does the base planner's goal take over. Off: the base planner
+    /// re-decides every robot after the first horizon, so a trial is one
+    /// horizon of its goal.
+    pub commit: bool,
 }
+
+/// [`TeacherConfig::commit`]: a robot's frontier is still there while a
+/// cluster it can reach has its centre this close to where the robot's
+/// goal was, metres.
+pub const COMMIT_RADIUS_M: f64 = 1.5;
 
 impl Default for TeacherConfig {
     fn default() -> Self {
@@ -201,6 +214,7 @@ impl Default for TeacherConfig {
             area_discount: 1.0,
             starts: Vec::new(),
             margin: 0.0,
+            commit: false,
         }
     }
 }
@@ -218,6 +232,7 @@ pub struct TeacherOverrides {
     pub starts: Option<Vec<String>>,
     pub rollout_steps: Option<u64>,
     pub margin: Option<f64>,
+    pub commit: Option<bool>,
 }
 
 impl TeacherOverrides {
@@ -232,6 +247,7 @@ impl TeacherOverrides {
             area_discount: self.area_discount.unwrap_or(row.area_discount),
             rollout_steps: self.rollout_steps.unwrap_or(row.rollout_steps),
             margin: self.margin.unwrap_or(row.margin),
+            commit: self.commit.unwrap_or(row.commit),
             starts: match &self.starts {
                 Some(starts) => starts.clone(),
                 None => row.starts,
@@ -471,6 +487,11 @@ impl<'f> RolloutTeacher<'f> {
         };
         let mut base = self.base();
         let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
+        // The frontier each robot keeps (`commit`): where its goal was.
+        let mut kept: Vec<Option<WorldPoint>> = decision
+            .iter()
+            .map(|g| (self.cfg.commit && g.cluster.is_some()).then_some(g.target))
+            .collect();
         let (mut area, mut weight, mut last) = (0.0, 1.0, start);
         loop {
             if sim.step(&goals).is_err() {
@@ -511,11 +532,16 @@ impl<'f> RolloutTeacher<'f> {
                 let limit = sim.config().max_steps as f64;
                 return score + (target - coverage) * limit;
             }
-            goals = base
-                .decide(&sim.view(false))
-                .iter()
-                .map(|g| g.target)
-                .collect();
+            let view = sim.view(false);
+            goals = base.decide(&view).iter().map(|g| g.target).collect();
+            for (r, kept) in kept.iter_mut().enumerate() {
+                if let Some(at) = *kept {
+                    *kept = kept_frontier(&view, r, at);
+                    if let Some(goal) = *kept {
+                        goals[r] = goal;
+                    }
+                }
+            }
         }
     }
 
@@ -698,4 +724,17 @@ impl<'f> RolloutTeacher<'f> {
             rollouts,
         }
     }
+}
+
+/// Where robot `r`'s kept frontier ([`TeacherConfig::commit`]) is now: the
+/// centre of the cluster `r` can reach nearest `at`, if within
+/// [`COMMIT_RADIUS_M`] of it; `None` once the frontier there is gone.
+pub fn kept_frontier(view: &PlannerView<'_>, r: usize, at: WorldPoint) -> Option<WorldPoint> {
+    (0..view.clusters.len())
+        .filter(|&c| view.reachable(r, c))
+        .map(|c| view.cluster_centre(c))
+        .map(|p| (p.distance_m(at), p))
+        .filter(|(d, _)| *d <= COMMIT_RADIUS_M)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, p)| p)
 }

@@ -371,6 +371,73 @@ fn a_search_with_a_margin_keeps_only_trials_that_lead_by_it() {
 }
 
 #[test]
+fn a_committed_rollout_keeps_each_robots_frontier_until_it_is_gone() {
+    let mut e = env(SizeClass::Medium, 2, 3);
+    // Step into the episode so that there are several frontiers.
+    let mut coscan = Classical
+        .create("coscan", planner_config())
+        .expect("planner");
+    for _ in 0..2 {
+        let goals: Vec<_> = coscan
+            .decide(&e.view(false))
+            .iter()
+            .map(|g| g.target)
+            .collect();
+        e.step(&goals).expect("step");
+    }
+    let view = e.view(false);
+    // A frontier is kept where a reachable cluster is, and followed to the
+    // nearest one within the radius; it is gone far from every cluster and
+    // for a robot that can reach none there.
+    let mut checked = 0;
+    for c in 0..view.clusters.len() {
+        let at = view.cluster_centre(c);
+        for r in 0..view.robots.len() {
+            let kept = aim_eval::teacher::kept_frontier(&view, r, at);
+            if view.reachable(r, c) {
+                assert_eq!(kept, Some(at), "robot {r}, cluster {c}");
+                checked += 1;
+            } else if let Some(p) = kept {
+                assert!(p.distance_m(at) <= aim_eval::teacher::COMMIT_RADIUS_M);
+            }
+        }
+    }
+    assert!(checked > 0, "no reachable cluster to keep");
+    let far = aim_mapping::WorldPoint::new(-1.0e4, -1.0e4);
+    assert_eq!(aim_eval::teacher::kept_frontier(&view, 0, far), None);
+
+    // The search on committed rollouts keeps its guarantee on them, and
+    // committing changes what a rollout scores.
+    let teacher = |commit| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                candidates: 2,
+                commit,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let (plain, committed) = (teacher(false), teacher(true));
+    let mut differ = 0;
+    for _ in 0..4 {
+        if e.is_done() {
+            break;
+        }
+        let a = committed.advise(&e);
+        assert!(a.score <= a.base_score);
+        assert_eq!(committed.rollout(&e, &a.decision), a.score);
+        if plain.rollout(&e, &a.decision) != a.score {
+            differ += 1;
+        }
+        let goals: Vec<_> = a.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    assert!(differ > 0, "committing never changed a rollout");
+}
+
+#[test]
 fn a_search_from_other_planners_decisions_is_no_worse_than_any_of_them() {
     let mut e = env(SizeClass::Medium, 1, 4);
     let cfg = |starts: &[&str]| TeacherConfig {
