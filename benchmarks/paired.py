@@ -5,7 +5,7 @@ paired means with its bootstrap 95 % interval (2,000 resamples).
 
 Scripts in a benchmarks/<dir>/ import it with
 `sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))`."""
-import csv, random, statistics
+import csv, json, random, statistics
 
 RESAMPLES = 2000
 
@@ -17,9 +17,24 @@ def t95(r):
 def missed(r):
     return r['t95'] in ('', '-1')
 
+def rows(path):
+    """The rows of an episodes.csv, or of a run's journal (episodes.jsonl:
+    the episodes finished so far, readable while the run goes on or after
+    it was stopped), with the CSV's string values."""
+    if not path.endswith('.jsonl'):
+        return list(csv.DictReader(open(path)))
+    out = []
+    for line in open(path):
+        r = json.loads(line)
+        if 'planner' not in r:
+            continue  # the journal's header
+        out.append({k: ('' if v is None else str(v).lower() if isinstance(v, bool) else str(v))
+                    for k, v in r.items() if not isinstance(v, list)})
+    return out
+
 def episodes(path, planner):
-    """`planner`'s rows of an episodes.csv by (map, robots, seed)."""
-    return {(r['map'], r['robots'], r['seed']): r for r in csv.DictReader(open(path)) if r['planner'] == planner}
+    """`planner`'s rows of an episodes.csv (or a journal, `rows`) by (map, robots, seed)."""
+    return {(r['map'], r['robots'], r['seed']): r for r in rows(path) if r['planner'] == planner}
 
 def compare(ps, rnd=None):
     """(mean a, mean b, a / b - 1 in %, interval low, interval high) of the
