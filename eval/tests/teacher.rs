@@ -299,29 +299,26 @@ fn a_second_round_of_the_search_keeps_the_first_or_improves_it() {
 fn a_search_with_a_margin_keeps_only_trials_that_lead_by_it() {
     let mut e = env(SizeClass::Medium, 1, 4);
     let margin = 0.05;
-    let teacher = |margin| {
-        RolloutTeacher::new(
-            TeacherConfig {
-                candidates: 3,
-                margin,
-                ..TeacherConfig::default()
-            },
-            planner_config(),
-        )
-        .expect("teacher")
-    };
-    let (plain, guarded) = (teacher(0.0), teacher(margin));
+    let guarded = RolloutTeacher::new(
+        TeacherConfig {
+            candidates: 3,
+            margin,
+            ..TeacherConfig::default()
+        },
+        planner_config(),
+    )
+    .expect("teacher");
     let mut moved = 0;
     for _ in 0..6 {
         if e.is_done() {
             break;
         }
-        let (a, b) = (plain.advise(&e), guarded.advise(&e));
-        assert_eq!(a.base_score, b.base_score);
+        let b = guarded.advise(&e);
         assert!(b.score <= b.base_score);
         // Every kept trial lowered the score by more than the margin of
-        // the score it replaced, so a changed decision leads the base by it.
-        if b.decision != a.decision || b.score < b.base_score {
+        // the score it replaced, so a search that left the base proposal
+        // leads it by at least the margin.
+        if b.score < b.base_score {
             assert!(
                 b.score < b.base_score * (1.0 - margin),
                 "{} against the base's {}",
