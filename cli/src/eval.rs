@@ -100,6 +100,15 @@ pub struct EvalArgs {
     /// and only then takes the base planner's goal.
     #[arg(long)]
     teacher_commit: bool,
+    /// Teacher rows: after each round of the robot-by-robot search, every
+    /// pair of robots tries exchanging their frontiers, and the best
+    /// exchange that scores lower is kept.
+    #[arg(long)]
+    teacher_swaps: bool,
+    /// Teacher rows: a robot's candidates leave out the frontiers the
+    /// other robots' goals stand for.
+    #[arg(long)]
+    teacher_distinct: bool,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`; default: the one
     /// shipped in the binary, a copy of benchmarks/predictor).
@@ -152,6 +161,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             rollout_steps: args.rollout_steps,
             margin: args.teacher_margin,
             commit: args.teacher_commit.then_some(true),
+            swaps: args.teacher_swaps.then_some(true),
+            distinct: args.teacher_distinct.then_some(true),
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };

@@ -193,6 +193,16 @@ pub struct TeacherConfig {
     /// re-decides every robot after the first horizon, so a trial is one
     /// horizon of its goal.
     pub commit: bool,
+    /// After each round of the robot-by-robot search, every pair of robots
+    /// that both have a frontier goal tries exchanging the two (a joint
+    /// trial: one robot's deviation alone cannot make it); the best
+    /// exchange that beats the kept decision is kept.
+    pub swaps: bool,
+    /// A robot's candidates leave out the clusters other robots' kept
+    /// goals stand for, so its `candidates` reach further when the fleet
+    /// is crowded (a trial onto another robot's frontier is mostly a
+    /// duplicate the base planner splits again).
+    pub distinct: bool,
 }
 
 /// [`TeacherConfig::commit`]: a robot's frontier is still there while a
@@ -215,6 +225,8 @@ impl Default for TeacherConfig {
             starts: Vec::new(),
             margin: 0.0,
             commit: false,
+            swaps: false,
+            distinct: false,
         }
     }
 }
@@ -233,6 +245,8 @@ pub struct TeacherOverrides {
     pub rollout_steps: Option<u64>,
     pub margin: Option<f64>,
     pub commit: Option<bool>,
+    pub swaps: Option<bool>,
+    pub distinct: Option<bool>,
 }
 
 impl TeacherOverrides {
@@ -248,6 +262,8 @@ impl TeacherOverrides {
             rollout_steps: self.rollout_steps.unwrap_or(row.rollout_steps),
             margin: self.margin.unwrap_or(row.margin),
             commit: self.commit.unwrap_or(row.commit),
+            swaps: self.swaps.unwrap_or(row.swaps),
+            distinct: self.distinct.unwrap_or(row.distinct),
             starts: match &self.starts {
                 Some(starts) => starts.clone(),
                 None => row.starts,
@@ -314,7 +330,9 @@ pub struct RobotAdvice {
     /// proposal included (steps to 95 % coverage, or the area of the
     /// config's [`RolloutTarget`]); lower is better.
     pub scores: Vec<(usize, f64)>,
-    /// The kept cluster (`None`: the robot holds).
+    /// The kept cluster (`None`: the robot holds). After an exchange
+    /// ([`TeacherConfig::swaps`]) it is the kept decision's, which need
+    /// not be among `scores`.
     pub chosen: Option<usize>,
     /// The base planner's proposal for this robot (`None`: it held).
     pub proposal: Option<usize>,
@@ -672,8 +690,17 @@ impl<'f> RolloutTeacher<'f> {
                 if let Some(p) = current {
                     scores.push((p, best));
                 }
+                let taken: Vec<usize> = if self.cfg.distinct {
+                    (0..decision.len())
+                        .filter(|&o| o != r)
+                        .filter_map(|o| index(&decision[o]))
+                        .collect()
+                } else {
+                    Vec::new()
+                };
                 let mut near: Vec<usize> = (0..view.clusters.len())
                     .filter(|&c| view.reachable(r, c) && Some(c) != current)
+                    .filter(|c| !taken.contains(c))
                     .collect();
                 near.sort_by(|&a, &b| {
                     view.distance_m[r][a]
@@ -711,6 +738,37 @@ impl<'f> RolloutTeacher<'f> {
                     proposal: proposals[r],
                 });
             }
+            if self.cfg.swaps {
+                // Every exchange is a trial on the same kept decision:
+                // scored in parallel, the lowest kept (the first on ties).
+                let trials: Vec<Decision> = swap_pairs(&decision)
+                    .into_iter()
+                    .map(|(a, b)| {
+                        let mut trial = decision.clone();
+                        trial.swap(a, b);
+                        trial
+                    })
+                    .collect();
+                let scores: Vec<f64> = trials
+                    .par_iter()
+                    .map(|trial| self.score(worlds, trial))
+                    .collect();
+                rollouts += trials.len();
+                let lowest = scores
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0)));
+                if let Some((i, &s)) = lowest {
+                    if beats(s, best) {
+                        best = s;
+                        decision = trials[i].clone();
+                        let chosen: Vec<Option<usize>> = decision.iter().map(index).collect();
+                        for (advice, c) in robots.iter_mut().zip(chosen) {
+                            advice.chosen = c;
+                        }
+                    }
+                }
+            }
             // A round that kept every robot's choice leaves the next the same.
             if best >= before {
                 break;
@@ -724,6 +782,22 @@ impl<'f> RolloutTeacher<'f> {
             rollouts,
         }
     }
+}
+
+/// The robot pairs `(a, b)`, `a < b`, whose goals in `decision` are two
+/// different frontier clusters ([`TeacherConfig::swaps`]): the exchanges
+/// that change the decision.
+pub fn swap_pairs(decision: &Decision) -> Vec<(usize, usize)> {
+    let mut pairs = Vec::new();
+    for a in 0..decision.len() {
+        for b in a + 1..decision.len() {
+            let (ca, cb) = (decision[a].cluster, decision[b].cluster);
+            if ca.is_some() && cb.is_some() && ca != cb {
+                pairs.push((a, b));
+            }
+        }
+    }
+    pairs
 }
 
 /// Where robot `r`'s kept frontier ([`TeacherConfig::commit`]) is now: the

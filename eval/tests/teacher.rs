@@ -435,6 +435,102 @@ fn a_committed_rollout_keeps_each_robots_frontier_until_it_is_gone() {
 }
 
 #[test]
+fn an_exchange_of_two_robots_frontiers_is_kept_only_when_it_scores_lower() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let teacher = |swaps| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                candidates: 2,
+                swaps,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let (plain, swapping) = (teacher(false), teacher(true));
+    let mut exchanged = 0;
+    for _ in 0..6 {
+        if e.is_done() {
+            break;
+        }
+        let (a, b) = (plain.advise(&e), swapping.advise(&e));
+        assert_eq!(a.base_score, b.base_score);
+        // Every exchange of the one round is a trial on the same decision.
+        let pairs = aim_eval::teacher::swap_pairs(&a.decision);
+        assert_eq!(b.rollouts, a.rollouts + pairs.len());
+        assert!(b.score <= a.score, "{} > {}", b.score, a.score);
+        if b.score < a.score {
+            // The kept decision is the search's with one pair exchanged.
+            let one_exchange = pairs.iter().any(|&(x, y)| {
+                let mut d = a.decision.clone();
+                d.swap(x, y);
+                d == b.decision
+            });
+            assert!(one_exchange, "{:?} against {:?}", b.decision, a.decision);
+            exchanged += 1;
+        } else {
+            assert_eq!(a.decision, b.decision);
+        }
+        let kept: Vec<_> = b.decision.iter().map(|g| g.cluster).collect();
+        let view = e.view(false);
+        for (advice, c) in b.robots.iter().zip(kept) {
+            let id = advice.chosen.map(|i| view.clusters[i].id);
+            assert_eq!(id, c, "a robot's advice names its kept frontier");
+        }
+        assert_eq!(swapping.rollout(&e, &b.decision), b.score);
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    eprintln!("an exchange was kept in {exchanged} of the decisions");
+}
+
+#[test]
+fn distinct_candidates_leave_out_the_other_robots_frontiers() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let teacher = RolloutTeacher::new(
+        TeacherConfig {
+            candidates: 3,
+            distinct: true,
+            ..TeacherConfig::default()
+        },
+        planner_config(),
+    )
+    .expect("teacher");
+    let mut tried = 0;
+    for _ in 0..6 {
+        if e.is_done() {
+            break;
+        }
+        let b = teacher.advise(&e);
+        assert!(b.score <= b.base_score);
+        // At robot r's turn the robots before it hold their kept choices
+        // and the robots after it the base proposal.
+        for (r, robot) in b.robots.iter().enumerate() {
+            let taken: Vec<usize> = (0..b.robots.len())
+                .filter(|&o| o != r)
+                .filter_map(|o| {
+                    if o < r {
+                        b.robots[o].chosen
+                    } else {
+                        b.robots[o].proposal
+                    }
+                })
+                .collect();
+            let current = robot.proposal.map_or(0, |_| 1);
+            for (c, _) in &robot.scores[current..] {
+                assert!(!taken.contains(c), "robot {r} tried robot-held cluster {c}");
+                tried += 1;
+            }
+        }
+        assert_eq!(teacher.rollout(&e, &b.decision), b.score);
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    assert!(tried > 0, "no candidate was tried");
+}
+
+#[test]
 fn a_search_from_other_planners_decisions_is_no_worse_than_any_of_them() {
     let mut e = env(SizeClass::Medium, 1, 4);
     let cfg = |starts: &[&str]| TeacherConfig {
