@@ -5,12 +5,11 @@
 //! its start. Commands that cannot apply are refused with the reason.
 
 use std::collections::BTreeMap;
-use std::process::Command;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use aim_proto::pb;
-use aim_tests::{Proc, TestNet};
+use aim_tests::TestNet;
 use aim_transport::TransportKind;
 use prost::Message;
 
@@ -27,30 +26,11 @@ struct Heard {
 }
 
 fn ctl(net: &TestNet, args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_aim"))
-        .args(["ctl", "--fleet", FLEET, "--connect"])
-        .arg(format!("tcp/127.0.0.1:{}", net.port))
-        .args(args)
-        .env("AIM_LOG", "warn")
-        .output()
-        .expect("aim ctl");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.success(), text)
+    net.ctl(env!("CARGO_BIN_EXE_aim"), FLEET, args)
 }
 
 fn wait(heard: &Mutex<Heard>, secs: u64, what: &str, done: impl Fn(&Heard) -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(secs);
-    loop {
-        if done(&heard.lock().expect("lock")) {
-            return;
-        }
-        assert!(Instant::now() < deadline, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    aim_tests::wait_until(heard, secs, what, done)
 }
 
 #[test]
@@ -99,36 +79,25 @@ fn pause_resume_complete_and_return_home() {
         )
         .expect("status");
 
-    let planner = net.write_config(
+    let aim = env!("CARGO_BIN_EXE_aim");
+    let _planner = net.spawn_aim(
+        aim,
+        "planner",
         "planner",
         &format!(
             "fleet = \"{FLEET}\"\n{}[planner]\nplanner = \"hungarian\"\ncycle_ms = 300\nstatus_period_ms = 200\n",
             net.transport_section(true)
         ),
     );
-    let _planner = Proc::spawn(
-        "planner",
-        Command::new(env!("CARGO_BIN_EXE_aim"))
-            .args(["planner", "--config"])
-            .arg(&planner)
-            .env("AIM_LOG", "warn"),
-    )
-    .expect("planner");
-    let sim = net.write_config(
+    let _sim = net.spawn_aim(
+        aim,
+        "sim",
         "sim",
         &format!(
             "fleet = \"{FLEET}\"\n{}[world]\nsize_class = \"medium\"\nworld_seed = 2\n[sim]\nrobots = 3\nrate_hz = 30.0\nseed = 4\n",
             net.transport_section(false)
         ),
     );
-    let _sim = Proc::spawn(
-        "sim",
-        Command::new(env!("CARGO_BIN_EXE_aim"))
-            .args(["sim", "--config"])
-            .arg(&sim)
-            .env("AIM_LOG", "warn"),
-    )
-    .expect("sim");
 
     wait(&heard, 60, "the first decisions", |h| {
         h.goal_sets >= 10 && h.last.len() == 3

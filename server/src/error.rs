@@ -9,6 +9,9 @@ pub enum ServiceError {
     /// `[planner.ground_truth]` could not be loaded.
     #[error("[planner.ground_truth]: {0}")]
     GroundTruth(String),
+    /// The decision worker's thread could not start.
+    #[error("the decision worker could not start: {0}")]
+    Worker(#[source] std::io::Error),
     /// `[planner.ros2]` is not usable.
     #[error("[planner.ros2]: {0}")]
     Ros2(String),

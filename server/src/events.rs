@@ -35,6 +35,9 @@ pub enum Event {
     },
     /// An operator's command (`aim/<fleet>/planner/control`).
     Command(crate::control::Request),
+    /// The decision worker is back with a job: decided, or the reason its
+    /// planner panicked.
+    Planned(Result<Box<crate::decide::Planned>, String>),
 }
 
 /// Subscribes to `key`; every sample becomes `decode`'s event, or a counted

@@ -238,8 +238,9 @@ impl Fleet {
             (0.0, 0.0)
         };
         match event {
-            // Taken by the service before (lockstep state, operator control).
-            Event::Barrier { .. } | Event::Command(_) => {}
+            // Taken by the service before (lockstep state, operator control,
+            // the decision worker).
+            Event::Barrier { .. } | Event::Command(_) | Event::Planned(_) => {}
             Event::Rejected { topic, kind, bytes } => {
                 counters.received(
                     match topic {

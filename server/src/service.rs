@@ -1,8 +1,16 @@
 //! The service loop: events in, a decision on every cycle (real time) or at
 //! every lockstep barrier, the status on a period. Fleet state, the decision
 //! cycle, publication and lockstep each have their module.
+//!
+//! The planner of a decision runs on the decision worker, a thread of its
+//! own, on a snapshot ([`crate::decide::Job`]), and comes back through the
+//! event channel: a search that takes seconds leaves the loop taking in
+//! poses and maps, answering operators and publishing the status. One
+//! decision is out at a time; a cycle that comes while it is out starts none.
 
+use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Sender, SyncSender};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -17,7 +25,7 @@ use aim_transport::Transport;
 use crate::control::{self, Control};
 use crate::counters::Topic;
 use crate::coverage::GroundTruth;
-use crate::decide::DecisionCycle;
+use crate::decide::{DecisionCycle, Job, Planned};
 use crate::events::{self, Event};
 use crate::fleet::Fleet;
 use crate::lockstep::Lockstep;
@@ -84,6 +92,51 @@ impl ServiceReport {
     }
 }
 
+/// The decision worker: runs each job's planner off the service loop and
+/// hands it back as an [`Event::Planned`] (a panic in the planner as its
+/// message). It ends once the service drops it and its job is done.
+struct Worker {
+    jobs: Sender<Job>,
+}
+
+impl Worker {
+    fn spawn(events: SyncSender<Event>) -> Result<Self, ServiceError> {
+        let (jobs, queue) = std::sync::mpsc::channel::<Job>();
+        std::thread::Builder::new()
+            .name("aim-decide".into())
+            .spawn(move || {
+                for job in queue {
+                    let back = std::panic::catch_unwind(AssertUnwindSafe(|| job.run()))
+                        .map(Box::new)
+                        .map_err(panic_message);
+                    if events.send(Event::Planned(back)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(ServiceError::Worker)?;
+        Ok(Self { jobs })
+    }
+}
+
+fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
+    match panic.downcast::<String>() {
+        Ok(s) => *s,
+        Err(panic) => panic.downcast_ref::<&str>().map_or_else(
+            || "a panic without a message".to_owned(),
+            |s| (*s).to_owned(),
+        ),
+    }
+}
+
+/// What the decision out is for: its lockstep boundary (0 in real time) and
+/// the robots told to hold beside its goals.
+#[derive(Default)]
+struct Out {
+    boundary: u64,
+    hold: Vec<RobotId>,
+}
+
 /// The service's state between events.
 struct Service<'a> {
     cfg: &'a ServiceConfig,
@@ -108,9 +161,13 @@ struct Service<'a> {
     ros2: Option<Ros2Publisher>,
     /// The last goals, by robot (for the ROS markers).
     last_goals: Vec<(String, aim_mapping::WorldPoint)>,
+    worker: Worker,
+    /// The decision on the worker, if one is out.
+    out: Option<Out>,
 }
 
-/// Runs the planner service until `stop` is set.
+/// Runs the planner service until `stop` is set. A decision still on the
+/// worker then is not waited for: its thread ends when its planner is done.
 pub fn run(
     transport: Arc<dyn Transport>,
     keys: &FleetKeys,
@@ -132,6 +189,7 @@ pub fn run(
     let pubs = Publishers::new(transport.as_ref(), keys)?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<Event>(cfg.limits.event_queue.max(1));
     let _subs = events::subscribe(transport.as_ref(), keys, tx.clone(), WireLimits::default())?;
+    let worker = Worker::spawn(tx.clone())?;
     let _control = match control::queryable(transport.as_ref(), keys, tx) {
         Ok(q) => Some(q),
         Err(aim_transport::TransportError::Unsupported(_)) => {
@@ -162,6 +220,8 @@ pub fn run(
         full_frame_due: false,
         ros2,
         last_goals: Vec::new(),
+        worker,
+        out: None,
     };
     let cycle = Duration::from_millis(cfg.cycle_ms.max(10));
     let status_period = Duration::from_millis(cfg.status_period_ms.max(100));
@@ -183,7 +243,10 @@ pub fn run(
             .into_iter()
             .chain(std::iter::from_fn(|| rx.try_recv().ok()))
         {
-            svc.handle(event);
+            match event {
+                Event::Planned(back) => svc.planned(back, &pubs)?,
+                event => svc.handle(event),
+            }
         }
         if Instant::now() >= next_status {
             next_status += status_period;
@@ -191,6 +254,11 @@ pub fn run(
         }
         svc.publish_ros2(false)?;
         if cfg.lockstep {
+            // A barrier waits while its decision is out (a resent one is
+            // answered again once it is back).
+            if svc.cycle.busy() {
+                continue;
+            }
             if let Some(due) = svc
                 .lockstep
                 .poll(&svc.fleet, &pubs, &mut svc.report.counters)?
@@ -334,6 +402,10 @@ impl Service<'_> {
             }
             applied
         };
+        if result.is_ok() && *cmd != ControlCommand::Status {
+            // A decision out was for the state before the command.
+            self.cycle.overtake();
+        }
         tracing::info!(command = ?cmd, state = ?self.control.state, error = result.as_ref().err(), "operator command");
         pb::PlannerCommandReply {
             accepted: result.is_ok(),
@@ -491,7 +563,9 @@ impl Service<'_> {
         self.decide_holding(active, step, boundary, Vec::new(), pubs)
     }
 
-    /// [`Self::decide`] for `active`, with `hold` told to hold.
+    /// [`Self::decide`] for `active`, with `hold` told to hold: the
+    /// analysis now, the planner on the worker (nothing starts while a
+    /// decision is out).
     fn decide_holding(
         &mut self,
         active: &[RobotId],
@@ -500,10 +574,52 @@ impl Service<'_> {
         hold: Vec<RobotId>,
         pubs: &Publishers,
     ) -> Result<(), ServiceError> {
-        let Some(decided) = self
+        let Some(job) = self
             .cycle
-            .decide(&self.fleet, active, step, &self.cfg.analysis)
+            .start(&self.fleet, active, step, &self.cfg.analysis)
         else {
+            return Ok(());
+        };
+        self.out = Some(Out { boundary, hold });
+        if let Err(std::sync::mpsc::SendError(job)) = self.worker.jobs.send(job) {
+            // The worker is gone (it catches its planners' panics, so this
+            // is not expected): decide here rather than lose the decision.
+            tracing::warn!("the decision worker is gone; deciding on the service loop");
+            let back = std::panic::catch_unwind(AssertUnwindSafe(|| job.run()))
+                .map(Box::new)
+                .map_err(panic_message);
+            return self.planned(back, pubs);
+        }
+        Ok(())
+    }
+
+    /// A decision back from the worker: the review, then the joint map and
+    /// the goals (after the map, so whoever sees `complete` has the final
+    /// map). An overtaken decision publishes nothing; one whose planner
+    /// panicked is a degraded decision, and a new planner of the same name
+    /// decides from the next cycle.
+    fn planned(
+        &mut self,
+        back: Result<Box<Planned>, String>,
+        pubs: &Publishers,
+    ) -> Result<(), ServiceError> {
+        let Out { boundary, hold } = self.out.take().unwrap_or_default();
+        let planned = match back {
+            Ok(planned) => planned,
+            Err(reason) => {
+                tracing::error!(
+                    planner = self.planner_name,
+                    reason,
+                    "the planner panicked in a decision; a new one takes over"
+                );
+                let planner = self
+                    .factory
+                    .create(&self.planner_name, self.cfg.classical)?;
+                self.cycle.lost(planner);
+                return Ok(());
+            }
+        };
+        let Some(decided) = self.cycle.finish(*planned) else {
             return Ok(());
         };
         self.report.record_decision(decided.ms, decided.analysis_ms);

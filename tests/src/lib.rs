@@ -97,6 +97,59 @@ impl TestNet {
     }
 }
 
+impl TestNet {
+    /// `aim SUBCOMMAND --config F` (`aim planner`, `aim sim`, ...) with
+    /// `toml` written to `F` as `name`, logging warnings only.
+    pub fn spawn_aim(&self, aim: &str, subcommand: &str, name: &str, toml: &str) -> Proc {
+        let config = self.write_config(name, toml);
+        Proc::spawn(
+            name,
+            Command::new(aim)
+                .args([subcommand, "--config"])
+                .arg(&config)
+                .env("AIM_LOG", "warn"),
+        )
+        .unwrap_or_else(|e| panic!("cannot start aim {subcommand}: {e}"))
+    }
+
+    /// `aim ctl --fleet FLEET` against this net's listener (`aim` is the
+    /// binary, a test's `env!("CARGO_BIN_EXE_aim")`): whether it succeeded,
+    /// and its stdout and stderr.
+    pub fn ctl(&self, aim: &str, fleet: &str, args: &[&str]) -> (bool, String) {
+        let out = Command::new(aim)
+            .args(["ctl", "--fleet", fleet, "--connect"])
+            .arg(format!("tcp/127.0.0.1:{}", self.port))
+            .args(args)
+            .env("AIM_LOG", "warn")
+            .output()
+            .unwrap_or_else(|e| panic!("cannot run aim ctl: {e}"));
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.status.success(), text)
+    }
+}
+
+/// Waits until `done` holds of what `state` holds, polling every 20 ms;
+/// panics naming `what` after `secs` seconds.
+pub fn wait_until<T>(
+    state: &std::sync::Mutex<T>,
+    secs: u64,
+    what: &str,
+    done: impl Fn(&T) -> bool,
+) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if done(&state.lock().unwrap_or_else(|e| e.into_inner())) {
+            return;
+        }
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// A child process whose stdout lines arrive on a channel.
 pub struct Proc {
     pub name: String,
