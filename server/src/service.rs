@@ -106,10 +106,7 @@ impl Worker {
             .name("aim-decide".into())
             .spawn(move || {
                 for job in queue {
-                    let back = std::panic::catch_unwind(AssertUnwindSafe(|| job.run()))
-                        .map(Box::new)
-                        .map_err(panic_message);
-                    if events.send(Event::Planned(back)).is_err() {
+                    if events.send(Event::Planned(run_caught(job))).is_err() {
                         break;
                     }
                 }
@@ -117,6 +114,13 @@ impl Worker {
             .map_err(ServiceError::Worker)?;
         Ok(Self { jobs })
     }
+}
+
+/// [`Job::run`], a panic of the planner as its message.
+fn run_caught(job: Job) -> Result<Box<Planned>, String> {
+    std::panic::catch_unwind(AssertUnwindSafe(|| job.run()))
+        .map(Box::new)
+        .map_err(panic_message)
 }
 
 fn panic_message(panic: Box<dyn std::any::Any + Send>) -> String {
@@ -373,6 +377,7 @@ impl Service<'_> {
     /// Applies an operator command; the reply carries the resulting state.
     fn command(&mut self, cmd: &ControlCommand) -> pb::PlannerCommandReply {
         self.report.counters.received(Topic::PlannerControl, 0);
+        let before = (self.control.state, self.control.excluded.clone());
         let result = if self.cfg.lockstep && *cmd != ControlCommand::Status {
             Err(
                 "a lockstep run is driven by its simulator; operator control is for real time"
@@ -393,17 +398,17 @@ impl Service<'_> {
                 Err(format!("no robot {r} in the fleet"))
             }
         } else {
-            let before = self.control.state;
             let applied = self.control.apply(cmd);
-            if before != pb::PlannerState::Running
+            if before.0 != pb::PlannerState::Running
                 && self.control.state == pb::PlannerState::Running
             {
                 self.cycle.forget_attempts();
             }
             applied
         };
-        if result.is_ok() && *cmd != ControlCommand::Status {
-            // A decision out was for the state before the command.
+        if (self.control.state, &self.control.excluded) != (before.0, &before.1) {
+            // A decision out was for the run state and exclusions before
+            // the command (a new planner overtakes it in `set_planner`).
             self.cycle.overtake();
         }
         tracing::info!(command = ?cmd, state = ?self.control.state, error = result.as_ref().err(), "operator command");
@@ -585,10 +590,7 @@ impl Service<'_> {
             // The worker is gone (it catches its planners' panics, so this
             // is not expected): decide here rather than lose the decision.
             tracing::warn!("the decision worker is gone; deciding on the service loop");
-            let back = std::panic::catch_unwind(AssertUnwindSafe(|| job.run()))
-                .map(Box::new)
-                .map_err(panic_message);
-            return self.planned(back, pubs);
+            return self.planned(run_caught(job), pubs);
         }
         Ok(())
     }
