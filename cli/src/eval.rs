@@ -47,7 +47,9 @@ pub struct EvalArgs {
     max_steps: u64,
     /// `lookahead-<planner>` rows: unknown space this close to known free
     /// space is imagined free; `peek-<planner>` rows: the ground truth is
-    /// revealed this far; metres (default: the sensor range, 3 m).
+    /// revealed this far; `predict-<planner>` rows: the prediction is used
+    /// this far, in passes past the predictor's own horizon; metres
+    /// (default: the sensor range, 3 m).
     #[arg(long)]
     imagined_horizon_m: Option<f64>,
     /// Teacher rows (`rollout-`, `lookahead-`, `peek-`, `predict-<planner>`):
@@ -109,6 +111,11 @@ pub struct EvalArgs {
     /// other robots' goals stand for.
     #[arg(long)]
     teacher_distinct: bool,
+    /// Teacher rows: in a rollout a robot the trial moves off the base
+    /// planner's proposal keeps its trial frontier until it is gone; the
+    /// others are re-decided by the base.
+    #[arg(long)]
+    teacher_hold: bool,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`; default: the one
     /// shipped in the binary, a copy of benchmarks/predictor).
@@ -163,6 +170,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             commit: args.teacher_commit.then_some(true),
             swaps: args.teacher_swaps.then_some(true),
             distinct: args.teacher_distinct.then_some(true),
+            hold: args.teacher_hold.then_some(true),
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };

@@ -157,7 +157,9 @@ pub struct TeacherConfig {
     /// space (in 4-connected steps through unknown space) is imagined free,
     /// the rest obstacles, metres (the default is the simulated sensor's
     /// range); [`RolloutWorld::Peeked`]: the ground truth is revealed this
-    /// far; [`RolloutWorld::Predicted`]: the prediction is used this far.
+    /// far; [`RolloutWorld::Predicted`]: the prediction is used this far
+    /// (in passes past the predictor's own horizon, each predicting from
+    /// the map the last one fixed).
     pub imagined_horizon_m: f64,
     /// [`RolloutWorld::Predicted`]: every trial is scored by its mean over
     /// this many predicted worlds, thresholded at the midpoints of equal
@@ -203,6 +205,12 @@ pub struct TeacherConfig {
     /// is crowded (a trial onto another robot's frontier is mostly a
     /// duplicate the base planner splits again).
     pub distinct: bool,
+    /// In a rollout, a robot the scored decision moves off the base
+    /// planner's proposal keeps its trial frontier as [`TeacherConfig::commit`]
+    /// keeps every robot's (until it is gone); the robots on the base's
+    /// proposal are re-decided by the base after the first horizon. Off: a
+    /// trial is one planning horizon of its goal.
+    pub hold: bool,
 }
 
 /// [`TeacherConfig::commit`]: a robot's frontier is still there while a
@@ -227,6 +235,7 @@ impl Default for TeacherConfig {
             commit: false,
             swaps: false,
             distinct: false,
+            hold: false,
         }
     }
 }
@@ -247,6 +256,7 @@ pub struct TeacherOverrides {
     pub commit: Option<bool>,
     pub swaps: Option<bool>,
     pub distinct: Option<bool>,
+    pub hold: Option<bool>,
 }
 
 impl TeacherOverrides {
@@ -264,6 +274,7 @@ impl TeacherOverrides {
             commit: self.commit.unwrap_or(row.commit),
             swaps: self.swaps.unwrap_or(row.swaps),
             distinct: self.distinct.unwrap_or(row.distinct),
+            hold: self.hold.unwrap_or(row.hold),
             starts: match &self.starts {
                 Some(starts) => starts.clone(),
                 None => row.starts,
@@ -450,12 +461,11 @@ impl<'f> RolloutTeacher<'f> {
                 p.resolution_m()
             ));
         }
-        if p.horizon_m() + 1e-9 < self.cfg.imagined_horizon_m {
+        if !(p.horizon_m().is_finite() && p.horizon_m() > 0.0) {
             return fail(format!(
-                "the {} predicts {} m past known free space, less than the teacher's imagined_horizon_m {} m",
+                "the {} predicts {} m past known free space; it must be positive",
                 p.name(),
-                p.horizon_m(),
-                self.cfg.imagined_horizon_m
+                p.horizon_m()
             ));
         }
         Ok(())
@@ -505,10 +515,18 @@ impl<'f> RolloutTeacher<'f> {
         };
         let mut base = self.base();
         let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
-        // The frontier each robot keeps (`commit`): where its goal was.
+        // The frontier each robot keeps (`commit`, or `hold` for a robot off
+        // the base's proposal): where its goal was.
+        let proposal = self.cfg.hold.then(|| self.base().decide(&sim.view(false)));
         let mut kept: Vec<Option<WorldPoint>> = decision
             .iter()
-            .map(|g| (self.cfg.commit && g.cluster.is_some()).then_some(g.target))
+            .enumerate()
+            .map(|(r, g)| {
+                let moved = proposal
+                    .as_ref()
+                    .is_some_and(|p| p.get(r).map(|p| p.cluster) != Some(g.cluster));
+                (g.cluster.is_some() && (self.cfg.commit || moved)).then_some(g.target)
+            })
             .collect();
         let (mut area, mut weight, mut last) = (0.0, 1.0, start);
         loop {

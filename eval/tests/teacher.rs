@@ -434,6 +434,67 @@ fn a_committed_rollout_keeps_each_robots_frontier_until_it_is_gone() {
     assert!(differ > 0, "committing never changed a rollout");
 }
 
+/// `hold` keeps the frontier only of a robot the scored decision moves off
+/// the base's proposal: the proposal itself rolls out as without it, a
+/// trial otherwise, and not as a committed one (which keeps every robot's).
+#[test]
+fn a_held_rollout_keeps_only_the_frontier_of_a_robot_moved_off_the_proposal() {
+    let mut e = env(SizeClass::Medium, 2, 3);
+    let teacher = |commit, hold| {
+        RolloutTeacher::new(
+            TeacherConfig {
+                candidates: 2,
+                commit,
+                hold,
+                ..TeacherConfig::default()
+            },
+            planner_config(),
+        )
+        .expect("teacher")
+    };
+    let (plain, committed, held) = (
+        teacher(false, false),
+        teacher(true, false),
+        teacher(false, true),
+    );
+    let (mut off_plain, mut off_committed, mut tried) = (0, 0, 0);
+    for _ in 0..4 {
+        if e.is_done() {
+            break;
+        }
+        let view = e.view(false);
+        // The teacher's base is a new planner at every decision.
+        let proposal = Classical
+            .create("coscan", planner_config())
+            .expect("planner")
+            .decide(&view);
+        assert_eq!(held.rollout(&e, &proposal), plain.rollout(&e, &proposal));
+        // Robot 0 sent to each other frontier it can reach.
+        let current = proposal[0]
+            .cluster
+            .and_then(|id| view.clusters.iter().position(|c| c.id == id));
+        for c in (0..view.clusters.len()).filter(|&c| view.reachable(0, c) && Some(c) != current) {
+            let mut trial = proposal.clone();
+            trial[0] = view.goal_for(c);
+            let h = held.rollout(&e, &trial);
+            tried += 1;
+            off_plain += usize::from(h != plain.rollout(&e, &trial));
+            off_committed += usize::from(h != committed.rollout(&e, &trial));
+        }
+        let a = held.advise(&e);
+        assert!(a.score <= a.base_score);
+        assert_eq!(held.rollout(&e, &a.decision), a.score);
+        let goals: Vec<_> = a.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    assert!(tried > 0, "no trial to hold");
+    assert!(off_plain > 0, "holding never changed a trial's rollout");
+    assert!(
+        off_committed > 0,
+        "holding one robot was always committing all"
+    );
+}
+
 #[test]
 fn an_exchange_of_two_robots_frontiers_is_kept_only_when_it_scores_lower() {
     let mut e = env(SizeClass::Medium, 1, 4);
@@ -886,8 +947,9 @@ impl aim_sim::OccupancyPredictor for Fixed {
 }
 
 /// The predicted world is the peek with a perfect predictor and the
-/// optimistic imagination with one that calls everything free; a prediction
-/// of the wrong size and a `predict-` row without a predictor are refused.
+/// optimistic imagination with one that calls everything free, also past
+/// the predictor's own horizon (predicted in passes); a prediction of the
+/// wrong size and a `predict-` row without a predictor are refused.
 #[test]
 fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
     use aim_mapping::CellState;
@@ -932,8 +994,29 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
         .expect("teacher")
         .with_predictor(Arc::new(perfect));
     with_perfect.check().expect("a predictor");
-    // A predictor that stops short of the teacher's horizon, or reads
-    // another grid, is refused before any rollout.
+    // A predictor that stops short of the horizon predicts in passes, each
+    // from the map the last one fixed: a perfect one so gives the peek out
+    // to the whole horizon, not just to its own.
+    for pass_m in [h / 2.0, 1.0] {
+        let short = Fixed {
+            horizon_m: pass_m,
+            ..Fixed::new(truly_free(&world))
+        };
+        let passes = a
+            .predicted(h, &short)
+            .expect("predicted")
+            .world()
+            .truth
+            .clone();
+        assert_eq!(passes, a.peeked(h).expect("peeked").world().truth);
+        assert_ne!(passes, a.peeked(pass_m).expect("peeked").world().truth);
+        let worlds = a.predicted_worlds(h, &short, 2).expect("worlds");
+        for w in &worlds {
+            assert_eq!(w.world().truth, passes, "a certain answer is every world's");
+        }
+    }
+    // A predictor that reads another grid is refused before any rollout,
+    // and so is one whose own horizon is not positive.
     let check = |p: Fixed| {
         RolloutTeacher::new(row.clone(), planner_config())
             .expect("teacher")
@@ -946,7 +1029,16 @@ fn the_predicted_world_is_the_peek_with_a_perfect_predictor() {
         horizon_m: h - 1.0,
         ..Fixed::new(vec![true; n])
     };
-    assert!(check(near).contains("imagined_horizon_m"));
+    RolloutTeacher::new(row.clone(), planner_config())
+        .expect("teacher")
+        .with_predictor(Arc::new(near))
+        .check()
+        .expect("a shorter predictor predicts in passes");
+    let none = Fixed {
+        horizon_m: 0.0,
+        ..Fixed::new(vec![true; n])
+    };
+    assert!(check(none).contains("must be positive"));
     let fine = Fixed {
         resolution_m: 0.05,
         ..Fixed::new(vec![true; n])

@@ -136,17 +136,66 @@ pub fn band_through(
 /// `joint` with the band within `horizon_m` of known free space as
 /// `predictor` predicts it ([`imagine`] through the cells it calls free): the
 /// world of [`crate::ExplorationEnv::predicted`] and
-/// [`crate::ExplorationEnv::predicted_from`]. A bad horizon, a failed
-/// prediction or one of the wrong size is an error.
+/// [`crate::ExplorationEnv::predicted_from`]. A horizon past the
+/// predictor's own is predicted in passes ([`iterated`]). A bad horizon, a
+/// failed prediction or one of the wrong size is an error.
 pub(crate) fn predicted_belief(
     joint: &OccupancyGrid,
     horizon_m: f64,
     predictor: &dyn OccupancyPredictor,
 ) -> Result<OccupancyGrid, SimError> {
     crate::check_imagined_horizon(horizon_m)?;
-    let free = predictor.predict_free(joint)?;
-    check_answer(predictor, "flags", free.len(), joint)?;
-    Ok(imagine(joint, horizon_m, |i| free[i]))
+    iterated(joint, horizon_m, predictor.horizon_m(), |known| {
+        let free = predictor.predict_free(known)?;
+        check_answer(predictor, "flags", free.len(), known)?;
+        Ok(free)
+    })
+}
+
+/// [`imagine`] out to `horizon_m` with a prediction that reaches only
+/// `pass_m` past known free space: each pass but the last fixes its band
+/// (the cells `predict` calls free become free, the rest of the band
+/// obstacles, unknown space beyond stays unknown), and the next predicts
+/// from that map as if it were known, until the last pass's band reaches
+/// `horizon_m`. One pass when `horizon_m <= pass_m`.
+pub(crate) fn iterated(
+    joint: &OccupancyGrid,
+    horizon_m: f64,
+    pass_m: f64,
+    mut predict: impl FnMut(&OccupancyGrid) -> Result<Vec<bool>, SimError>,
+) -> Result<OccupancyGrid, SimError> {
+    if !(pass_m.is_finite() && pass_m > 0.0) {
+        return Err(SimError::Prediction(format!(
+            "a predictor's horizon must be positive, not {pass_m} m"
+        )));
+    }
+    let mut known = std::borrow::Cow::Borrowed(joint);
+    let mut left_m = horizon_m;
+    loop {
+        let free = predict(&known)?;
+        if left_m <= pass_m + 1e-9 {
+            return Ok(imagine(&known, left_m, |i| free[i]));
+        }
+        known = std::borrow::Cow::Owned(fix_band(&known, pass_m, |i| free[i]));
+        left_m -= pass_m;
+    }
+}
+
+/// [`imagine`] leaving the unknown cells outside the band unknown: the
+/// known map one pass of an [`iterated`] prediction hands the next.
+fn fix_band(joint: &OccupancyGrid, horizon_m: f64, free: impl Fn(usize) -> bool) -> OccupancyGrid {
+    let depth = band(joint, horizon_m, &free);
+    let mut known = joint.clone();
+    for (i, (c, &d)) in known.cells_mut().iter_mut().zip(&depth).enumerate() {
+        if *c == CellState::Unknown && d != u32::MAX {
+            *c = if free(i) {
+                CellState::Free
+            } else {
+                CellState::Occupied
+            };
+        }
+    }
+    known
 }
 
 /// A predictor's answer has one `what` per cell of `joint`.
@@ -182,6 +231,20 @@ pub(crate) fn predicted_beliefs(
         _ => {}
     }
     crate::check_imagined_horizon(horizon_m)?;
+    let pass_m = predictor.horizon_m();
+    if horizon_m > pass_m + 1e-9 {
+        // Each world's later passes predict from its own earlier ones.
+        return world_thresholds(worlds)
+            .into_iter()
+            .map(|t| {
+                iterated(joint, horizon_m, pass_m, |known| {
+                    let p = predictor.free_probability(known)?;
+                    check_answer(predictor, "probabilities", p.len(), known)?;
+                    Ok(p.into_iter().map(|p| p > t).collect())
+                })
+            })
+            .collect();
+    }
     let p = predictor.free_probability(joint)?;
     check_answer(predictor, "probabilities", p.len(), joint)?;
     Ok(world_thresholds(worlds)
