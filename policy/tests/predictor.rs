@@ -336,6 +336,68 @@ fn a_short_run_learns_and_resumes() {
     assert!(e.to_string().contains("[data]"), "{e}");
 }
 
+/// The largest difference between two predictors' weights, by name.
+fn weight_gap(a: &MapPredictor, b: &MapPredictor) -> f32 {
+    let (a, b) = (
+        a.varmap.data().lock().expect("a"),
+        b.varmap.data().lock().expect("b"),
+    );
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .map(|(name, v)| {
+            let w = b.get(name).expect("the same names");
+            (v.as_tensor() - w.as_tensor())
+                .and_then(|d| d.abs()?.flatten_all()?.max(0)?.to_scalar::<f32>())
+                .expect("difference")
+        })
+        .fold(0.0, f32::max)
+}
+
+/// `init` starts a run of another band from a trained predictor's weights
+/// (so a run that barely moves them ends where that one did); another
+/// network's weights are refused.
+#[test]
+fn a_run_from_init_starts_from_the_weights_it_names() {
+    let cfg = PredictorTrainConfig {
+        epochs: 1,
+        ..tiny()
+    };
+    let first_dir = tempfile::tempdir().expect("tempdir");
+    let first = train(&cfg, &options(first_dir.path(), false), &mut |_| {}).expect("train");
+    let init = aim_policy::predict::train::weights_path(first_dir.path());
+    let wider = PredictorTrainConfig {
+        net: PredictorConfig {
+            horizon_m: 2.0,
+            ..cfg.net.clone()
+        },
+        lr: 1e-12,
+        final_lr: 1e-12,
+        init: Some(init.clone()),
+        ..cfg.clone()
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let tuned = train(&wider, &options(dir.path(), false), &mut |_| {}).expect("train from init");
+    assert_eq!((tuned.meta.net.horizon_m, tuned.meta.epochs_done), (2.0, 1));
+    assert!(weight_gap(&tuned, &first) < 1e-6, "not the init's weights");
+    let random =
+        MapPredictor::init(PredictorMeta::new(wider.net.clone()), wider.seed).expect("init");
+    assert!(weight_gap(&tuned, &random) > 1e-3, "random weights");
+    let other = PredictorTrainConfig {
+        net: PredictorConfig {
+            widths: [4, 8, 8, 16],
+            ..wider.net.clone()
+        },
+        ..wider
+    };
+    let e = train(
+        &other,
+        &options(tempfile::tempdir().expect("tempdir").path(), false),
+        &mut |_| {},
+    )
+    .expect_err("other widths");
+    assert!(e.to_string().contains("widths"), "{e}");
+}
+
 /// A run stopped inside an epoch checkpoints and returns; resumed, it skips
 /// the minibatches done and ends as a run of its epochs, the checkpoint
 /// gone. Without the stop it takes checkpoints as it goes.

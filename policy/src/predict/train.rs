@@ -38,6 +38,11 @@ pub struct PredictorTrainConfig {
     pub lr: f64,
     pub final_lr: f64,
     pub seed: u64,
+    /// Start from this predictor's weights (`predictor.safetensors` of the
+    /// same `widths`), not from random ones: a predictor of another band
+    /// or window fine-tuned from one trained before. A relative path is
+    /// read from the working directory.
+    pub init: Option<PathBuf>,
 }
 
 impl Default for PredictorTrainConfig {
@@ -50,6 +55,7 @@ impl Default for PredictorTrainConfig {
             lr: 2e-3,
             final_lr: 1e-4,
             seed: 0,
+            init: None,
         }
     }
 }
@@ -309,7 +315,23 @@ pub fn train(
         None => {
             let mut meta = PredictorMeta::new(cfg.net.clone());
             meta.data = cfg.data.clone();
-            MapPredictor::init(meta, cfg.seed)?
+            match &cfg.init {
+                None => MapPredictor::init(meta, cfg.seed)?,
+                Some(from) => {
+                    let mut p = MapPredictor::load(from)
+                        .map_err(|e| PolicyError::Train(format!("init {}: {e}", from.display())))?;
+                    if p.meta.net.widths != cfg.net.widths {
+                        return Err(PolicyError::Train(format!(
+                            "init {} has widths {:?}, the config {:?}",
+                            from.display(),
+                            p.meta.net.widths,
+                            cfg.net.widths
+                        )));
+                    }
+                    p.meta = meta;
+                    p
+                }
+            }
         }
     };
     predictor.meta.training_command = opts.command.clone();
