@@ -181,8 +181,10 @@ pub(crate) fn iterated(
     }
 }
 
-/// [`imagine`] leaving the unknown cells outside the band unknown: the
-/// known map one pass of an [`iterated`] prediction hands the next.
+/// The band within `horizon_m` of known free space set by `free` (the cells
+/// it calls free free, the rest of the band obstacles), the unknown cells
+/// outside it left unknown: the known map one pass of an [`iterated`]
+/// prediction hands the next, and [`imagine`] before it walls off the rest.
 fn fix_band(joint: &OccupancyGrid, horizon_m: f64, free: impl Fn(usize) -> bool) -> OccupancyGrid {
     let depth = band(joint, horizon_m, &free);
     let mut known = joint.clone();
@@ -265,15 +267,10 @@ pub(crate) fn imagine(
     horizon_m: f64,
     free: impl Fn(usize) -> bool,
 ) -> OccupancyGrid {
-    let depth = band(joint, horizon_m, &free);
-    let mut belief = joint.clone();
-    for (i, (c, &d)) in belief.cells_mut().iter_mut().zip(&depth).enumerate() {
+    let mut belief = fix_band(joint, horizon_m, free);
+    for c in belief.cells_mut() {
         if *c == CellState::Unknown {
-            *c = if d != u32::MAX && free(i) {
-                CellState::Free
-            } else {
-                CellState::Occupied
-            };
+            *c = CellState::Occupied;
         }
     }
     belief
