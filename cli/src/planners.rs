@@ -127,7 +127,11 @@ pub fn for_service(cfg: &aim_server::ServiceConfig) -> anyhow::Result<Box<dyn Pl
         ..aim_sim::EnvConfig::default()
     };
     let has_predictor = predictor.is_some();
-    let factory = aim_eval::WithSearch::new(inner, env, predictor);
+    let factory =
+        aim_eval::WithSearch::new(inner, env, predictor).with_teacher(aim_eval::TeacherOverrides {
+            rollout_steps: cfg.rollout_steps,
+            ..aim_eval::TeacherOverrides::default()
+        });
     // A predictor the searches cannot use (another grid, a shorter
     // horizon) is a config error now, not at an operator's SetPlanner.
     if has_predictor {

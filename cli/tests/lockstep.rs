@@ -22,6 +22,8 @@ struct Case {
     world_seed: u64,
     robots: usize,
     seed: u64,
+    /// `[planner] rollout_steps` of a search (`None`: unset).
+    rollout_steps: Option<u64>,
 }
 
 fn predictor_path(case: &Case) -> Option<std::path::PathBuf> {
@@ -43,7 +45,11 @@ fn in_process(case: &Case) -> (u64, f64, bool) {
             Arc::new(aim_policy::predict::MapPredictor::load(&p).expect("predictor"));
         p
     });
-    let factory = aim_eval::WithSearch::new(Box::new(registry), EnvConfig::default(), predictor);
+    let factory = aim_eval::WithSearch::new(Box::new(registry), EnvConfig::default(), predictor)
+        .with_teacher(aim_eval::TeacherOverrides {
+            rollout_steps: case.rollout_steps,
+            ..aim_eval::TeacherOverrides::default()
+        });
     let mut planner = factory
         .create(
             case.planner,
@@ -72,10 +78,11 @@ fn distributed(kind: TransportKind, case: &Case) -> (u64, f64, bool) {
     let planner_cfg = net.write_config(
         &format!("planner-{}", case.planner),
         &format!(
-            "fleet = \"{fleet}\"\n{}\n[planner]\nplanner = \"{}\"\npredictor = {:?}\nlockstep = true\n[planner.classical]\nseed = {}\n",
+            "fleet = \"{fleet}\"\n{}\n[planner]\nplanner = \"{}\"\npredictor = {:?}\nlockstep = true\n{}[planner.classical]\nseed = {}\n",
             net.transport_section(true),
             case.planner,
             predictor_path(case).map(|p| p.display().to_string()).unwrap_or_default(),
+            case.rollout_steps.map(|n| format!("rollout_steps = {n}\n")).unwrap_or_default(),
             case.seed
         ),
     );
@@ -143,7 +150,7 @@ fn check(kind: TransportKind, case: &Case) {
     assert_eq!(got.2, want.2, "{} {}: complete", kind.name(), case.planner);
 }
 
-const CASES: [Case; 5] = [
+const CASES: [Case; 6] = [
     Case {
         planner: "hungarian",
         predictor: "",
@@ -151,6 +158,7 @@ const CASES: [Case; 5] = [
         world_seed: 4,
         robots: 3,
         seed: 2,
+        rollout_steps: None,
     },
     Case {
         planner: "coscan",
@@ -159,6 +167,7 @@ const CASES: [Case; 5] = [
         world_seed: 7,
         robots: 4,
         seed: 5,
+        rollout_steps: None,
     },
     Case {
         planner: "aim",
@@ -167,6 +176,7 @@ const CASES: [Case; 5] = [
         world_seed: 4,
         robots: 5,
         seed: 2,
+        rollout_steps: None,
     },
     // The searches decide from the service's view alone.
     Case {
@@ -176,6 +186,7 @@ const CASES: [Case; 5] = [
         world_seed: 4,
         robots: 3,
         seed: 2,
+        rollout_steps: None,
     },
     Case {
         planner: "predict-coscan",
@@ -184,6 +195,18 @@ const CASES: [Case; 5] = [
         world_seed: 5,
         robots: 3,
         seed: 1,
+        rollout_steps: None,
+    },
+    // `[planner] rollout_steps` reaches the service's search (a cap of one
+    // step: its rollouts drive to the frontiers and stop).
+    Case {
+        planner: "predict-coscan",
+        predictor: "benchmarks/predictor/predictor.safetensors",
+        size_class: SizeClass::Small,
+        world_seed: 5,
+        robots: 3,
+        seed: 1,
+        rollout_steps: Some(1),
     },
 ];
 
@@ -192,6 +215,16 @@ fn lockstep_over_zenoh_equals_the_in_process_environment() {
     for case in &CASES {
         check(TransportKind::Zenoh, case);
     }
+}
+
+/// The capped case would prove nothing if the cap did not change its
+/// episode: in process, it ends otherwise than the uncapped one.
+#[test]
+fn the_capped_search_case_is_another_episode() {
+    let [.., uncapped, capped] = &CASES;
+    assert_eq!(uncapped.rollout_steps, None);
+    assert!(capped.rollout_steps.is_some());
+    assert_ne!(in_process(capped), in_process(uncapped));
 }
 
 #[test]

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
 use aim_sim::{EnvConfig, OccupancyPredictor};
 
-use crate::teacher::{RolloutTeacher, RolloutWorld, TeacherConfig};
+use crate::teacher::{RolloutTeacher, RolloutWorld, TeacherConfig, TeacherOverrides};
 
 /// The one rule for which searches run as planners: `Ok(Some((world,
 /// base)))` for `lookahead-<planner>` and `predict-<planner>` on a classical
@@ -79,13 +79,26 @@ impl SearchPlanner {
         env: EnvConfig,
         predictor: Option<Arc<dyn OccupancyPredictor>>,
     ) -> Result<Self, PlannerError> {
+        Self::for_row_with(row, &TeacherOverrides::default(), planner, env, predictor)
+    }
+
+    /// [`SearchPlanner::for_row`] with `overrides` over the row's own
+    /// teacher settings (the planner service's `[planner] rollout_steps`).
+    pub fn for_row_with(
+        row: &str,
+        overrides: &TeacherOverrides,
+        planner: PlannerConfig,
+        env: EnvConfig,
+        predictor: Option<Arc<dyn OccupancyPredictor>>,
+    ) -> Result<Self, PlannerError> {
         if deployable(row)?.is_none() {
             return Err(PlannerError::Failed {
                 planner: "search planner",
                 reason: format!("{row:?} is not a search (lookahead-<planner>, predict-<planner>)"),
             });
         }
-        let cfg = TeacherConfig::for_row(row).expect("deployable() read it as a row");
+        let cfg =
+            overrides.apply(TeacherConfig::for_row(row).expect("deployable() read it as a row"));
         let mut teacher = RolloutTeacher::new(cfg, planner)?;
         if let Some(p) = predictor {
             teacher = teacher.with_predictor(p);
@@ -97,6 +110,11 @@ impl SearchPlanner {
             env,
             unscored: 0,
         })
+    }
+
+    /// The teacher settings it searches with.
+    pub fn config(&self) -> &TeacherConfig {
+        self.teacher.config()
     }
 
     /// Decisions since the last reset that fell back to the base proposal
@@ -149,6 +167,7 @@ pub struct WithSearch {
     inner: Box<dyn PlannerFactory>,
     env: EnvConfig,
     predictor: Option<Arc<dyn OccupancyPredictor>>,
+    teacher: TeacherOverrides,
 }
 
 impl WithSearch {
@@ -163,7 +182,15 @@ impl WithSearch {
             inner,
             env,
             predictor,
+            teacher: TeacherOverrides::default(),
         }
+    }
+
+    /// Every search it makes takes `overrides` over its row's own teacher
+    /// settings.
+    pub fn with_teacher(mut self, overrides: TeacherOverrides) -> Self {
+        self.teacher = overrides;
+        self
     }
 }
 
@@ -189,7 +216,13 @@ impl PlannerFactory for WithSearch {
         if crate::teacher::row_base(name).is_none() {
             return self.inner.create(name, config);
         }
-        let planner = SearchPlanner::for_row(name, config, self.env, self.predictor.clone())?;
+        let planner = SearchPlanner::for_row_with(
+            name,
+            &self.teacher,
+            config,
+            self.env,
+            self.predictor.clone(),
+        )?;
         Ok(Box::new(planner))
     }
 }

@@ -149,7 +149,9 @@ pub struct TeacherConfig {
     pub candidates: usize,
     /// A rollout stops after this many steps past the decision (0: run to
     /// the episode's step limit); an area target then scores the area so
-    /// far, the others add the coverage shortfall times the step limit.
+    /// far, the others add the coverage shortfall times the step limit. A
+    /// search lengthens its rollouts' cap by the drive to the frontiers
+    /// its robots try ([`RolloutTeacher::search_rollout_steps`]).
     pub rollout_steps: u64,
     /// Where the rollouts run.
     pub world: RolloutWorld,
@@ -498,9 +500,14 @@ impl<'f> RolloutTeacher<'f> {
     /// `env` is where the rollout runs: [`RolloutTeacher::advise`] passes the
     /// episode itself, its imagined or its peeked twin, as the config says.
     pub fn rollout(&self, env: &ExplorationEnv, decision: &Decision) -> f64 {
+        self.rollout_capped(env, decision, self.cfg.rollout_steps)
+    }
+
+    /// [`RolloutTeacher::rollout`] with a cap of `rollout_steps` (0: none).
+    fn rollout_capped(&self, env: &ExplorationEnv, decision: &Decision, rollout_steps: u64) -> f64 {
         let mut sim = env.clone();
         let start = sim.step_count();
-        let cap = match self.cfg.rollout_steps {
+        let cap = match rollout_steps {
             0 => u64::MAX,
             n => start + n,
         };
@@ -581,10 +588,60 @@ impl<'f> RolloutTeacher<'f> {
         }
     }
 
+    /// How far past the decision the rollouts of a search at `view` run (0:
+    /// to the end): with a cap (`rollout_steps` > 0), the cap plus the steps
+    /// a robot needs to drive, `step_m` a step, to the farthest of its
+    /// `candidates + 1` nearest reachable frontiers (every frontier it tries
+    /// when the base proposal is among them), the farthest robot's. Every
+    /// trial of the search is scored with this one cap, so all have as many
+    /// terms. Without the drive, a trial whose
+    /// frontier lies beyond the cap's reach gains nothing before the cap and
+    /// ties every other such trial: far from every frontier (the end of a
+    /// large map) the search then repeats the base planner's proposals, and
+    /// a base that changes its mind each decision (CoScan's k-means) turned
+    /// a robot back and forth in place until the step limit (the nav2
+    /// warehouse, BENCHMARKS "The cap's reach").
+    pub fn search_rollout_steps(&self, view: &PlannerView<'_>, step_m: f64) -> u64 {
+        let cap = self.cfg.rollout_steps;
+        if cap == 0 {
+            return 0;
+        }
+        let mut farthest_m = 0.0_f64;
+        for r in 0..view.robots.len() {
+            let mut near: Vec<f64> = (0..view.clusters.len())
+                .filter(|&c| view.reachable(r, c))
+                .map(|c| view.distance_m[r][c])
+                .collect();
+            near.sort_by(f64::total_cmp);
+            if let Some(&d) = near.get(self.cfg.candidates).or(near.last()) {
+                farthest_m = farthest_m.max(d);
+            }
+        }
+        let drive = if step_m > 0.0 {
+            (farthest_m / step_m).ceil() as u64
+        } else {
+            0
+        };
+        cap.saturating_add(drive)
+    }
+
     /// The score of `decision` over `worlds`: the mean of its
     /// [`RolloutTeacher::rollout`]s, one per world.
     pub fn score(&self, worlds: &[ExplorationEnv], decision: &Decision) -> f64 {
-        let total: f64 = worlds.iter().map(|w| self.rollout(w, decision)).sum();
+        self.score_capped(worlds, decision, self.cfg.rollout_steps)
+    }
+
+    /// [`RolloutTeacher::score`] with a cap of `rollout_steps` (0: none).
+    fn score_capped(
+        &self,
+        worlds: &[ExplorationEnv],
+        decision: &Decision,
+        rollout_steps: u64,
+    ) -> f64 {
+        let total: f64 = worlds
+            .iter()
+            .map(|w| self.rollout_capped(w, decision, rollout_steps))
+            .sum();
         total / worlds.len() as f64
     }
 
@@ -666,7 +723,9 @@ impl<'f> RolloutTeacher<'f> {
     /// ([`RolloutTeacher::score`]; at least one, all with `view`'s robots).
     pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
         let mut decision = self.base().decide(view);
-        let base_score = self.score(worlds, &decision);
+        let cap = self.search_rollout_steps(view, worlds[0].motion().step_m);
+        let score = |d: &Decision| self.score_capped(worlds, d, cap);
+        let base_score = score(&decision);
         // The view's index of the cluster a goal stands for.
         let index = |g: &aim_planners::Goal| {
             g.cluster
@@ -684,7 +743,7 @@ impl<'f> RolloutTeacher<'f> {
             .par_iter()
             .map(|name| {
                 let d = self.planner_named(name).decide(view);
-                let s = self.score(worlds, &d);
+                let s = score(&d);
                 (d, s)
             })
             .collect();
@@ -736,10 +795,8 @@ impl<'f> RolloutTeacher<'f> {
                         (c, trial)
                     })
                     .collect();
-                let trial_scores: Vec<f64> = trials
-                    .par_iter()
-                    .map(|(_, trial)| self.score(worlds, trial))
-                    .collect();
+                let trial_scores: Vec<f64> =
+                    trials.par_iter().map(|(_, trial)| score(trial)).collect();
                 let mut chosen = current;
                 for ((c, trial), s) in trials.into_iter().zip(trial_scores) {
                     rollouts += 1;
@@ -767,10 +824,7 @@ impl<'f> RolloutTeacher<'f> {
                         trial
                     })
                     .collect();
-                let scores: Vec<f64> = trials
-                    .par_iter()
-                    .map(|trial| self.score(worlds, trial))
-                    .collect();
+                let scores: Vec<f64> = trials.par_iter().map(&score).collect();
                 rollouts += trials.len();
                 let lowest = scores
                     .iter()

@@ -665,6 +665,56 @@ fn an_area_rollout_at_its_cap_scores_the_area_so_far() {
     assert!(a < b && b <= c, "{a} {b} {c}");
 }
 
+/// A capped search scores every trial with one cap, lengthened by the
+/// drive to the farthest frontier a robot tries, so that no trial is scored
+/// before its robot can get to its frontier; the advice's score is a
+/// rollout with that cap.
+#[test]
+fn a_capped_search_lets_every_robot_reach_the_frontiers_it_tries() {
+    let (_world, _starts, _cfg, a) = first_scans();
+    let view = a.view(false);
+    let step_m = a.motion().step_m;
+    let cfg = TeacherConfig {
+        target: Some(RolloutTarget::Area),
+        rollout_steps: 8,
+        ..TeacherConfig::default()
+    };
+    let teacher = RolloutTeacher::new(cfg.clone(), planner_config()).expect("teacher");
+    let cap = teacher.search_rollout_steps(&view, step_m);
+    // The farthest robot's `candidates + 1`-th nearest reachable frontier.
+    let farthest_m = (0..view.robots.len())
+        .filter_map(|r| {
+            let mut d: Vec<f64> = view.distance_m[r]
+                .iter()
+                .copied()
+                .filter(|d| d.is_finite())
+                .collect();
+            d.sort_by(f64::total_cmp);
+            d.get(cfg.candidates).or(d.last()).copied()
+        })
+        .fold(0.0, f64::max);
+    assert!(farthest_m > 0.0);
+    assert_eq!(cap, 8 + (farthest_m / step_m).ceil() as u64);
+    let advice = teacher.advise(&a);
+    assert!(advice.rollouts > 1);
+    let at_cap = RolloutTeacher::new(
+        TeacherConfig {
+            rollout_steps: cap,
+            ..cfg
+        },
+        planner_config(),
+    )
+    .expect("teacher");
+    assert_eq!(at_cap.rollout(&a, &advice.decision), advice.score);
+    let uncapped =
+        RolloutTeacher::new(TeacherConfig::default(), planner_config()).expect("teacher");
+    assert_eq!(
+        uncapped.search_rollout_steps(&view, step_m),
+        0,
+        "no cap, none"
+    );
+}
+
 #[test]
 fn an_unknown_base_planner_is_an_error() {
     let cfg = TeacherConfig {
@@ -1243,6 +1293,72 @@ fn a_search_planner_on_the_view_decides_as_the_eval_row() {
         .expect_err("no predictor");
     assert!(e.to_string().contains("--predictor"), "{e}");
     assert!(SearchPlanner::for_row("coscan", planner_config(), cfg, None).is_err());
+}
+
+/// A factory's teacher settings reach every search it makes (the planner
+/// service's `[planner] rollout_steps`): a capped `predict-coscan` from
+/// [`aim_eval::WithSearch`] has the cap and decides as the `aim eval` row
+/// with `--rollout-steps`, while the rest of its row's settings stay.
+#[test]
+fn a_search_factory_applies_its_teacher_settings_to_every_search() {
+    use aim_planners::Planner;
+    let (world, _starts, cfg, a) = first_scans();
+    let truth: Vec<bool> = world
+        .truth
+        .cells()
+        .iter()
+        .map(|&c| c == aim_mapping::CellState::Free)
+        .collect();
+    let perfect: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(Fixed::new(truth));
+    let capped = aim_eval::TeacherOverrides {
+        rollout_steps: Some(8),
+        ..aim_eval::TeacherOverrides::default()
+    };
+    let factory = aim_eval::WithSearch::new(Box::new(Classical), cfg, Some(Arc::clone(&perfect)))
+        .with_teacher(capped.clone());
+    for row in ["lookahead-coscan", "predict-coscan"] {
+        let row_cfg = TeacherConfig::for_row(row).expect("row");
+        let want = capped.apply(row_cfg.clone());
+        assert_eq!(want.rollout_steps, 8);
+        let advice = RolloutTeacher::new(want.clone(), planner_config())
+            .expect("teacher")
+            .with_predictor(Arc::clone(&perfect))
+            .advise(&a);
+        assert!(advice.rollouts > 1, "{row}: the eval row searched");
+        let uncapped = RolloutTeacher::new(row_cfg.clone(), planner_config())
+            .expect("teacher")
+            .with_predictor(Arc::clone(&perfect))
+            .advise(&a);
+        assert_ne!(
+            advice.base_score, uncapped.base_score,
+            "{row}: the cap shortens the rollouts it scores"
+        );
+        let mut search = aim_eval::SearchPlanner::for_row_with(
+            row,
+            &capped,
+            planner_config(),
+            cfg,
+            Some(Arc::clone(&perfect)),
+        )
+        .expect("planner");
+        assert_eq!(search.config(), &want, "{row}: the cap and nothing else");
+        assert_eq!(search.config().candidates, row_cfg.candidates);
+        assert_eq!(search.decide(&a.view(false)), advice.decision, "{row}");
+        let mut made = factory.create(row, planner_config()).expect("planner");
+        assert_eq!(
+            made.decide(&a.view(false)),
+            advice.decision,
+            "{row}: from the factory"
+        );
+    }
+    // Plain planners pass through the factory untouched.
+    assert_eq!(
+        factory
+            .create("coscan", planner_config())
+            .expect("coscan")
+            .name(),
+        "coscan"
+    );
 }
 
 /// A planner service's step is its newest pose sequence number, far past

@@ -20,6 +20,11 @@ pub struct ServiceConfig {
     /// predictor train`'s `predictor.safetensors`); empty = the one shipped
     /// in the binary (none in a build without the learned planners).
     pub predictor: String,
+    /// A search's rollouts (`lookahead-<planner>`, `predict-<planner>`)
+    /// stop this many steps past the decision, as `aim eval
+    /// --rollout-steps` (0: no cap); unset: the search's own default. A cap
+    /// bounds a decision's time on a large map.
+    pub rollout_steps: Option<u64>,
     /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,
     /// Lockstep mode: decide once per `LockstepBarrier` from the sim (on
@@ -56,6 +61,7 @@ impl Default for ServiceConfig {
             planner: "hungarian".into(),
             model: String::new(),
             predictor: String::new(),
+            rollout_steps: None,
             cycle_ms: 500,
             lockstep: false,
             full_frame_every: 10,

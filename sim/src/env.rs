@@ -435,6 +435,11 @@ impl ExplorationEnv {
         self.done
     }
 
+    /// How the robots move (a step's drive and turn).
+    pub fn motion(&self) -> &aim_mapping::navigate::MotionConfig {
+        self.sim.motion()
+    }
+
     /// Advances one planning horizon with one goal per robot.
     pub fn step(&mut self, goals: &[WorldPoint]) -> Result<StepOutcome, SimError> {
         if goals.len() != self.robots() {
