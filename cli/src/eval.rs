@@ -87,9 +87,10 @@ pub struct EvalArgs {
     /// search starts from the best of them (default: none).
     #[arg(long, value_delimiter = ',')]
     teacher_starts: Option<Vec<String>>,
-    /// Teacher rows: a rollout stops this many steps past the decision
-    /// (an `area` target then scores the area so far; the others add the
-    /// coverage shortfall times the step limit); default 0, no cap.
+    /// Teacher rows: a rollout stops this many steps past the decision,
+    /// plus the steps the farthest robot needs to drive to the frontiers it
+    /// tries (an `area` target then scores the area so far; the others add
+    /// the coverage shortfall times the step limit); default 0, no cap.
     #[arg(long)]
     rollout_steps: Option<u64>,
     /// Teacher rows: a trial replaces the choice kept so far only when it

@@ -150,6 +150,16 @@ fn check(kind: TransportKind, case: &Case) {
     assert_eq!(got.2, want.2, "{} {}: complete", kind.name(), case.planner);
 }
 
+const PREDICT: Case = Case {
+    planner: "predict-coscan",
+    predictor: "benchmarks/predictor/predictor.safetensors",
+    size_class: SizeClass::Small,
+    world_seed: 5,
+    robots: 3,
+    seed: 1,
+    rollout_steps: None,
+};
+
 const CASES: [Case; 6] = [
     Case {
         planner: "hungarian",
@@ -188,25 +198,12 @@ const CASES: [Case; 6] = [
         seed: 2,
         rollout_steps: None,
     },
-    Case {
-        planner: "predict-coscan",
-        predictor: "benchmarks/predictor/predictor.safetensors",
-        size_class: SizeClass::Small,
-        world_seed: 5,
-        robots: 3,
-        seed: 1,
-        rollout_steps: None,
-    },
+    PREDICT,
     // `[planner] rollout_steps` reaches the service's search (a cap of one
     // step: its rollouts drive to the frontiers and stop).
     Case {
-        planner: "predict-coscan",
-        predictor: "benchmarks/predictor/predictor.safetensors",
-        size_class: SizeClass::Small,
-        world_seed: 5,
-        robots: 3,
-        seed: 1,
         rollout_steps: Some(1),
+        ..PREDICT
     },
 ];
 

@@ -1235,6 +1235,17 @@ fn a_teacher_row_without_candidates_is_its_base_planner() {
     assert_ne!(run(&opts("lookahead-coscan", None)), base);
 }
 
+/// A predictor that predicts `world`'s ground truth.
+fn perfect_predictor(world: &World) -> Arc<dyn aim_sim::OccupancyPredictor> {
+    let truth: Vec<bool> = world
+        .truth
+        .cells()
+        .iter()
+        .map(|&c| c == aim_mapping::CellState::Free)
+        .collect();
+    Arc::new(Fixed::new(truth))
+}
+
 /// A search planner that has only the view (what the planner service
 /// gives) decides as the `aim eval` row that has the whole episode, at a
 /// state whose supervisor has not acted yet; the rows that read the ground
@@ -1244,13 +1255,7 @@ fn a_search_planner_on_the_view_decides_as_the_eval_row() {
     use aim_eval::SearchPlanner;
     use aim_planners::Planner;
     let (world, _starts, cfg, a) = first_scans();
-    let truth: Vec<bool> = world
-        .truth
-        .cells()
-        .iter()
-        .map(|&c| c == aim_mapping::CellState::Free)
-        .collect();
-    let perfect: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(Fixed::new(truth));
+    let perfect = perfect_predictor(&world);
     for row in ["lookahead-coscan", "predict-coscan"] {
         let teacher =
             RolloutTeacher::new(TeacherConfig::for_row(row).expect("row"), planner_config())
@@ -1303,13 +1308,7 @@ fn a_search_planner_on_the_view_decides_as_the_eval_row() {
 fn a_search_factory_applies_its_teacher_settings_to_every_search() {
     use aim_planners::Planner;
     let (world, _starts, cfg, a) = first_scans();
-    let truth: Vec<bool> = world
-        .truth
-        .cells()
-        .iter()
-        .map(|&c| c == aim_mapping::CellState::Free)
-        .collect();
-    let perfect: Arc<dyn aim_sim::OccupancyPredictor> = Arc::new(Fixed::new(truth));
+    let perfect = perfect_predictor(&world);
     let capped = aim_eval::TeacherOverrides {
         rollout_steps: Some(8),
         ..aim_eval::TeacherOverrides::default()

@@ -21,9 +21,10 @@ pub struct ServiceConfig {
     /// in the binary (none in a build without the learned planners).
     pub predictor: String,
     /// A search's rollouts (`lookahead-<planner>`, `predict-<planner>`)
-    /// stop this many steps past the decision, as `aim eval
-    /// --rollout-steps` (0: no cap); unset: the search's own default. A cap
-    /// bounds a decision's time on a large map.
+    /// stop this many steps past the decision, plus the drive to the
+    /// frontiers its robots try, as `aim eval --rollout-steps` (0: no cap);
+    /// unset: the search's own default (no cap). A cap bounds a decision's
+    /// time on a large map.
     pub rollout_steps: Option<u64>,
     /// Planning period, milliseconds (real-time mode).
     pub cycle_ms: u64,
