@@ -594,13 +594,14 @@ impl<'f> RolloutTeacher<'f> {
     /// `candidates + 1` nearest reachable frontiers (every frontier it tries
     /// when the base proposal is among them), the farthest robot's. Every
     /// trial of the search is scored with this one cap, so all have as many
-    /// terms. Without the drive, a trial whose
-    /// frontier lies beyond the cap's reach gains nothing before the cap and
-    /// ties every other such trial: far from every frontier (the end of a
-    /// large map) the search then repeats the base planner's proposals, and
-    /// a base that changes its mind each decision (CoScan's k-means) turned
-    /// a robot back and forth in place until the step limit (the nav2
-    /// warehouse, BENCHMARKS "The cap's reach").
+    /// terms. Without the drive, a trial whose frontier lies beyond the
+    /// cap's reach gains nothing before the cap and ties every other such
+    /// trial: far from every frontier (the end of a large map) the search
+    /// then repeats the base planner's proposals, and a base that changes
+    /// its mind each decision (CoScan's k-means) turned a robot back and
+    /// forth in place until the step limit (the nav2 warehouse, BENCHMARKS
+    /// "The cap's reach"). Trials to frontiers that cannot be observed still
+    /// tie.
     pub fn search_rollout_steps(&self, view: &PlannerView<'_>, step_m: f64) -> u64 {
         let cap = self.cfg.rollout_steps;
         if cap == 0 {
@@ -723,7 +724,9 @@ impl<'f> RolloutTeacher<'f> {
     /// ([`RolloutTeacher::score`]; at least one, all with `view`'s robots).
     pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
         let mut decision = self.base().decide(view);
-        let cap = self.search_rollout_steps(view, worlds[0].motion().step_m);
+        // No world (none is ever passed): no drive to add.
+        let step_m = worlds.first().map_or(0.0, |w| w.motion().step_m);
+        let cap = self.search_rollout_steps(view, step_m);
         let score = |d: &Decision| self.score_capped(worlds, d, cap);
         let base_score = score(&decision);
         // The view's index of the cluster a goal stands for.
