@@ -609,13 +609,9 @@ impl<'f> RolloutTeacher<'f> {
         }
         let mut farthest_m = 0.0_f64;
         for r in 0..view.robots.len() {
-            let mut near: Vec<f64> = (0..view.clusters.len())
-                .filter(|&c| view.reachable(r, c))
-                .map(|c| view.distance_m[r][c])
-                .collect();
-            near.sort_by(f64::total_cmp);
-            if let Some(&d) = near.get(self.cfg.candidates).or(near.last()) {
-                farthest_m = farthest_m.max(d);
+            let near = nearest_reachable(view, r);
+            if let Some(&c) = near.get(self.cfg.candidates).or(near.last()) {
+                farthest_m = farthest_m.max(view.distance_m[r][c]);
             }
         }
         let drive = if step_m > 0.0 {
@@ -778,15 +774,8 @@ impl<'f> RolloutTeacher<'f> {
                 } else {
                     Vec::new()
                 };
-                let mut near: Vec<usize> = (0..view.clusters.len())
-                    .filter(|&c| view.reachable(r, c) && Some(c) != current)
-                    .filter(|c| !taken.contains(c))
-                    .collect();
-                near.sort_by(|&a, &b| {
-                    view.distance_m[r][a]
-                        .total_cmp(&view.distance_m[r][b])
-                        .then(a.cmp(&b))
-                });
+                let mut near = nearest_reachable(view, r);
+                near.retain(|&c| Some(c) != current && !taken.contains(&c));
                 near.truncate(self.cfg.candidates);
                 // Each trial changes robot `r` only, so the trials are
                 // independent: scored in parallel, compared in order.
@@ -857,6 +846,20 @@ impl<'f> RolloutTeacher<'f> {
             rollouts,
         }
     }
+}
+
+/// The clusters robot `r` can reach (view indices), nearest first (the
+/// lower index on ties): where a search's candidates come from.
+fn nearest_reachable(view: &PlannerView<'_>, r: usize) -> Vec<usize> {
+    let mut near: Vec<usize> = (0..view.clusters.len())
+        .filter(|&c| view.reachable(r, c))
+        .collect();
+    near.sort_by(|&a, &b| {
+        view.distance_m[r][a]
+            .total_cmp(&view.distance_m[r][b])
+            .then(a.cmp(&b))
+    });
+    near
 }
 
 /// The robot pairs `(a, b)`, `a < b`, whose goals in `decision` are two
