@@ -4,7 +4,7 @@
 //! fault-injecting TCP proxy (partitions, latency, bandwidth caps).
 
 use std::io::{BufRead, BufReader};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant};
@@ -150,16 +150,20 @@ pub fn wait_until<T>(
     }
 }
 
-/// A child process whose stdout lines arrive on a channel.
+/// A child process whose stdout lines arrive on a channel. Its stdin is a
+/// pipe held open until [`Proc::close_stdin`] (or drop), so a child can wait
+/// for the test's word instead of a sleep.
 pub struct Proc {
     pub name: String,
     child: Child,
+    stdin: Option<ChildStdin>,
     lines: Receiver<String>,
 }
 
 impl Proc {
     pub fn spawn(name: &str, cmd: &mut Command) -> anyhow::Result<Proc> {
         let mut child = cmd
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
             .map_err(|e| anyhow::anyhow!("cannot start {name}: {e}"))?;
@@ -179,11 +183,30 @@ impl Proc {
                     }
                 }
             })?;
+        let stdin = child.stdin.take();
         Ok(Proc {
             name: name.to_owned(),
             child,
+            stdin,
             lines,
         })
+    }
+
+    /// Writes `line` and a newline to the child's stdin.
+    pub fn send_line(&mut self, line: &str) -> anyhow::Result<()> {
+        use std::io::Write;
+        let stdin = self
+            .stdin
+            .as_mut()
+            .ok_or_else(|| anyhow::anyhow!("{}: stdin already closed", self.name))?;
+        writeln!(stdin, "{line}")?;
+        stdin.flush()?;
+        Ok(())
+    }
+
+    /// Closes the child's stdin: it reads end of file.
+    pub fn close_stdin(&mut self) {
+        self.stdin = None;
     }
 
     pub fn pid(&self) -> u32 {

@@ -76,6 +76,35 @@ fn start_pub(
     Proc::spawn(name, &mut cmd).expect("spawn publisher")
 }
 
+/// A publisher that exists before its subscriber and publishes once told to
+/// ([`go`]). Bursts longer than a subscriber's buffer are sent this way: an
+/// iceoryx2 subscriber attaches to the publishers that exist as it is
+/// created, but to a later publisher only on its worker's next poll, and
+/// iceoryx2 drops what overflows a queue nobody has attached to yet rather
+/// than block on it. (Subscriber-first with bursts within the buffer is
+/// `fan_in`.)
+fn start_pub_first(net: &TestNet, key: &str, id: u32, count: u64, size: usize) -> Proc {
+    let publisher = start_pub(net, "pub", key, id, count, size, &["--start-on-stdin"]);
+    publisher
+        .wait_line(WAIT, |l| l == "CREATED")
+        .expect("publisher created");
+    publisher
+}
+
+/// Tells a [`start_pub_first`] publisher to publish.
+fn go(publisher: &mut Proc) {
+    publisher.send_line("go").expect("publisher told to go");
+}
+
+/// Lets a publisher that has sent everything go (it exits once its stdin
+/// closes) and returns how it exited. Tests call it only after the subscriber
+/// has read everything: a sample lives in its publisher's memory, and
+/// iceoryx2 discards what a departed publisher's subscribers have not mapped.
+fn release(publisher: &mut Proc) -> std::process::ExitStatus {
+    publisher.close_stdin();
+    publisher.wait_exit(WAIT).expect("publisher exits")
+}
+
 /// Checks that every line is intact, that each publisher's messages arrived in
 /// order with nothing missing, and returns the count per publisher.
 fn check_stream(lines: &[String], size: usize) -> BTreeMap<u32, u64> {
@@ -99,8 +128,9 @@ fn check_stream(lines: &[String], size: usize) -> BTreeMap<u32, u64> {
 fn delivery(kind: TransportKind, size: usize, count: u64) {
     let net = TestNet::new(kind);
     let key = format!("conf/{}/one", net.iox_prefix);
+    let mut publisher = start_pub_first(&net, &key, 1, count, size);
     let sub = start_sub(&net, &key, count);
-    let mut publisher = start_pub(&net, "pub", &key, 1, count, size, &[]);
+    go(&mut publisher);
     let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
     assert!(
         lines.iter().any(|l| l == &format!("DONE {count}")),
@@ -122,10 +152,7 @@ fn delivery(kind: TransportKind, size: usize, count: u64) {
         zero_copy, expect_zero_copy,
         "payloads read from shared memory"
     );
-    assert!(publisher
-        .wait_exit(WAIT)
-        .expect("publisher exits")
-        .success());
+    assert!(release(&mut publisher).success());
 }
 
 fn fan_in(kind: TransportKind, publishers: u32, count: u64) {
@@ -147,7 +174,7 @@ fn fan_in(kind: TransportKind, publishers: u32, count: u64) {
     );
     assert!(per_pub.values().all(|&n| n == count), "{per_pub:?}");
     for p in &mut pubs {
-        assert!(p.wait_exit(WAIT).expect("publisher exits").success());
+        assert!(release(p).success());
     }
 }
 
@@ -166,10 +193,11 @@ fn shared_key(kind: TransportKind, drop_extras_at: Option<u64>) {
     if let Some(at) = drop_extras_at {
         cmd.args(["--drop-extras-at", &at.to_string()]);
     }
+    let mut publisher = start_pub_first(&net, &key, 3, count, 64);
     let sub = Proc::spawn("sub", &mut cmd).expect("spawn subscriber");
     sub.wait_line(WAIT, |l| l == "READY")
         .expect("subscriber ready");
-    let mut publisher = start_pub(&net, "pub", &key, 3, count, 64, &[]);
+    go(&mut publisher);
     let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
     assert!(
         lines.iter().any(|l| l == &format!("DONE {count}")),
@@ -191,10 +219,7 @@ fn shared_key(kind: TransportKind, drop_extras_at: Option<u64>) {
             Some(_) => assert!(heard <= count, "subscription {k} heard {heard}"),
         }
     }
-    assert!(publisher
-        .wait_exit(WAIT)
-        .expect("publisher exits")
-        .success());
+    assert!(release(&mut publisher).success());
 }
 
 fn start_watch(net: &TestNet, pattern: &str) -> Proc {
@@ -248,15 +273,13 @@ fn clean_shutdown(kind: TransportKind) {
     watch
         .wait_line(WAIT, |l| l.starts_with(&format!("UP {token_key}")))
         .expect("token appears");
-    let status = publisher
-        .wait_exit(WAIT)
-        .expect("publisher exits by itself");
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert_eq!(check_stream(&lines, 64).get(&3), Some(&20));
+    let status = release(&mut publisher);
     assert!(status.success(), "clean exit, got {status:?}");
     watch
         .wait_line(WAIT, |l| l.starts_with(&format!("DOWN {token_key}")))
         .expect("token withdrawn on clean exit");
-    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
-    assert_eq!(check_stream(&lines, 64).get(&3), Some(&20));
 }
 
 fn restart_after_sigkill(kind: TransportKind) {
@@ -289,6 +312,30 @@ fn restart_after_sigkill(kind: TransportKind) {
         lines.last()
     );
     second.kill9();
+}
+
+/// iceoryx2 keeps a service's history for subscribers that come later. A
+/// wildcard subscriber that discovers a publisher after its whole burst, with
+/// the publisher idle from then on, still gets every message: iceoryx2 hands
+/// history over only when the publisher updates its connections, which it
+/// otherwise does only when it sends again.
+#[test]
+fn iceoryx2_a_late_subscriber_gets_an_idle_publishers_history() {
+    let net = TestNet::new(TransportKind::Iceoryx2);
+    let key = format!("conf/{}/late/p0", net.iox_prefix);
+    let mut publisher = start_pub(&net, "pub", &key, 4, 20, 64, &["--no-wait"]);
+    publisher
+        .wait_line(WAIT, |l| l == "SENT 20")
+        .expect("published with nobody listening");
+    let sub = start_sub(&net, &format!("conf/{}/late/*", net.iox_prefix), 20);
+    let lines = sub.collect_until_exit(WAIT).expect("subscriber finishes");
+    assert_eq!(
+        check_stream(&lines, 64).get(&4),
+        Some(&20),
+        "{:?}",
+        lines.last()
+    );
+    assert!(release(&mut publisher).success());
 }
 
 macro_rules! conformance {

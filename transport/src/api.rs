@@ -62,7 +62,9 @@ pub type QueryHandler = Box<dyn FnMut(Query<'_>) + Send + 'static>;
 /// Called on the transport's thread for every liveliness change.
 pub type LivelinessHandler = Box<dyn FnMut(LivelinessEvent) + Send + 'static>;
 
-/// A publisher bound to one key.
+/// A publisher bound to one key. Dropping it right after a put can lose
+/// what no subscriber has read yet (on iceoryx2 a sample lives in its
+/// publisher's memory); keep it until its last messages must have arrived.
 pub trait Publisher: Send + Sync {
     /// Publishes a copy of `payload`.
     fn put(&self, payload: &[u8]) -> Result<(), TransportError> {

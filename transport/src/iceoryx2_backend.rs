@@ -8,22 +8,40 @@
 //!   subscriber count times their buffers, and per-handler subscribers made a
 //!   64-agent sim spend seconds setting up segments. A concrete subscription
 //!   gets everything published after `subscribe` returns (as on Zenoh).
-//! * Wildcard subscriptions: a worker thread lists services every
-//!   `discovery_period_ms` and subscribes to new ones that match, so the planner
-//!   finds robots that appear later. These subscribers are the subscription's
+//! * Wildcard subscriptions: `subscribe` opens every matching service that
+//!   exists, and a worker thread lists services every `discovery_period_ms`
+//!   and subscribes to new ones that match, so the planner finds robots that
+//!   appear later. These subscribers are the subscription's
 //!   own and receive the service history (the last `subscriber_buffer`
 //!   samples), so nothing sent before discovery is lost.
+//! * iceoryx2 connects a publisher to new subscribers (and hands them the
+//!   history) only when the publisher sends, so the worker also updates every
+//!   publisher's connections each discovery period: an idle publisher's
+//!   history still reaches a subscriber that came after its last send.
 //! * Liveliness: a token is an iceoryx2 node named by its key. The worker lists
 //!   nodes; a node whose process died is reported gone and its stale resources
 //!   are removed, so a restarted process is never blocked by them.
-//! * Delivery is lossless: safe overflow is off and publishers retry until a
-//!   subscriber has room (bounded queues give backpressure).
+//! * Delivery is lossless while the publisher lives: safe overflow is off and
+//!   publishers retry until a subscriber has room (bounded queues give
+//!   backpressure). A sample stays in its publisher's shared memory, and a
+//!   subscriber maps that memory on its first read; what it has not mapped
+//!   when the publisher is dropped is lost (iceoryx2 warns "Lost chunk"). A
+//!   process whose last messages must be read keeps its publisher until they
+//!   are (the conformance suite's publishers wait for the test's word).
+//! * A subscriber attaches to the publishers that exist as it is created, but
+//!   to a later publisher only when its worker next polls. Until then that
+//!   publisher's sends fill the subscriber's queue, and iceoryx2 drops what
+//!   overflows a queue with no receiver attached rather than block on it. So
+//!   a publisher that comes after its subscribers and bursts more than
+//!   `subscriber_buffer` samples at once can lose some; `publisher` gives
+//!   existing subscribers 10 ms to attach, which narrows that window but
+//!   cannot close it under load.
 //! * The worker polls subscribers: it spins for 100 µs after traffic, yields
 //!   up to 2 ms, then sleeps 1 ms between polls while idle.
 
 use std::collections::{BTreeMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -43,6 +61,7 @@ use crate::{Iceoryx2Config, TransportError, WriteBuf};
 type Svc = ipc_threadsafe::Service;
 type Factory = PubSubFactory<Svc, [u8], ()>;
 type IoxSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>;
+type IoxPort = iceoryx2::port::publisher::Publisher<Svc, [u8], ()>;
 /// An open subscription to one service; the factory keeps the service open.
 type OpenSub = (Factory, IoxSubscriber);
 
@@ -122,6 +141,9 @@ struct Shared {
     stop: AtomicBool,
     /// Set when a subscription or watch is added, so the worker discovers at once.
     rediscover: AtomicBool,
+    /// This process's publishers, which the worker connects to new
+    /// subscribers every discovery period (see [`connect_publishers`]).
+    publishers: Mutex<Vec<Weak<IoxPort>>>,
 }
 
 pub struct Iceoryx2Transport {
@@ -153,6 +175,7 @@ impl Iceoryx2Transport {
             registry: Mutex::new(Registry::default()),
             stop: AtomicBool::new(false),
             rediscover: AtomicBool::new(true),
+            publishers: Mutex::new(Vec::new()),
         });
         let worker_shared = Arc::clone(&shared);
         let worker = std::thread::Builder::new()
@@ -235,7 +258,7 @@ impl Shared {
 
 struct IoxPublisher {
     key: String,
-    publisher: iceoryx2::port::publisher::Publisher<Svc, [u8], ()>,
+    publisher: Arc<IoxPort>,
     _factory: Factory,
     max_payload_bytes: usize,
 }
@@ -277,7 +300,19 @@ impl Publisher for IoxPublisher {
     }
 
     fn has_subscribers(&self) -> bool {
-        self._factory.dynamic_config().number_of_subscribers() > 0
+        // `number_of_subscribers` counts a subscriber from the moment it takes
+        // a slot, before its details are written and before a publisher can
+        // connect to it: a burst sent on that count went to nobody. Count
+        // only registered subscribers, and connect to them now.
+        let mut registered = 0usize;
+        self._factory.dynamic_config().list_subscribers(|_| {
+            registered += 1;
+            CallbackProgression::Continue
+        });
+        if let Err(e) = self.publisher.update_connections() {
+            tracing::debug!("iceoryx2 update_connections on {}: {e:?}", self.key);
+        }
+        registered > 0
     }
 }
 
@@ -331,6 +366,11 @@ impl Transport for Iceoryx2Transport {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        let publisher = Arc::new(publisher);
+        if let Ok(mut all) = self.shared.publishers.lock() {
+            all.retain(|p| p.strong_count() > 0);
+            all.push(Arc::downgrade(&publisher));
+        }
         Ok(Box::new(IoxPublisher {
             key: key.to_owned(),
             publisher,
@@ -348,18 +388,28 @@ impl Transport for Iceoryx2Transport {
         let concrete = !is_wildcard(pattern);
         let pattern = pattern.to_owned();
         let shared = &self.shared;
+        // The services a wildcard matches now, listed before the registry is
+        // locked (listing reads every service's static config).
+        let existing = if concrete {
+            Vec::new()
+        } else {
+            list_services(shared)
+        };
         self.register(move |reg, id| {
-            // A concrete key is subscribed at once, so nothing published
-            // after this call returns is missed.
+            // A concrete key is subscribed at once, and so is every service a
+            // wildcard matches now: nothing published on them after this call
+            // returns is missed. Services that appear later are the worker's.
             if concrete {
                 reg.attach(shared, &pattern, id)?;
             }
-            reg.subs.push(SubEntry {
+            let mut entry = SubEntry {
                 id,
                 pattern,
                 handler,
                 open: BTreeMap::new(),
-            });
+            };
+            open_matching(shared, &mut entry, &existing);
+            reg.subs.push(entry);
             Ok(())
         })
     }
@@ -402,6 +452,7 @@ fn worker_loop(shared: &Shared) {
     while !shared.stop.load(Ordering::Acquire) {
         if last_discovery.elapsed() >= period || shared.rediscover.swap(false, Ordering::AcqRel) {
             discover(shared);
+            connect_publishers(shared);
             last_discovery = Instant::now();
         }
         if poll(shared) > 0 {
@@ -417,6 +468,27 @@ fn worker_loop(shared: &Shared) {
             std::thread::yield_now();
         } else {
             std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
+
+/// Connects this process's publishers to subscribers that registered since
+/// their last send. iceoryx2 connects a publisher only when it sends, and
+/// hands a new subscriber the service history only then; a subscriber that
+/// registers just after a burst (its slot taken, its registration not yet
+/// visible) would otherwise wait for the next send, and an idle publisher's
+/// history would never reach it.
+fn connect_publishers(shared: &Shared) {
+    let alive: Vec<Arc<IoxPort>> = match shared.publishers.lock() {
+        Ok(mut all) => {
+            all.retain(|p| p.strong_count() > 0);
+            all.iter().filter_map(Weak::upgrade).collect()
+        }
+        Err(_) => return,
+    };
+    for publisher in alive {
+        if let Err(e) = publisher.update_connections() {
+            tracing::debug!("iceoryx2 update_connections: {e:?}");
         }
     }
 }
@@ -472,27 +544,54 @@ fn drain(key: &str, sub: &IoxSubscriber, deliver: &mut dyn FnMut(Sample<'_>)) ->
     }
 }
 
+/// The names of every publish-subscribe service under this prefix.
+fn list_services(shared: &Shared) -> Vec<String> {
+    let mut services = Vec::new();
+    let listed = Svc::list(&shared.iox_config, |details| {
+        if matches!(
+            details.static_details.messaging_pattern(),
+            StaticPattern::PublishSubscribe(_)
+        ) {
+            services.push(details.static_details.name().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!("iceoryx2 service discovery failed: {e:?}");
+    }
+    services
+}
+
+/// Gives wildcard subscription `entry` its own subscriber of every service in
+/// `services` that it matches and does not receive yet.
+fn open_matching(shared: &Shared, entry: &mut SubEntry, services: &[String]) {
+    if !is_wildcard(&entry.pattern) {
+        return;
+    }
+    for name in services {
+        if entry.open.contains_key(name) || !matches(&entry.pattern, name) {
+            continue;
+        }
+        match shared.open_subscriber(name) {
+            Ok(pair) => {
+                entry.open.insert(name.clone(), pair);
+            }
+            Err(e) => tracing::warn!("{e}"),
+        }
+    }
+}
+
 fn discover(shared: &Shared) {
     let needs_services = shared
         .registry
         .lock()
         .map(|r| r.subs.iter().any(|s| is_wildcard(&s.pattern)))
         .unwrap_or(false);
-    let mut services: Vec<String> = Vec::new();
-    if needs_services {
-        let listed = Svc::list(&shared.iox_config, |details| {
-            if matches!(
-                details.static_details.messaging_pattern(),
-                StaticPattern::PublishSubscribe(_)
-            ) {
-                services.push(details.static_details.name().to_string());
-            }
-            CallbackProgression::Continue
-        });
-        if let Err(e) = listed {
-            tracing::warn!("iceoryx2 service discovery failed: {e:?}");
-        }
-    }
+    let services = if needs_services {
+        list_services(shared)
+    } else {
+        Vec::new()
+    };
     let mut alive_nodes: Vec<String> = Vec::new();
     let listed = Node::<Svc>::list(&shared.iox_config, |state| {
         match state {
@@ -517,20 +616,7 @@ fn discover(shared: &Shared) {
         return;
     };
     for entry in &mut reg.subs {
-        if !is_wildcard(&entry.pattern) {
-            continue;
-        }
-        for name in &services {
-            if entry.open.contains_key(name) || !matches(&entry.pattern, name) {
-                continue;
-            }
-            match shared.open_subscriber(name) {
-                Ok(pair) => {
-                    entry.open.insert(name.clone(), pair);
-                }
-                Err(e) => tracing::warn!("{e}"),
-            }
-        }
+        open_matching(shared, entry, &services);
     }
     for watch in &mut reg.watches {
         let now: HashSet<String> = alive_nodes

@@ -20,7 +20,8 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Role {
-    /// Publish `count` messages of `size` bytes on `key`.
+    /// Publish `count` messages of `size` bytes on `key`, then exit cleanly
+    /// once stdin closes (or never, with `--stay`).
     Pub {
         #[arg(long)]
         key: String,
@@ -36,6 +37,13 @@ enum Role {
         /// Keep running after publishing (until killed).
         #[arg(long)]
         stay: bool,
+        /// Publish at once, without waiting for a subscriber.
+        #[arg(long)]
+        no_wait: bool,
+        /// Wait for a line on stdin before publishing: the test starts the
+        /// subscriber after this publisher exists, then says go.
+        #[arg(long)]
+        start_on_stdin: bool,
     },
     /// Receive on `pattern` until `expect` messages arrived; print one line each.
     Sub {
@@ -104,11 +112,19 @@ fn main() -> anyhow::Result<()> {
             size,
             token,
             stay,
+            no_wait,
+            start_on_stdin,
         } => {
             let _token = token.map(|t| transport.declare_token(&t)).transpose()?;
             let publisher = transport.publisher(&key)?;
+            let mut stdin = std::io::stdin().lock();
+            if start_on_stdin {
+                println!("CREATED");
+                let mut go = String::new();
+                std::io::BufRead::read_line(&mut stdin, &mut go).context("waiting for go")?;
+            }
             let deadline = Instant::now() + Duration::from_secs(20);
-            while !publisher.has_subscribers() {
+            while !no_wait && !publisher.has_subscribers() {
                 anyhow::ensure!(Instant::now() < deadline, "no subscriber matched {key}");
                 std::thread::sleep(Duration::from_millis(5));
             }
@@ -128,8 +144,13 @@ fn main() -> anyhow::Result<()> {
                     std::thread::sleep(Duration::from_secs(1));
                 }
             }
-            // Let the last messages leave before the session closes.
-            std::thread::sleep(Duration::from_millis(500));
+            // A sample lives in its publisher's memory: iceoryx2 discards what
+            // a departed publisher's subscribers have not mapped yet. So the
+            // test, which knows when the subscriber has everything, lets the
+            // publisher go by closing its stdin; no sleep guesses that moment.
+            let mut sink = Vec::new();
+            std::io::Read::read_to_end(&mut stdin, &mut sink)
+                .context("waiting for stdin to close")?;
         }
         Role::Sub {
             pattern,
