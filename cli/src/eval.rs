@@ -117,6 +117,11 @@ pub struct EvalArgs {
     /// others are re-decided by the base.
     #[arg(long)]
     teacher_hold: bool,
+    /// Teacher rows: a robot keeps its last goal's frontier (while it is
+    /// there) against the base planner's proposal when the two score alike;
+    /// other trials must score lower.
+    #[arg(long)]
+    teacher_keep_last: bool,
     /// The occupancy predictor of `predict-<planner>` rows
     /// (`aim predictor train`'s `predictor.safetensors`; default: the one
     /// shipped in the binary, a copy of benchmarks/predictor).
@@ -172,6 +177,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             swaps: args.teacher_swaps.then_some(true),
             distinct: args.teacher_distinct.then_some(true),
             hold: args.teacher_hold.then_some(true),
+            keep_last: args.teacher_keep_last.then_some(true),
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };

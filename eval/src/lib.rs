@@ -20,7 +20,7 @@ pub use report::{summarize, SummaryRow};
 pub use search::{deployable, SearchPlanner, WithSearch};
 pub use teacher::{
     row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig, TeacherOverrides,
-    LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
+    COMMIT_RADIUS_M, LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};

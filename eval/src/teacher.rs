@@ -213,6 +213,15 @@ pub struct TeacherConfig {
     /// proposal are re-decided by the base after the first horizon. Off: a
     /// trial is one planning horizon of its goal.
     pub hold: bool,
+    /// A robot whose last goal's frontier is still there (the cluster it
+    /// can reach nearest the previous decision's goal, within
+    /// [`COMMIT_RADIUS_M`]) keeps it against the base proposal on a tie:
+    /// the search first tries it, takes it unless it scores worse, and
+    /// other trials must then beat it. Off: ties go to the base proposal,
+    /// and CoScan, whose k-means is seeded by the step, sends a robot whose
+    /// trials all tie (frontiers it cannot observe before a capped
+    /// rollout's end) a different way each decision.
+    pub keep_last: bool,
 }
 
 /// [`TeacherConfig::commit`]: a robot's frontier is still there while a
@@ -238,6 +247,7 @@ impl Default for TeacherConfig {
             swaps: false,
             distinct: false,
             hold: false,
+            keep_last: false,
         }
     }
 }
@@ -259,6 +269,7 @@ pub struct TeacherOverrides {
     pub swaps: Option<bool>,
     pub distinct: Option<bool>,
     pub hold: Option<bool>,
+    pub keep_last: Option<bool>,
 }
 
 impl TeacherOverrides {
@@ -277,6 +288,7 @@ impl TeacherOverrides {
             swaps: self.swaps.unwrap_or(row.swaps),
             distinct: self.distinct.unwrap_or(row.distinct),
             hold: self.hold.unwrap_or(row.hold),
+            keep_last: self.keep_last.unwrap_or(row.keep_last),
             starts: match &self.starts {
                 Some(starts) => starts.clone(),
                 None => row.starts,
@@ -755,7 +767,7 @@ impl<'f> RolloutTeacher<'f> {
             }
         }
         let mut robots = Vec::new();
-        for _ in 0..self.cfg.passes {
+        for pass in 0..self.cfg.passes {
             let before = best;
             robots = Vec::with_capacity(decision.len());
             for r in 0..decision.len() {
@@ -774,13 +786,21 @@ impl<'f> RolloutTeacher<'f> {
                 } else {
                     Vec::new()
                 };
+                // The robot's last frontier, tried first on the first pass
+                // and kept on a tie ([`TeacherConfig::keep_last`]).
+                let last = if self.cfg.keep_last && pass == 0 {
+                    last_frontier(view, r).filter(|&c| Some(c) != current)
+                } else {
+                    None
+                };
                 let mut near = nearest_reachable(view, r);
-                near.retain(|&c| Some(c) != current && !taken.contains(&c));
+                near.retain(|&c| Some(c) != current && Some(c) != last && !taken.contains(&c));
                 near.truncate(self.cfg.candidates);
                 // Each trial changes robot `r` only, so the trials are
                 // independent: scored in parallel, compared in order.
-                let trials: Vec<(usize, Decision)> = near
+                let trials: Vec<(usize, Decision)> = last
                     .into_iter()
+                    .chain(near)
                     .map(|c| {
                         let mut trial = decision.clone();
                         trial[r] = view.goal_for(c);
@@ -793,7 +813,8 @@ impl<'f> RolloutTeacher<'f> {
                 for ((c, trial), s) in trials.into_iter().zip(trial_scores) {
                     rollouts += 1;
                     scores.push((c, s));
-                    if beats(s, best) {
+                    let kept_on_tie = Some(c) == last && s <= best;
+                    if kept_on_tie || beats(s, best) {
                         best = s;
                         chosen = Some(c);
                         decision = trial;
@@ -882,11 +903,24 @@ pub fn swap_pairs(decision: &Decision) -> Vec<(usize, usize)> {
 /// centre of the cluster `r` can reach nearest `at`, if within
 /// [`COMMIT_RADIUS_M`] of it; `None` once the frontier there is gone.
 pub fn kept_frontier(view: &PlannerView<'_>, r: usize, at: WorldPoint) -> Option<WorldPoint> {
+    frontier_near(view, r, at).map(|c| view.cluster_centre(c))
+}
+
+/// The view's index of the cluster robot `r` can reach whose centre is
+/// nearest `at`, if within [`COMMIT_RADIUS_M`] of it.
+fn frontier_near(view: &PlannerView<'_>, r: usize, at: WorldPoint) -> Option<usize> {
     (0..view.clusters.len())
         .filter(|&c| view.reachable(r, c))
-        .map(|c| view.cluster_centre(c))
-        .map(|p| (p.distance_m(at), p))
+        .map(|c| (view.cluster_centre(c).distance_m(at), c))
         .filter(|(d, _)| *d <= COMMIT_RADIUS_M)
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, p)| p)
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+        .map(|(_, c)| c)
+}
+
+/// Robot `r`'s last frontier ([`TeacherConfig::keep_last`]): the cluster
+/// it can reach nearest its goal of the previous decision, if that
+/// frontier is still there.
+fn last_frontier(view: &PlannerView<'_>, r: usize) -> Option<usize> {
+    let at = *view.goal_history.last()?.get(r)?;
+    frontier_near(view, r, at)
 }

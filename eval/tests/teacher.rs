@@ -715,6 +715,86 @@ fn a_capped_search_lets_every_robot_reach_the_frontiers_it_tries() {
     );
 }
 
+/// The cluster robot `r` can reach nearest its goal of the previous
+/// decision, within the commit radius: its last frontier, if still there.
+fn last_frontier(view: &aim_planners::PlannerView<'_>, r: usize) -> Option<usize> {
+    let at = *view.goal_history.last()?.get(r)?;
+    (0..view.clusters.len())
+        .filter(|&c| view.reachable(r, c))
+        .map(|c| (view.cluster_centre(c).distance_m(at), c))
+        .filter(|(d, _)| *d <= aim_eval::COMMIT_RADIUS_M)
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+        .map(|(_, c)| c)
+}
+
+#[test]
+fn a_robot_keeps_its_last_frontier_against_the_proposal_on_a_tie() {
+    let mut e = env(SizeClass::Medium, 1, 4);
+    let teacher = RolloutTeacher::new(
+        TeacherConfig {
+            keep_last: true,
+            target: Some(RolloutTarget::Area),
+            rollout_steps: 4,
+            ..TeacherConfig::default()
+        },
+        planner_config(),
+    )
+    .expect("teacher");
+    let (mut tried, mut kept_on_tie) = (0, 0);
+    for _ in 0..12 {
+        if e.is_done() {
+            break;
+        }
+        let b = teacher.advise(&e);
+        assert!(b.score <= b.base_score);
+        let view = e.view(false);
+        for (r, robot) in b.robots.iter().enumerate() {
+            let Some(proposal) = robot.proposal else {
+                continue;
+            };
+            // The robot starts from its proposal, listed first ...
+            assert_eq!(robot.scores[0].0, proposal);
+            let Some(last) = last_frontier(&view, r).filter(|&c| c != proposal) else {
+                continue;
+            };
+            // ... tries its last frontier next ...
+            let (c, s) = robot.scores[1];
+            assert_eq!(c, last, "robot {r}'s last frontier is its first trial");
+            tried += 1;
+            let start = robot.scores[0].1;
+            // ... and keeps it unless it scores worse; a later trial must
+            // score lower still.
+            let later_lower = robot.scores[2..].iter().any(|&(_, t)| t < s.min(start));
+            if s <= start && !later_lower {
+                assert_eq!(robot.chosen, Some(last), "robot {r}: {:?}", robot.scores);
+                kept_on_tie += usize::from(s == start);
+            }
+            if s > start {
+                assert_ne!(robot.chosen, Some(last), "robot {r}: {:?}", robot.scores);
+            }
+        }
+        let goals: Vec<_> = b.decision.iter().map(|g| g.target).collect();
+        e.step(&goals).expect("step");
+    }
+    eprintln!("{tried} last frontiers tried, {kept_on_tie} kept on a tie");
+    assert!(kept_on_tie > 0, "no tie was kept: the rule went untested");
+    // Without history (the first decision) the rule changes nothing.
+    let fresh = env(SizeClass::Medium, 1, 4);
+    let plain = RolloutTeacher::new(
+        TeacherConfig {
+            target: Some(RolloutTarget::Area),
+            rollout_steps: 4,
+            ..TeacherConfig::default()
+        },
+        planner_config(),
+    )
+    .expect("teacher");
+    assert_eq!(
+        teacher.advise(&fresh).decision,
+        plain.advise(&fresh).decision
+    );
+}
+
 #[test]
 fn an_unknown_base_planner_is_an_error() {
     let cfg = TeacherConfig {
