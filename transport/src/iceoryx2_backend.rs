@@ -62,6 +62,17 @@ type Svc = ipc_threadsafe::Service;
 type Factory = PubSubFactory<Svc, [u8], ()>;
 type IoxSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>;
 type IoxPort = iceoryx2::port::publisher::Publisher<Svc, [u8], ()>;
+
+/// A publisher port and the lock its sends hold. iceoryx2 holds the port's
+/// own lock through a send, backpressure retries included, so the worker
+/// must never wait for it: a send can be waiting for a subscriber in this
+/// process that only the worker drains. The worker takes `sending` with
+/// `try_lock` and skips a publisher that is sending (the send updates its
+/// connections itself).
+struct PubPort {
+    port: IoxPort,
+    sending: Mutex<()>,
+}
 /// An open subscription to one service; the factory keeps the service open.
 type OpenSub = (Factory, IoxSubscriber);
 
@@ -143,7 +154,7 @@ struct Shared {
     rediscover: AtomicBool,
     /// This process's publishers, which the worker connects to new
     /// subscribers every discovery period (see [`connect_publishers`]).
-    publishers: Mutex<Vec<Weak<IoxPort>>>,
+    publishers: Mutex<Vec<Weak<PubPort>>>,
 }
 
 pub struct Iceoryx2Transport {
@@ -258,7 +269,7 @@ impl Shared {
 
 struct IoxPublisher {
     key: String,
-    publisher: Arc<IoxPort>,
+    publisher: Arc<PubPort>,
     _factory: Factory,
     max_payload_bytes: usize,
 }
@@ -275,8 +286,14 @@ impl Publisher for IoxPublisher {
                 max: self.max_payload_bytes,
             });
         }
+        let _sending = self
+            .publisher
+            .sending
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         let mut sample = self
             .publisher
+            .port
             .loan_slice_uninit(len)
             .map_err(|e| ierr(&format!("cannot loan {len} bytes on {}", self.key), e))?;
         let mem = sample.payload_mut();
@@ -309,7 +326,7 @@ impl Publisher for IoxPublisher {
             registered += 1;
             CallbackProgression::Continue
         });
-        if let Err(e) = self.publisher.update_connections() {
+        if let Err(e) = self.publisher.port.update_connections() {
             tracing::debug!("iceoryx2 update_connections on {}: {e:?}", self.key);
         }
         registered > 0
@@ -366,7 +383,10 @@ impl Transport for Iceoryx2Transport {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        let publisher = Arc::new(publisher);
+        let publisher = Arc::new(PubPort {
+            port: publisher,
+            sending: Mutex::new(()),
+        });
         if let Ok(mut all) = self.shared.publishers.lock() {
             all.retain(|p| p.strong_count() > 0);
             all.push(Arc::downgrade(&publisher));
@@ -479,7 +499,7 @@ fn worker_loop(shared: &Shared) {
 /// visible) would otherwise wait for the next send, and an idle publisher's
 /// history would never reach it.
 fn connect_publishers(shared: &Shared) {
-    let alive: Vec<Arc<IoxPort>> = match shared.publishers.lock() {
+    let alive: Vec<Arc<PubPort>> = match shared.publishers.lock() {
         Ok(mut all) => {
             all.retain(|p| p.strong_count() > 0);
             all.iter().filter_map(Weak::upgrade).collect()
@@ -487,7 +507,11 @@ fn connect_publishers(shared: &Shared) {
         Err(_) => return,
     };
     for publisher in alive {
-        if let Err(e) = publisher.update_connections() {
+        // A publisher that is sending is skipped (see [`PubPort`]).
+        let Ok(_idle) = publisher.sending.try_lock() else {
+            continue;
+        };
+        if let Err(e) = publisher.port.update_connections() {
             tracing::debug!("iceoryx2 update_connections: {e:?}");
         }
     }
