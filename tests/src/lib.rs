@@ -34,16 +34,49 @@ pub struct TestNet {
     /// Where [`write_config`](Self::write_config) puts files; removed when the
     /// last clone of this net is dropped.
     scratch: std::sync::Arc<tempfile::TempDir>,
+    /// Removes the iceoryx2 nodes this net's killed processes left, when the
+    /// last clone is dropped.
+    _dead_nodes: std::sync::Arc<DeadNodes>,
+}
+
+/// The iceoryx2 prefix of one test net. Nothing else opens a test's prefix
+/// again, so without this the nodes of the processes a test kills stay on
+/// the host, and every iceoryx2 transport's discovery walks them all (a
+/// thousand after a few dozen runs of the suites made a pass take 10-15 ms).
+#[derive(Debug)]
+struct DeadNodes {
+    kind: TransportKind,
+    prefix: String,
+}
+
+impl Drop for DeadNodes {
+    fn drop(&mut self) {
+        if self.kind != TransportKind::Iceoryx2 {
+            return;
+        }
+        let cfg = aim_transport::Iceoryx2Config {
+            prefix: self.prefix.clone(),
+            ..Default::default()
+        };
+        if let Err(e) = aim_transport::remove_dead_iceoryx2_nodes(&cfg) {
+            eprintln!("removing the dead iceoryx2 nodes of {}: {e}", self.prefix);
+        }
+    }
 }
 
 impl TestNet {
     pub fn new(kind: TransportKind) -> Self {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let iox_prefix = format!("aimt{}x{n}_", std::process::id());
         Self {
             kind,
             port: TransportConfig::free_loopback_port().unwrap_or(17447),
-            iox_prefix: format!("aimt{}x{n}_", std::process::id()),
+            _dead_nodes: std::sync::Arc::new(DeadNodes {
+                kind,
+                prefix: iox_prefix.clone(),
+            }),
+            iox_prefix,
             scratch: std::sync::Arc::new(
                 tempfile::Builder::new()
                     .prefix("aim-tests-")

@@ -1,9 +1,11 @@
 //! The conformance suite every transport backend must pass. Publishers and
 //! subscribers are separate OS processes (`conformance-peer`), talking over real
-//! Zenoh sessions on loopback or real iceoryx2 services.
+//! Zenoh sessions on loopback or real iceoryx2 services, except in
+//! [`one_process`], where one transport hears its own publisher.
 
 use std::collections::BTreeMap;
 use std::process::Command;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use aim_tests::{Proc, TestNet};
@@ -338,6 +340,56 @@ fn iceoryx2_a_late_subscriber_gets_an_idle_publishers_history() {
     assert!(release(&mut publisher).success());
 }
 
+/// One transport subscribes to a key and publishes on it, the publisher
+/// first: a burst of 500 (beyond the 64-sample buffer) reaches a handler that
+/// takes 200 µs a sample, in order and complete. On iceoryx2 the sends wait
+/// for the handler (backpressure) while discovery goes on beside them.
+fn one_process(kind: TransportKind) {
+    let net = TestNet::new(kind);
+    let (listen, _) = net.configs();
+    let t = aim_transport::open(&listen).expect("open the transport");
+    let key = format!("conf/{}/self/k", net.iox_prefix);
+    let publisher = t.publisher(&key).expect("publisher");
+    let heard = Arc::new(Mutex::new(Vec::new()));
+    let sink = Arc::clone(&heard);
+    let _sub = t
+        .subscribe(
+            &key,
+            Box::new(move |s| {
+                std::thread::sleep(Duration::from_micros(200));
+                let mut n = [0u8; 4];
+                n.copy_from_slice(&s.payload[..4]);
+                sink.lock().expect("heard").push(u32::from_le_bytes(n));
+            }),
+        )
+        .expect("subscribe");
+    // Zenoh declares a subscriber asynchronously: probe until one is heard.
+    const PROBE: u32 = u32::MAX;
+    let data = |heard: &Mutex<Vec<u32>>| -> Vec<u32> {
+        let all = heard.lock().expect("heard");
+        all.iter().copied().filter(|&x| x != PROBE).collect()
+    };
+    let start = Instant::now();
+    while heard.lock().expect("heard").is_empty() && start.elapsed() < WAIT {
+        publisher.put(&PROBE.to_le_bytes()).expect("probe");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !heard.lock().expect("heard").is_empty(),
+        "the subscriber never heard its own publisher"
+    );
+    let count = 500u32;
+    for i in 0..count {
+        publisher.put(&i.to_le_bytes()).expect("put");
+    }
+    let start = Instant::now();
+    while data(&heard).len() < count as usize && start.elapsed() < WAIT {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let got = data(&heard);
+    assert_eq!(got, (0..count).collect::<Vec<u32>>());
+}
+
 macro_rules! conformance {
     ($name:ident, $kind:expr) => {
         mod $name {
@@ -381,6 +433,11 @@ macro_rules! conformance {
             #[test]
             fn killed_process_restarts_at_once() {
                 restart_after_sigkill($kind);
+            }
+
+            #[test]
+            fn one_process_hears_its_own_publisher_through_a_burst() {
+                one_process($kind);
             }
         }
     };

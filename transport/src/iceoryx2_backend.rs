@@ -9,16 +9,16 @@
 //!   64-agent sim spend seconds setting up segments. A concrete subscription
 //!   gets everything published after `subscribe` returns (as on Zenoh).
 //! * Wildcard subscriptions: `subscribe` opens every matching service that
-//!   exists, and a worker thread lists services every `discovery_period_ms`
+//!   exists, and a discovery thread lists services every `discovery_period_ms`
 //!   and subscribes to new ones that match, so the planner finds robots that
 //!   appear later. These subscribers are the subscription's
 //!   own and receive the service history (the last `subscriber_buffer`
 //!   samples), so nothing sent before discovery is lost.
 //! * iceoryx2 connects a publisher to new subscribers (and hands them the
-//!   history) only when the publisher sends, so the worker also updates every
+//!   history) only when the publisher sends, so the discovery thread also updates every
 //!   publisher's connections each discovery period: an idle publisher's
 //!   history still reaches a subscriber that came after its last send.
-//! * Liveliness: a token is an iceoryx2 node named by its key. The worker lists
+//! * Liveliness: a token is an iceoryx2 node named by its key. The discovery thread lists
 //!   nodes; a node whose process died is reported gone and its stale resources
 //!   are removed, so a restarted process is never blocked by them.
 //! * Delivery is lossless while the publisher lives: safe overflow is off and
@@ -29,15 +29,21 @@
 //!   process whose last messages must be read keeps its publisher until they
 //!   are (the conformance suite's publishers wait for the test's word).
 //! * A subscriber attaches to the publishers that exist as it is created, but
-//!   to a later publisher only when its worker next polls. Until then that
+//!   to a later publisher only when its receiver thread next polls. Until then that
 //!   publisher's sends fill the subscriber's queue, and iceoryx2 drops what
 //!   overflows a queue with no receiver attached rather than block on it. So
 //!   a publisher that comes after its subscribers and bursts more than
 //!   `subscriber_buffer` samples at once can lose some; `publisher` gives
 //!   existing subscribers 10 ms to attach, which narrows that window but
 //!   cannot close it under load.
-//! * The worker polls subscribers: it spins for 100 µs after traffic, yields
-//!   up to 2 ms, then sleeps 1 ms between polls while idle.
+//! * Two threads per transport: the receiver polls subscribers and calls the
+//!   sample handlers (it spins for 100 µs after traffic, yields up to 2 ms,
+//!   then sleeps 1 ms between polls while idle); the discovery thread lists
+//!   nodes and services and calls the liveliness handlers. Listing walks
+//!   every node on the host, the dead nodes of crashed processes of other
+//!   prefixes included (about 10 µs each), so it never holds up a poll.
+//! * A sample handler runs on the receiver thread: one that publishes on a
+//!   key this process subscribes to, faster than it reads, waits for itself.
 
 use std::collections::{BTreeMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,15 +70,17 @@ type IoxSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [u8], ()>;
 type IoxPort = iceoryx2::port::publisher::Publisher<Svc, [u8], ()>;
 
 /// A publisher port and the lock its sends hold. iceoryx2 holds the port's
-/// own lock through a send, backpressure retries included, so the worker
-/// must never wait for it: a send can be waiting for a subscriber in this
-/// process that only the worker drains. The worker takes `sending` with
-/// `try_lock` and skips a publisher that is sending (the send updates its
-/// connections itself).
+/// own lock through a send, backpressure retries included, and a send can
+/// wait as long as its slowest subscriber takes to read. The discovery
+/// thread must not wait with it (liveliness would stall), so it takes
+/// `sending` with `try_lock` and skips a publisher that is sending (the send
+/// updates its connections itself).
 struct PubPort {
     port: IoxPort,
     sending: Mutex<()>,
 }
+/// The body of one of a transport's threads.
+type WorkerLoop = fn(&Shared);
 /// An open subscription to one service; the factory keeps the service open.
 type OpenSub = (Factory, IoxSubscriber);
 
@@ -150,30 +158,57 @@ struct Shared {
     cfg: Iceoryx2Config,
     registry: Mutex<Registry>,
     stop: AtomicBool,
-    /// Set when a subscription or watch is added, so the worker discovers at once.
+    /// Set when a subscription or watch is added, so discovery runs at once.
     rediscover: AtomicBool,
-    /// This process's publishers, which the worker connects to new
+    /// This process's publishers, which the discovery thread connects to new
     /// subscribers every discovery period (see [`connect_publishers`]).
     publishers: Mutex<Vec<Weak<PubPort>>>,
 }
 
 pub struct Iceoryx2Transport {
     shared: Arc<Shared>,
-    worker: Option<JoinHandle<()>>,
+    /// The receiver and the discovery thread.
+    workers: Vec<JoinHandle<()>>,
+}
+
+/// iceoryx2's config for `cfg`: its prefix and root path.
+fn iox_config(cfg: &Iceoryx2Config) -> Result<iceoryx2::config::Config, TransportError> {
+    let mut iox_config = iceoryx2::config::Config::default();
+    iox_config.global.prefix = FileName::new(cfg.prefix.as_bytes())
+        .map_err(|e| TransportError::Config(format!("iceoryx2 prefix {:?}: {e:?}", cfg.prefix)))?;
+    if let Some(root) = &cfg.root_path {
+        let path = Path::new(root.as_bytes())
+            .map_err(|e| TransportError::Config(format!("iceoryx2 root_path {root:?}: {e:?}")))?;
+        iox_config.global.set_root_path(&path);
+    }
+    Ok(iox_config)
+}
+
+/// Removes what the dead nodes of `cfg`'s prefix left behind (a process
+/// killed before it closed its transport); returns how many nodes it
+/// removed. A running transport does this for its own prefix every discovery
+/// period. A prefix nobody opens again (every test process has its own)
+/// keeps its dead nodes until this is called, and every node on the host,
+/// whatever its prefix, lengthens every transport's discovery pass.
+pub fn remove_dead_nodes(cfg: &Iceoryx2Config) -> Result<usize, TransportError> {
+    let iox_config = iox_config(cfg)?;
+    let mut removed = 0;
+    Node::<Svc>::list(&iox_config, |state| {
+        if let NodeState::Dead(view) = state {
+            match view.try_remove_stale_resources() {
+                Ok(_) => removed += 1,
+                Err(e) => tracing::debug!("iceoryx2 stale resources of a dead node: {e:?}"),
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ierr("cannot list nodes", e))?;
+    Ok(removed)
 }
 
 impl Iceoryx2Transport {
     pub fn open(cfg: &Iceoryx2Config) -> Result<Self, TransportError> {
-        let mut iox_config = iceoryx2::config::Config::default();
-        iox_config.global.prefix = FileName::new(cfg.prefix.as_bytes()).map_err(|e| {
-            TransportError::Config(format!("iceoryx2 prefix {:?}: {e:?}", cfg.prefix))
-        })?;
-        if let Some(root) = &cfg.root_path {
-            let path = Path::new(root.as_bytes()).map_err(|e| {
-                TransportError::Config(format!("iceoryx2 root_path {root:?}: {e:?}"))
-            })?;
-            iox_config.global.set_root_path(&path);
-        }
+        let iox_config = iox_config(cfg)?;
         let node = NodeBuilder::new()
             .config(&iox_config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -188,20 +223,29 @@ impl Iceoryx2Transport {
             rediscover: AtomicBool::new(true),
             publishers: Mutex::new(Vec::new()),
         });
-        let worker_shared = Arc::clone(&shared);
-        let worker = std::thread::Builder::new()
-            .name("iceoryx2-rx".into())
-            .spawn(move || worker_loop(&worker_shared))
-            .map_err(|e| TransportError::Iceoryx2(format!("cannot spawn worker: {e}")))?;
-        Ok(Self {
+        let mut transport = Self {
             shared,
-            worker: Some(worker),
-        })
+            workers: Vec::with_capacity(2),
+        };
+        // On an error the transport drops, which stops and joins what started.
+        let loops: [(&str, WorkerLoop); 2] = [
+            ("iceoryx2-rx", receive_loop),
+            ("iceoryx2-discovery", discovery_loop),
+        ];
+        for (name, run) in loops {
+            let worker_shared = Arc::clone(&transport.shared);
+            let worker = std::thread::Builder::new()
+                .name(name.into())
+                .spawn(move || run(&worker_shared))
+                .map_err(|e| TransportError::Iceoryx2(format!("cannot spawn {name}: {e}")))?;
+            transport.workers.push(worker);
+        }
+        Ok(transport)
     }
 }
 
 impl Iceoryx2Transport {
-    /// Adds an entry to the worker's registry under a fresh id and asks for an
+    /// Adds an entry to the registry under a fresh id and asks for an
     /// immediate discovery pass.
     fn register(
         &self,
@@ -229,7 +273,7 @@ impl Iceoryx2Transport {
 impl Drop for Iceoryx2Transport {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
-        if let Some(worker) = self.worker.take() {
+        for worker in self.workers.drain(..) {
             if worker.join().is_err() {
                 tracing::error!("iceoryx2 worker thread panicked");
             }
@@ -372,7 +416,7 @@ impl Transport for Iceoryx2Transport {
             .create()
             .map_err(|e| ierr(&format!("cannot create publisher on {key}"), e))?;
         // A connection counts only once both ends have attached; until a
-        // subscriber's worker polls again (at most every 1 ms when idle), a full
+        // subscriber's receiver polls again (at most every 1 ms when idle), a full
         // queue would drop instead of applying backpressure. Give existing
         // subscribers that moment before the first burst. (Subscribers that
         // appear later get the service history instead, so a service nobody
@@ -418,7 +462,7 @@ impl Transport for Iceoryx2Transport {
         self.register(move |reg, id| {
             // A concrete key is subscribed at once, and so is every service a
             // wildcard matches now: nothing published on them after this call
-            // returns is missed. Services that appear later are the worker's.
+            // returns is missed. Services that appear later are discovery's.
             if concrete {
                 reg.attach(shared, &pattern, id)?;
             }
@@ -465,16 +509,14 @@ impl Transport for Iceoryx2Transport {
     }
 }
 
-fn worker_loop(shared: &Shared) {
-    let period = Duration::from_millis(shared.cfg.discovery_period_ms.max(1));
-    let mut last_discovery = Instant::now() - period;
+/// Polls the subscribers. Discovery runs on its own thread: listing the
+/// host's nodes and services takes milliseconds (tens with the stale nodes of
+/// crashed processes of other prefixes, which iceoryx2 lists too), and a
+/// receiver that waited for it would attach late to a new publisher and let
+/// its first burst overflow.
+fn receive_loop(shared: &Shared) {
     let mut last_traffic = Instant::now();
     while !shared.stop.load(Ordering::Acquire) {
-        if last_discovery.elapsed() >= period || shared.rediscover.swap(false, Ordering::AcqRel) {
-            discover(shared);
-            connect_publishers(shared);
-            last_discovery = Instant::now();
-        }
         if poll(shared) > 0 {
             last_traffic = Instant::now();
             continue;
@@ -489,6 +531,22 @@ fn worker_loop(shared: &Shared) {
         } else {
             std::thread::sleep(Duration::from_millis(1));
         }
+    }
+}
+
+/// Every `discovery_period_ms`, and at once after a subscription or watch is
+/// added: new services for wildcard subscriptions, liveliness, and
+/// publishers' connections.
+fn discovery_loop(shared: &Shared) {
+    let period = Duration::from_millis(shared.cfg.discovery_period_ms.max(1));
+    let mut last_discovery = Instant::now() - period;
+    while !shared.stop.load(Ordering::Acquire) {
+        if last_discovery.elapsed() >= period || shared.rediscover.swap(false, Ordering::AcqRel) {
+            discover(shared);
+            connect_publishers(shared);
+            last_discovery = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
 }
 
@@ -517,7 +575,7 @@ fn connect_publishers(shared: &Shared) {
     }
 }
 
-/// A pattern with a `*` or `**` chunk (discovered by the worker), not a key.
+/// A pattern with a `*` or `**` chunk (discovered later too), not a key.
 fn is_wildcard(pattern: &str) -> bool {
     pattern.split('/').any(|c| c == "*" || c == "**")
 }

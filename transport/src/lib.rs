@@ -35,6 +35,8 @@ pub use config::{
     Iceoryx2Config, TlsFiles, TransportConfig, TransportKind, UserPassword, ZenohConfig, ZenohMode,
 };
 pub use error::TransportError;
+#[cfg(feature = "iceoryx2")]
+pub use iceoryx2_backend::remove_dead_nodes as remove_dead_iceoryx2_nodes;
 pub use writebuf::WriteBuf;
 
 use std::sync::Arc;
