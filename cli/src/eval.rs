@@ -45,6 +45,11 @@ pub struct EvalArgs {
     /// Step limit per episode.
     #[arg(long, default_value_t = 3000)]
     max_steps: u64,
+    /// The robots drive on as they face whenever that step shortens their
+    /// path by at least this fraction of a step, instead of turning to face
+    /// the path exactly (0: the strict follower agents use; in [0, 1]).
+    #[arg(long, default_value_t = 0.0)]
+    forward_progress: f64,
     /// `lookahead-<planner>` rows: unknown space this close to known free
     /// space is imagined free; `peek-<planner>` rows: the ground truth is
     /// revealed this far; `predict-<planner>` rows: the prediction is used
@@ -160,6 +165,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         seed: args.seed,
         env: EnvConfig {
             max_steps: args.max_steps,
+            forward_progress: args.forward_progress,
             ..EnvConfig::default()
         },
         planner: PlannerConfig::default(),

@@ -226,6 +226,88 @@ mod tests {
         );
     }
 
+    /// Drives `motion`'s follower from `from` (facing +x) to `goal` in an
+    /// open room; returns (steps, turns) on arrival.
+    fn drive(motion: &MotionConfig, from: WorldPoint, goal: WorldPoint) -> (u32, u32) {
+        let g = GridGeometry::new(60, 40, 0.1, WorldPoint::default());
+        let mut map = OccupancyGrid::unknown(g);
+        for x in 0..60 {
+            for y in 0..40 {
+                let wall = x == 0 || y == 0 || x == 59 || y == 39;
+                let state = if wall {
+                    CellState::Occupied
+                } else {
+                    CellState::Free
+                };
+                map.set(crate::Cell::new(x, y), state);
+            }
+        }
+        let (passable, slowness) = crate::inflate::costmap(&map, 0.18, 0.25);
+        let mut fmm = FastMarching::new();
+        let f = GoalFollower::plan(&mut fmm, &g, &passable, &slowness, from, goal, 0.3);
+        let mut pose = Pose2::new(from.x_m, from.y_m, 0.0);
+        let (mut steps, mut turns) = (0, 0);
+        while !f.at_goal(pose.position()) {
+            assert!(steps < 300, "never arrived: {pose:?}");
+            match f.action(pose, &map, &map, 0.18, motion) {
+                Action::Forward => {
+                    let (s, c) = pose.yaw_rad.sin_cos();
+                    pose = Pose2::new(
+                        pose.x_m + motion.step_m * c,
+                        pose.y_m + motion.step_m * s,
+                        pose.yaw_rad,
+                    );
+                }
+                Action::TurnLeft => {
+                    pose = Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad + motion.turn_rad);
+                    turns += 1;
+                }
+                Action::TurnRight => {
+                    pose = Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad - motion.turn_rad);
+                    turns += 1;
+                }
+            }
+            steps += 1;
+        }
+        (steps, turns)
+    }
+
+    #[test]
+    fn driving_on_while_the_path_shortens_saves_the_correction_turns() {
+        // 22 degrees off +x: between two headings whole 15-degree turns reach.
+        let (from, goal) = (WorldPoint::new(0.6, 0.6), WorldPoint::new(5.0, 2.4));
+        let strict = MotionConfig::default();
+        let (strict_steps, strict_turns) = drive(&strict, from, goal);
+        let eager = MotionConfig {
+            forward_progress: 0.8,
+            ..strict
+        };
+        let (eager_steps, eager_turns) = drive(&eager, from, goal);
+        // Both arrive; the strict follower zigzags between the two headings.
+        assert!(
+            strict_turns >= eager_turns + 3,
+            "turns: strict {strict_turns}, driving on {eager_turns}"
+        );
+        assert!(
+            eager_steps < strict_steps,
+            "steps: strict {strict_steps}, driving on {eager_steps}"
+        );
+        // A step that does not shorten the path enough still turns first:
+        // facing away from the goal, the robot turns.
+        let away = Pose2::new(from.x_m, from.y_m, std::f64::consts::PI);
+        let g = GridGeometry::new(60, 40, 0.1, WorldPoint::default());
+        let mut map = OccupancyGrid::unknown(g);
+        for x in 1..59 {
+            for y in 1..39 {
+                map.set(crate::Cell::new(x, y), CellState::Free);
+            }
+        }
+        let (passable, slowness) = crate::inflate::costmap(&map, 0.18, 0.25);
+        let mut fmm = FastMarching::new();
+        let f = GoalFollower::plan(&mut fmm, &g, &passable, &slowness, from, goal, 0.3);
+        assert_ne!(f.action(away, &map, &map, 0.18, &eager), Action::Forward);
+    }
+
     #[test]
     fn the_field_reaches_past_the_robot_by_the_margin_and_matches_the_full_march() {
         // A 30 m open corridor at 5 cm; goal near one end, robot 3 m from it.

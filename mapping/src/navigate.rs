@@ -22,6 +22,13 @@ pub struct MotionConfig {
     pub turn_rad: f64,
     /// How far down the path the controller aims, cells.
     pub lookahead_cells: usize,
+    /// When positive, a robot drives on as it faces whenever that step is
+    /// clear and shortens its path to the goal by at least this fraction of
+    /// the step, instead of turning until it faces the waypoint within half
+    /// a turn. Headings come in whole turns, so the strict rule zigzags along
+    /// any path off that lattice, and every correction costs a step. 0 (the
+    /// default): the strict rule.
+    pub forward_progress: f64,
 }
 
 impl Default for MotionConfig {
@@ -30,6 +37,7 @@ impl Default for MotionConfig {
             step_m: 0.25,
             turn_rad: 15f64.to_radians(),
             lookahead_cells: 4,
+            forward_progress: 0.0,
         }
     }
 }
@@ -186,6 +194,29 @@ fn forward_blocked(
     })
 }
 
+/// [`MotionConfig::forward_progress`]: whether a clear step as the robot
+/// faces shortens its path to the goal by that fraction of a step or more.
+fn drives_on(
+    field: &DistanceField,
+    pose: Pose2,
+    motion: &MotionConfig,
+    blocked: &dyn Fn(WorldPoint) -> bool,
+) -> bool {
+    if motion.forward_progress <= 0.0 {
+        return false;
+    }
+    let g = field.geometry();
+    let (s, c) = pose.yaw_rad.sin_cos();
+    let end = WorldPoint::new(pose.x_m + motion.step_m * c, pose.y_m + motion.step_m * s);
+    let here = field.cells_at(g.cell_of(pose.position()));
+    let there = field.cells_at(g.cell_of(end));
+    let needed_cells = motion.forward_progress * motion.step_m / g.resolution_m;
+    here.is_finite()
+        && there.is_finite()
+        && f64::from(here - there) >= needed_cells
+        && !forward_blocked(pose, pose.yaw_rad, motion, blocked)
+}
+
 /// [`follow`] that does not drive into a known obstacle (`blocked`, e.g. an
 /// occupied cell of the robot's maps under the footprint: a path between
 /// cell centres can graze a corner). When the move towards the waypoint
@@ -199,6 +230,12 @@ pub fn follow_clear(
     motion: &MotionConfig,
     blocked: &dyn Fn(WorldPoint) -> bool,
 ) -> Option<Steer> {
+    if drives_on(field, pose, motion, blocked) {
+        return Some(Steer {
+            action: Action::Forward,
+            heading_error_rad: 0.0,
+        });
+    }
     let waypoint = next_waypoint(field, pose, motion)?;
     let steer = steer_towards(pose, waypoint, motion);
     let action = steer.action;

@@ -40,6 +40,10 @@ pub struct EnvConfig {
     pub stuck_steps: u32,
     /// Giving up frontiers and overriding goals.
     pub supervisor: SupervisorConfig,
+    /// The robots' [`MotionConfig::forward_progress`](aim_mapping::navigate::MotionConfig::forward_progress):
+    /// 0 (the default, and what agents use) keeps the strict path follower.
+    /// In [0, 1].
+    pub forward_progress: f64,
 }
 
 impl Default for EnvConfig {
@@ -56,6 +60,7 @@ impl Default for EnvConfig {
             goal_tolerance_m: 0.3,
             stuck_steps: 6,
             supervisor: SupervisorConfig::default(),
+            forward_progress: 0.0,
         }
     }
 }
@@ -265,7 +270,16 @@ impl ExplorationEnv {
         goal_history: Vec<Vec<WorldPoint>>,
         step: u64,
     ) -> Result<Self, SimError> {
-        let sim = Simulator::new(Arc::clone(&world), poses, cfg.sensor, seed)?;
+        let mut sim = Simulator::new(Arc::clone(&world), poses, cfg.sensor, seed)?;
+        if !(0.0..=1.0).contains(&cfg.forward_progress) {
+            return Err(SimError::BadForwardProgress {
+                value: cfg.forward_progress,
+            });
+        }
+        sim.set_motion(aim_mapping::navigate::MotionConfig {
+            forward_progress: cfg.forward_progress,
+            ..*sim.motion()
+        });
         let (explorable, explorable_cells) = world.explorable(poses);
         let (reachable, reachable_cells) = world.reachable(poses, cfg.analysis.footprint_m);
         let cells = joint.cells();
@@ -349,12 +363,13 @@ impl ExplorationEnv {
     fn continued_in(&self, belief: OccupancyGrid, how: &str) -> Result<Self, SimError> {
         let name = format!("{} ({how})", self.world().name);
         let world = Arc::new(World::new(name, belief, None));
-        let sim = Simulator::new(
+        let mut sim = Simulator::new(
             Arc::clone(&world),
             &self.poses,
             *self.sim.sensor(),
             self.step,
         )?;
+        sim.set_motion(*self.sim.motion());
         let (explorable, explorable_cells) = world.explorable(&self.poses);
         let (reachable, reachable_cells) =
             world.reachable(&self.poses, self.cfg.analysis.footprint_m);

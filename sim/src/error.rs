@@ -15,4 +15,6 @@ pub enum SimError {
     BadHorizon { horizon_m: f64 },
     #[error("occupancy prediction failed: {0}")]
     Prediction(String),
+    #[error("forward_progress = {value} must be in [0, 1]")]
+    BadForwardProgress { value: f64 },
 }

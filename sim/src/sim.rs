@@ -71,6 +71,11 @@ impl Simulator {
         &self.motion
     }
 
+    /// Every robot moves and is steered by `motion` from now on.
+    pub fn set_motion(&mut self, motion: MotionConfig) {
+        self.motion = motion;
+    }
+
     pub fn sensor(&self) -> &SensorConfig {
         &self.sensor
     }
