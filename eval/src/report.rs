@@ -231,7 +231,7 @@ pub fn report_markdown(
         }
         out.push('\n');
     }
-    out.push_str("\n## Plots\n\n`coverage.svg`: the labelled plot (title, axes, ticks, legend). `coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the step limit), one line per planner in these colours: ");
+    out.push_str("\n## Plots\n\n`coverage.svg`: the labelled plot (title, axes, ticks, legend). `coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the longest episode's steps rounded up to 50), one line per planner in these colours: ");
     for (k, p) in planners.iter().enumerate() {
         let [r, g, b] = robot_colour(k);
         let _ = write!(out, "{p} = rgb({r},{g},{b}); ");
@@ -240,15 +240,32 @@ pub fn report_markdown(
     out
 }
 
-/// Mean coverage curve per planner (episodes padded with their last value).
+/// Mean coverage curve per planner (episodes padded with their last value),
+/// over [`plot_steps`].
 pub fn coverage_plot(records: &[EpisodeRecord], planners: &[String], max_steps: u64) -> Canvas {
+    let steps = plot_steps_of(records, max_steps);
     line_plot(
-        &coverage_series(records, planners, max_steps),
+        &coverage_series(records, planners, steps),
         800,
         500,
-        max_steps as f64,
+        steps as f64,
         1.0,
     )
+}
+
+fn plot_steps_of(records: &[EpisodeRecord], max_steps: u64) -> u64 {
+    plot_steps(records.iter().map(|r| r.steps), max_steps)
+}
+
+/// The steps a coverage plot spans: the longest episode, rounded up to a
+/// multiple of 50 and at most the step limit (episodes end far before a
+/// 3,000-step limit, and a plot that wide shows nothing of them).
+pub fn plot_steps(episode_steps: impl IntoIterator<Item = u64>, max_steps: u64) -> u64 {
+    let longest = episode_steps.into_iter().max().unwrap_or(max_steps);
+    longest
+        .div_ceil(50)
+        .saturating_mul(50)
+        .clamp(1, max_steps.max(1))
 }
 
 /// Mean coverage against steps, one series per planner (named by it).
@@ -340,8 +357,8 @@ pub fn write_all(
         "Mean coverage of the explorable free space",
         "simulation steps",
         "coverage (0-1)",
-        &coverage_series(records, planners, max_steps),
-        max_steps as f64,
+        &coverage_series(records, planners, plot_steps_of(records, max_steps)),
+        plot_steps_of(records, max_steps) as f64,
         1.0,
     );
     write(&out.join("coverage.svg"), svg.as_bytes())?;
@@ -353,8 +370,17 @@ pub fn write_all(
 
 #[cfg(test)]
 mod tests {
-    use super::skipped_csv;
+    use super::{plot_steps, skipped_csv};
     use crate::Skipped;
+
+    #[test]
+    fn a_coverage_plot_spans_the_longest_episode_not_the_step_limit() {
+        assert_eq!(plot_steps([119, 183], 3000), 200);
+        assert_eq!(plot_steps([200], 3000), 200);
+        assert_eq!(plot_steps([2990], 3000), 3000);
+        assert_eq!(plot_steps(std::iter::empty(), 3000), 3000);
+        assert_eq!(plot_steps([0], 3000), 1);
+    }
 
     #[test]
     fn map_names_with_commas_and_quotes_survive_the_csv() {
