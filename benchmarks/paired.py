@@ -48,3 +48,14 @@ def compare(ps, rnd=None):
     ma, mb = statistics.mean(x for x, _ in ps), statistics.mean(y for _, y in ps)
     lo, hi = bs[int(0.025 * RESAMPLES)], bs[int(0.975 * RESAMPLES) - 1]
     return ma, mb, 100 * (ma / mb - 1), lo, hi
+
+def against_best(A, B, planners, keys):
+    """`A`'s rows (by episode) against the one of `planners` (`B[planner]`:
+    rows by episode) with the lowest mean T95 on `keys`, the rule every
+    "best classical planner" in BENCHMARKS.md uses: (best planner, `compare`'s
+    tuple, median T95 of A, of the best, missed T95 of A, of the best)."""
+    best = min(planners, key=lambda pl: statistics.mean(t95(B[pl][k]) for k in keys))
+    pairs = [(t95(A[k]), t95(B[best][k])) for k in keys]
+    return (best, compare(pairs),
+            statistics.median(a for a, _ in pairs), statistics.median(b for _, b in pairs),
+            sum(missed(A[k]) for k in keys), sum(missed(B[best][k]) for k in keys))

@@ -6,9 +6,9 @@ mean T95 with it against its rows without it (the classical planners'
 bootstrap 95 % intervals (`paired.compare`). Markdown on stdout.
 
 usage: python3 benchmarks/eval-follower/compare.py RUN/episodes.csv"""
-import os, statistics, sys
+import os, sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
-from paired import compare, episodes, missed, t95
+from paired import against_best, compare, episodes, missed, t95
 
 CLASSICAL = ['nearest', 'utility', 'voronoi', 'coscan', 'mtsp', 'hungarian']
 STRICT = 'benchmarks/eval-issue12/episodes.csv'
@@ -54,16 +54,12 @@ keys = [k for k in A if all(k in new[pl] for pl in CLASSICAL)]
 for label, ks in groups(keys, lambda k: A[k]):
     if not ks:
         continue
-    best = min(CLASSICAL, key=lambda pl: statistics.mean(t95(new[pl][k]) for k in ks))
-    ma, mb, d, lo, hi = compare([(t95(A[k]), t95(new[best][k])) for k in ks])
-    med_a = statistics.median(t95(A[k]) for k in ks)
-    med_b = statistics.median(t95(new[best][k]) for k in ks)
-    mis = f'{sum(missed(A[k]) for k in ks)} / {sum(missed(new[best][k]) for k in ks)}'
+    best, (ma, mb, d, lo, hi), med_a, med_b, miss_a, miss_b = against_best(A, new, CLASSICAL, ks)
+    mis = f'{miss_a} / {miss_b}'
     sk = [k for k in ks if k in old['predict-coscan'] and all(k in old[pl] for pl in CLASSICAL)]
     strict = ''
     if len(sk) == len(ks):
-        sbest = min(CLASSICAL, key=lambda pl: statistics.mean(t95(old[pl][k]) for k in sk))
-        _, _, sd, slo, shi = compare([(t95(old['predict-coscan'][k]), t95(old[sbest][k])) for k in sk])
+        sbest, (_, _, sd, slo, shi), *_ = against_best(old['predict-coscan'], old, CLASSICAL, sk)
         strict = f'{sd:+.1f} % [{slo:+.1f}, {shi:+.1f}] ({sbest})'
     print(f'| {label} | {len(ks)} | {best} | {ma:.1f} / {med_a:g} | {mb:.1f} / {med_b:g} | '
           f'{d:+.1f} % [{lo:+.1f}, {hi:+.1f}] | {mis} | {strict} |')

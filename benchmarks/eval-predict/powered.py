@@ -8,9 +8,9 @@ paired bootstrap 95 % interval (2,000 resamples, seed 0) and missed-T95
 counts. Markdown on stdout.
 
 usage: python3 benchmarks/eval-predict/powered.py PLANNER CSV [CSV ...]"""
-import os, statistics, sys
+import os, sys
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
-from paired import compare, episodes, missed, t95
+from paired import against_best, episodes
 
 CLASSICAL = ['nearest', 'utility', 'voronoi', 'coscan', 'mtsp', 'hungarian']
 REF = 'benchmarks/eval-issue12/episodes.csv'
@@ -33,12 +33,7 @@ def row(label, keys):
     keys = [k for k in keys if all(k in B[pl] for pl in CLASSICAL)]
     if not keys:
         return
-    best = min(CLASSICAL, key=lambda pl: statistics.mean(t95(B[pl][k]) for k in keys))
-    ma, mb, d, lo, hi = compare([(t95(A[k]), t95(B[best][k])) for k in keys])
-    med_a = statistics.median(t95(A[k]) for k in keys)
-    med_b = statistics.median(t95(B[best][k]) for k in keys)
-    miss_a = sum(missed(A[k]) for k in keys)
-    miss_b = sum(missed(B[best][k]) for k in keys)
+    best, (ma, mb, d, lo, hi), med_a, med_b, miss_a, miss_b = against_best(A, B, CLASSICAL, keys)
     flag = '**' if hi < -15.0 else ('*' if d <= -15.0 else '')
     print(f'| {label} | {len(keys)} | {best} | {ma:.1f} / {med_a:g} | {mb:.1f} / {med_b:g} | '
           f'{flag}{d:+.1f} %{flag} [{lo:+.1f}, {hi:+.1f}] | {miss_a} / {miss_b} |')
