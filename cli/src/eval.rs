@@ -157,17 +157,19 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .iter()
         .map(|m| MapSet::parse(m))
         .collect::<Result<Vec<_>, _>>()?;
+    let env = EnvConfig {
+        max_steps: args.max_steps,
+        forward_progress: args.forward_progress,
+        ..EnvConfig::default()
+    };
+    env.validate()?;
     let opts = EvalOptions {
         planners: planners.clone(),
         map_sets,
         robots: args.robots.clone(),
         episodes: args.episodes,
         seed: args.seed,
-        env: EnvConfig {
-            max_steps: args.max_steps,
-            forward_progress: args.forward_progress,
-            ..EnvConfig::default()
-        },
+        env,
         planner: PlannerConfig::default(),
         teacher: aim_eval::TeacherOverrides {
             imagined_horizon_m: args.imagined_horizon_m,

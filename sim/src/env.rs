@@ -46,6 +46,18 @@ pub struct EnvConfig {
     pub forward_progress: f64,
 }
 
+impl EnvConfig {
+    /// A `forward_progress` outside [0, 1] (or not a number) is refused.
+    pub fn validate(&self) -> Result<(), SimError> {
+        if !(0.0..=1.0).contains(&self.forward_progress) {
+            return Err(SimError::BadForwardProgress {
+                value: self.forward_progress,
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for EnvConfig {
     fn default() -> Self {
         Self {
@@ -271,11 +283,7 @@ impl ExplorationEnv {
         step: u64,
     ) -> Result<Self, SimError> {
         let mut sim = Simulator::new(Arc::clone(&world), poses, cfg.sensor, seed)?;
-        if !(0.0..=1.0).contains(&cfg.forward_progress) {
-            return Err(SimError::BadForwardProgress {
-                value: cfg.forward_progress,
-            });
-        }
+        cfg.validate()?;
         sim.set_motion(aim_mapping::navigate::MotionConfig {
             forward_progress: cfg.forward_progress,
             ..*sim.motion()
