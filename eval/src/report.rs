@@ -276,8 +276,12 @@ fn coverage_series(records: &[EpisodeRecord], planners: &[String], max_steps: u6
         .map(|(k, p)| {
             let eps: Vec<&EpisodeRecord> = records.iter().filter(|r| &r.planner == p).collect();
             let stride = (max_steps / 300).max(1);
-            let points = (0..=max_steps)
+            // Every stride-th step, and the last one, so the curve reaches
+            // the axis' end.
+            let steps = (0..=max_steps)
                 .step_by(stride as usize)
+                .chain((!max_steps.is_multiple_of(stride)).then_some(max_steps));
+            let points = steps
                 .map(|s| {
                     let m = mean(eps.iter().map(|r| {
                         if s == 0 {

@@ -61,7 +61,8 @@ pub struct Steer {
     pub action: Action,
     /// The signed turn from the robot's heading to the one it is steering
     /// for, radians (positive = left; small, within the forward cone, for
-    /// [`Action::Forward`]).
+    /// [`Action::Forward`], unless [`MotionConfig::forward_progress`] drives
+    /// on off it).
     pub heading_error_rad: f64,
 }
 
@@ -223,7 +224,9 @@ fn drives_on(
 /// would touch one, the robot takes the heading nearest to the waypoint's
 /// whose forward move is clear and gets closer to the goal: it turns until it
 /// faces that heading, then drives (stateless, so it does not swing back and
-/// forth); it turns left when no heading is clear.
+/// forth); it turns left when no heading is clear. First of all, with
+/// [`MotionConfig::forward_progress`] set, a clear step that shortens the
+/// path enough is taken as the robot faces.
 pub fn follow_clear(
     field: &DistanceField,
     pose: Pose2,
@@ -231,9 +234,13 @@ pub fn follow_clear(
     blocked: &dyn Fn(WorldPoint) -> bool,
 ) -> Option<Steer> {
     if drives_on(field, pose, motion, blocked) {
+        // The error is what driving on leaves uncorrected, for a robot that
+        // turns as it drives.
+        let heading_error_rad = next_waypoint(field, pose, motion)
+            .map_or(0.0, |w| steer_towards(pose, w, motion).heading_error_rad);
         return Some(Steer {
             action: Action::Forward,
-            heading_error_rad: 0.0,
+            heading_error_rad,
         });
     }
     let waypoint = next_waypoint(field, pose, motion)?;

@@ -2,7 +2,8 @@
 //! then `step` one planning horizon at a time with one long-term goal per robot.
 //!
 //! During a horizon (15 steps by default) every robot follows its goal with
-//! the agents' own rule ([`aim_mapping::follow::GoalFollower`]) over the joint
+//! the agents' own rule ([`aim_mapping::follow::GoalFollower`]; with
+//! `EnvConfig::forward_progress` set, a variant the agents do not use) over the joint
 //! map's costmap (the footprint lethal, inflation a cost, unknown cells
 //! blocked). The horizon ends early when a
 //! robot reaches its goal or is stuck (no progress for `stuck_steps`). After every

@@ -341,9 +341,11 @@ fn iceoryx2_a_late_subscriber_gets_an_idle_publishers_history() {
 }
 
 /// One transport subscribes to a key and publishes on it, the publisher
-/// first: a burst of 500 (beyond the 64-sample buffer) reaches a handler that
-/// takes 200 µs a sample, in order and complete. On iceoryx2 the sends wait
-/// for the handler (backpressure) while discovery goes on beside them.
+/// first: once a probe is heard, a burst of 500 (beyond the 64-sample
+/// buffer) reaches a handler that takes 200 µs a sample, in order and
+/// complete. On iceoryx2 the sends wait for the handler (backpressure). (The
+/// window of a publisher that comes after its subscriber is a measurement,
+/// not a test: `transport/examples/iceoryx2_late_publisher.rs`.)
 fn one_process(kind: TransportKind) {
     let net = TestNet::new(kind);
     let (listen, _) = net.configs();

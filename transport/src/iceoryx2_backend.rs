@@ -39,14 +39,21 @@
 //! * Two threads per transport: the receiver polls subscribers and calls the
 //!   sample handlers (it spins for 100 µs after traffic, yields up to 2 ms,
 //!   then sleeps 1 ms between polls while idle); the discovery thread lists
-//!   nodes and services and calls the liveliness handlers. Listing walks
-//!   every node on the host, the dead nodes of crashed processes of other
-//!   prefixes included (about 10 µs each), so it never holds up a poll.
-//! * A sample handler runs on the receiver thread: one that publishes on a
-//!   key this process subscribes to, faster than it reads, waits for itself.
+//!   nodes and services (every 5 ms it looks whether a pass is due) and calls
+//!   the liveliness handlers. Listing walks every node on the host, the dead
+//!   nodes of crashed processes of other prefixes included (about 10 µs
+//!   each), and runs outside the registry lock, so it never holds up a poll.
+//!   Opening a newly matched wildcard subscriber and the liveliness handlers
+//!   do hold the registry; under steady traffic the receiver steps aside for
+//!   them, and for `subscribe`, rather than take the lock straight back.
+//! * Handlers run holding the registry (sample handlers on the receiver,
+//!   liveliness handlers on discovery). A handler that publishes on a key
+//!   this process subscribes to, faster than the process reads it, blocks
+//!   for good (a send retries until delivered, and nothing drains the queue
+//!   meanwhile); one that subscribes or drops a subscription deadlocks.
 
 use std::collections::{BTreeMap, HashSet};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, Weak};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -160,6 +167,9 @@ struct Shared {
     stop: AtomicBool,
     /// Set when a subscription or watch is added, so discovery runs at once.
     rediscover: AtomicBool,
+    /// Threads other than the receiver waiting for the registry (discovery,
+    /// `subscribe`, a dropped subscription): the receiver lets them in.
+    registry_waiters: AtomicUsize,
     /// This process's publishers, which the discovery thread connects to new
     /// subscribers every discovery period (see [`connect_publishers`]).
     publishers: Mutex<Vec<Weak<PubPort>>>,
@@ -195,9 +205,11 @@ pub fn remove_dead_nodes(cfg: &Iceoryx2Config) -> Result<usize, TransportError> 
     let mut removed = 0;
     Node::<Svc>::list(&iox_config, |state| {
         if let NodeState::Dead(view) = state {
-            match view.try_remove_stale_resources() {
+            // iceoryx2 lets one thread per process clean at a time; another
+            // transport's discovery (or another test net) may be cleaning.
+            match view.blocking_remove_stale_resources(Duration::from_secs(1)) {
                 Ok(_) => removed += 1,
-                Err(e) => tracing::debug!("iceoryx2 stale resources of a dead node: {e:?}"),
+                Err(e) => tracing::warn!("iceoryx2 stale resources of a dead node: {e:?}"),
             }
         }
         CallbackProgression::Continue
@@ -221,6 +233,7 @@ impl Iceoryx2Transport {
             registry: Mutex::new(Registry::default()),
             stop: AtomicBool::new(false),
             rediscover: AtomicBool::new(true),
+            registry_waiters: AtomicUsize::new(0),
             publishers: Mutex::new(Vec::new()),
         });
         let mut transport = Self {
@@ -230,7 +243,7 @@ impl Iceoryx2Transport {
         // On an error the transport drops, which stops and joins what started.
         let loops: [(&str, WorkerLoop); 2] = [
             ("iceoryx2-rx", receive_loop),
-            ("iceoryx2-discovery", discovery_loop),
+            ("iceoryx2-disc", discovery_loop),
         ];
         for (name, run) in loops {
             let worker_shared = Arc::clone(&transport.shared);
@@ -253,8 +266,7 @@ impl Iceoryx2Transport {
     ) -> Result<Box<dyn Subscription>, TransportError> {
         let mut reg = self
             .shared
-            .registry
-            .lock()
+            .lock_registry()
             .map_err(|_| TransportError::Closed)?;
         let id = reg.next_id;
         reg.next_id += 1;
@@ -282,6 +294,15 @@ impl Drop for Iceoryx2Transport {
 }
 
 impl Shared {
+    /// The registry, for any thread but the receiver (which polls with a
+    /// plain `lock` and steps aside while this waits).
+    fn lock_registry(&self) -> std::sync::LockResult<std::sync::MutexGuard<'_, Registry>> {
+        self.registry_waiters.fetch_add(1, Ordering::AcqRel);
+        let guard = self.registry.lock();
+        self.registry_waiters.fetch_sub(1, Ordering::AcqRel);
+        guard
+    }
+
     fn service(&self, key: &str) -> Result<Factory, TransportError> {
         let name = ServiceName::new(key).map_err(|e| ierr("invalid service name", e))?;
         let c = &self.cfg;
@@ -386,7 +407,7 @@ impl Subscription for Registered {}
 
 impl Drop for Registered {
     fn drop(&mut self) {
-        if let Ok(mut reg) = self.shared.registry.lock() {
+        if let Ok(mut reg) = self.shared.lock_registry() {
             reg.remove(self.id);
         }
     }
@@ -517,6 +538,13 @@ impl Transport for Iceoryx2Transport {
 fn receive_loop(shared: &Shared) {
     let mut last_traffic = Instant::now();
     while !shared.stop.load(Ordering::Acquire) {
+        // Under steady traffic this loop would take the registry again the
+        // moment it let go (a mutex is not fair), and discovery or a
+        // `subscribe`, which need it too, would wait as long as the traffic
+        // lasts.
+        while shared.registry_waiters.load(Ordering::Acquire) > 0 {
+            std::thread::yield_now();
+        }
         if poll(shared) > 0 {
             last_traffic = Instant::now();
             continue;
@@ -546,7 +574,9 @@ fn discovery_loop(shared: &Shared) {
             connect_publishers(shared);
             last_discovery = Instant::now();
         }
-        std::thread::sleep(Duration::from_millis(1));
+        // `rediscover` is seen within 5 ms; an idle process wakes 200 times
+        // a second here, not 1,000.
+        std::thread::sleep(Duration::from_millis(5).min(period));
     }
 }
 
@@ -665,8 +695,7 @@ fn open_matching(shared: &Shared, entry: &mut SubEntry, services: &[String]) {
 
 fn discover(shared: &Shared) {
     let needs_services = shared
-        .registry
-        .lock()
+        .lock_registry()
         .map(|r| r.subs.iter().any(|s| is_wildcard(&s.pattern)))
         .unwrap_or(false);
     let services = if needs_services {
@@ -694,7 +723,7 @@ fn discover(shared: &Shared) {
     if let Err(e) = listed {
         tracing::warn!("iceoryx2 node discovery failed: {e:?}");
     }
-    let Ok(mut reg) = shared.registry.lock() else {
+    let Ok(mut reg) = shared.lock_registry() else {
         return;
     };
     for entry in &mut reg.subs {
