@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use aim_mapping::generator::SizeClass;
-use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
+use aim_mapping::render::{robot_colour, Canvas, LinePlot, Series};
 use aim_mapping::{OccupancyGrid, WorldPoint};
 
 use crate::children::ChildGuard;
@@ -623,34 +623,26 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         scale_bar_m = canvas.scale_bar();
         canvas.save_png(&args.out.join("map.png"))?;
     }
-    let plot = line_plot(
-        &[Series {
-            label: "coverage".into(),
-            points: curve.clone(),
-            colour: robot_colour(2),
-        }],
-        800,
-        400,
-        wall_secs.max(1.0),
-        1.0,
+    let title = format!(
+        "Coverage, {} robots, {} on {}",
+        args.robots, args.planner, world.name
     );
-    plot.save_png(&args.out.join("coverage.png"))?;
-    let svg = aim_mapping::render::svg_line_plot(
-        &format!(
-            "Coverage, {} robots, {} on {}",
-            args.robots, args.planner, world.name
-        ),
-        "wall-clock time (s)",
-        "coverage of the explorable free space (0-1)",
-        &[Series {
-            label: format!("{} over {}", args.planner, args.transport.name()),
-            points: curve.clone(),
-            colour: robot_colour(2),
-        }],
-        wall_secs.max(1.0),
-        1.0,
-    );
-    std::fs::write(args.out.join("coverage.svg"), svg)?;
+    let series = [Series {
+        label: format!("{} over {}", args.planner, args.transport.name()),
+        points: curve.clone(),
+        colour: robot_colour(2),
+    }];
+    let plot = LinePlot {
+        title: &title,
+        x_label: "wall-clock time (s)",
+        y_label: "coverage of the explorable free space (0-1)",
+        series: &series,
+        x_max: wall_secs.max(1.0),
+        y_max: 1.0,
+    };
+    plot.canvas(800, 420)
+        .save_png(&args.out.join("coverage.png"))?;
+    std::fs::write(args.out.join("coverage.svg"), plot.svg())?;
     let topics: serde_json::Map<String, serde_json::Value> = o
         .topics
         .iter()
@@ -687,7 +679,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!(
-        "{} after {:.1} s: coverage {:.1} %, {} steps; wrote map.png, coverage.svg (labelled), coverage.png, summary.json to {}",
+        "{} after {:.1} s: coverage {:.1} %, {} steps; wrote map.png, coverage.png, coverage.svg, summary.json to {}",
         if complete { "exploration complete" } else { "stopped" },
         wall_secs,
         coverage * 100.0,

@@ -19,7 +19,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use aim_mapping::generator::SizeClass;
-use aim_mapping::render::{robot_colour, svg_line_plot, Series};
+use aim_mapping::render::{robot_colour, LinePlot, Series};
 use aim_proto::keys::FleetKeys;
 use aim_proto::{validate, RobotId};
 use aim_sim_bridge::{BridgeConfig, SimProcessConfig, WorldSpec};
@@ -651,14 +651,14 @@ fn plot(out: &Path, samples: &[Sample]) -> anyhow::Result<()> {
             colour: robot_colour(1),
         },
     ];
-    let svg = svg_line_plot(
-        "aim bench soak: resident memory",
-        "minutes",
-        "RSS, MiB",
-        &series,
+    let plot = LinePlot {
+        title: "aim bench soak: resident memory",
+        x_label: "minutes",
+        y_label: "RSS, MiB",
+        series: &series,
         x_max,
         y_max,
-    );
-    std::fs::write(out.join("soak.svg"), svg)?;
+    };
+    std::fs::write(out.join("soak.svg"), plot.svg())?;
     Ok(())
 }

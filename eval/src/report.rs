@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use aim_mapping::render::{line_plot, robot_colour, Canvas, Series};
+use aim_mapping::render::{robot_colour, Canvas, LinePlot, Series};
 use serde::Serialize;
 
 use crate::{EpisodeRecord, EvalError};
@@ -231,7 +231,7 @@ pub fn report_markdown(
         }
         out.push('\n');
     }
-    out.push_str("\n## Plots\n\n`coverage.svg`: the labelled plot (title, axes, ticks, legend). `coverage.png`: mean coverage (y, 0 to 1) against steps (x, 0 to the longest episode's steps rounded up to 50), one line per planner in these colours: ");
+    out.push_str("\n## Plots\n\n`coverage.png` and `coverage.svg` (the same plot, each with its title, axes, ticks and legend): mean coverage (y, 0 to 1) against steps (x, 0 to the longest episode's steps rounded up to 50), one line per planner in these colours: ");
     for (k, p) in planners.iter().enumerate() {
         let [r, g, b] = robot_colour(k);
         let _ = write!(out, "{p} = rgb({r},{g},{b}); ");
@@ -240,17 +240,27 @@ pub fn report_markdown(
     out
 }
 
-/// Mean coverage curve per planner (episodes padded with their last value),
-/// over [`plot_steps`].
-pub fn coverage_plot(records: &[EpisodeRecord], planners: &[String], max_steps: u64) -> Canvas {
+/// Writes `coverage.png` and `coverage.svg` to `out`: the mean coverage
+/// curve per planner (episodes padded with their last value), over
+/// [`plot_steps`].
+fn write_coverage_plot(
+    records: &[EpisodeRecord],
+    planners: &[String],
+    max_steps: u64,
+    out: &Path,
+) -> Result<(), EvalError> {
     let steps = plot_steps_of(records, max_steps);
-    line_plot(
-        &coverage_series(records, planners, steps),
-        800,
-        500,
-        steps as f64,
-        1.0,
-    )
+    let series = coverage_series(records, planners, steps);
+    let plot = LinePlot {
+        title: "Mean coverage of the explorable free space",
+        x_label: "simulation steps",
+        y_label: "coverage (0-1)",
+        series: &series,
+        x_max: steps as f64,
+        y_max: 1.0,
+    };
+    plot.canvas(800, 420).save_png(&out.join("coverage.png"))?;
+    write(&out.join("coverage.svg"), plot.svg().as_bytes())
 }
 
 fn plot_steps_of(records: &[EpisodeRecord], max_steps: u64) -> u64 {
@@ -356,16 +366,7 @@ pub fn write_all(
     let mut md = report_markdown(&rows, planners, command, max_steps);
     md.push_str(&crate::compare::markdown(&comparisons));
     write(&out.join("report.md"), md.as_bytes())?;
-    coverage_plot(records, planners, max_steps).save_png(&out.join("coverage.png"))?;
-    let svg = aim_mapping::render::svg_line_plot(
-        "Mean coverage of the explorable free space",
-        "simulation steps",
-        "coverage (0-1)",
-        &coverage_series(records, planners, plot_steps_of(records, max_steps)),
-        plot_steps_of(records, max_steps) as f64,
-        1.0,
-    );
-    write(&out.join("coverage.svg"), svg.as_bytes())?;
+    write_coverage_plot(records, planners, max_steps, out)?;
     for (planner, canvas) in pictures {
         canvas.save_png(&out.join(format!("trajectory-{planner}.png")))?;
     }

@@ -1,7 +1,9 @@
 //! Colour PNG renders of grids with robots, trajectories, frontiers and goals, and
-//! simple line plots.
+//! labelled line plots (PNG and SVG).
 
 use std::path::Path;
+
+pub mod font;
 
 use crate::{Cell, CellState, GridGeometry, MapError, OccupancyGrid, WorldPoint};
 
@@ -134,6 +136,69 @@ impl Canvas {
                     (y0 + t * (y1 - y0)).floor() as i64,
                     colour,
                 );
+            }
+        }
+    }
+
+    /// The pixels from (`x0`, `y0`) to (`x1`, `y1`), both included, in `colour`.
+    pub fn fill_rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, colour: Rgb) {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                self.put(x, y, colour);
+            }
+        }
+    }
+
+    /// `text` in the built-in 5 x 7 font ([`font`]), `scale` pixels per
+    /// font pixel, its top edge at `top` and placed on `x` by `anchor`.
+    pub fn text(&mut self, x: i64, top: i64, text: &str, anchor: Anchor, scale: u32, colour: Rgb) {
+        let scale = scale.max(1);
+        let width = i64::from(font::text_width(text, scale));
+        let left = match anchor {
+            Anchor::Start => x,
+            Anchor::Middle => x - width / 2,
+            Anchor::End => x - width,
+        };
+        self.glyphs(text, scale, colour, |along, across| {
+            (left + along, top + across)
+        });
+    }
+
+    /// `text` reading upwards (turned a quarter turn anticlockwise), its
+    /// glyphs' tops towards `left` and centred on `y_centre`.
+    pub fn text_up(&mut self, left: i64, y_centre: i64, text: &str, scale: u32, colour: Rgb) {
+        let scale = scale.max(1);
+        let start = y_centre + i64::from(font::text_width(text, scale)) / 2;
+        self.glyphs(text, scale, colour, |along, across| {
+            (left + across, start - along)
+        });
+    }
+
+    /// Draws the set font pixels of `text`; `place` maps a pixel's offset
+    /// along the line and across it (down the glyph) to the canvas.
+    fn glyphs(
+        &mut self,
+        text: &str,
+        scale: u32,
+        colour: Rgb,
+        place: impl Fn(i64, i64) -> (i64, i64),
+    ) {
+        let s = i64::from(scale);
+        for (i, c) in text.chars().enumerate() {
+            let origin = i as i64 * i64::from(font::ADVANCE) * s;
+            for row in 0..font::GLYPH_H {
+                for col in 0..font::GLYPH_W {
+                    if !font::set(c, col, row) {
+                        continue;
+                    }
+                    for dy in 0..s {
+                        for dx in 0..s {
+                            let (x, y) =
+                                place(origin + i64::from(col) * s + dx, i64::from(row) * s + dy);
+                            self.put(x, y, colour);
+                        }
+                    }
+                }
             }
         }
     }
@@ -287,128 +352,237 @@ pub struct Series {
     pub colour: Rgb,
 }
 
-/// A minimal line plot (axes box, grid lines, one colour per series, a colour
-/// legend swatch per series at the top left). Text is not drawn: the caller states
-/// the axes and labels next to the picture (in the report).
-pub fn line_plot(series: &[Series], width: u32, height: u32, x_max: f64, y_max: f64) -> Canvas {
-    let mut canvas = Canvas::new(width, height, [255, 255, 255]);
-    let (left, right, top, bottom) = (40.0, width as f64 - 10.0, 10.0, height as f64 - 30.0);
-    let grey = [220, 220, 220];
-    for k in 0..=10 {
-        let gx = left + (right - left) * k as f64 / 10.0;
-        let gy = top + (bottom - top) * k as f64 / 10.0;
-        canvas.pixel_polyline(&[(gx, top), (gx, bottom)], grey);
-        canvas.pixel_polyline(&[(left, gy), (right, gy)], grey);
-    }
-    let black = [0, 0, 0];
-    canvas.pixel_polyline(&[(left, top), (left, bottom), (right, bottom)], black);
-    let to_px = |(x, y): (f64, f64)| {
-        (
-            left + (right - left) * (x / x_max.max(1e-9)).clamp(0.0, 1.0),
-            bottom - (bottom - top) * (y / y_max.max(1e-9)).clamp(0.0, 1.0),
-        )
-    };
-    for (k, s) in series.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = s.points.iter().copied().map(to_px).collect();
-        canvas.pixel_polyline(&pts, s.colour);
-        let (sx, sy) = (left + 8.0 + 18.0 * k as f64, top + 6.0);
-        for dy in 0..8 {
-            canvas.pixel_polyline(
-                &[(sx, sy + dy as f64), (sx + 12.0, sy + dy as f64)],
-                s.colour,
-            );
-        }
-    }
-    canvas
+/// A line chart: a title, axis labels, tick values and a legend with the
+/// series' names, drawn the same way as a PNG ([`LinePlot::canvas`], in the
+/// built-in bitmap font) and as SVG text ([`LinePlot::svg`]). Axes start at
+/// 0 and end at `x_max` / `y_max`.
+#[derive(Debug, Clone, Copy)]
+pub struct LinePlot<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub series: &'a [Series],
+    pub x_max: f64,
+    pub y_max: f64,
 }
 
-/// A line chart as SVG text, with what [`line_plot`] leaves out: a title,
-/// axis labels, tick values and a legend with the series' names. Axes start
-/// at 0 and end at `x_max` / `y_max`.
-pub fn svg_line_plot(
-    title: &str,
-    x_label: &str,
-    y_label: &str,
-    series: &[Series],
-    x_max: f64,
-    y_max: f64,
-) -> String {
-    use std::fmt::Write;
-    let (w, h) = (800.0, 420.0);
-    let (left, right, top, bottom) = (70.0, w - 20.0, 40.0, h - 50.0);
-    let esc = |t: &str| {
-        t.replace('&', "&amp;")
-            .replace('<', "&lt;")
-            .replace('>', "&gt;")
-    };
-    let (x_max, y_max) = (x_max.max(1e-9), y_max.max(1e-9));
-    let px = |x: f64| left + (right - left) * (x / x_max).clamp(0.0, 1.0);
-    let py = |y: f64| bottom - (bottom - top) * (y / y_max).clamp(0.0, 1.0);
-    let mut out = String::new();
-    let _ = write!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">
+/// Where a line of text sits on its anchor point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Anchor {
+    Start,
+    Middle,
+    End,
+}
+
+/// Ticks per axis, the plot margins (left, right, top, bottom), pixels.
+const TICKS: usize = 5;
+const MARGINS_PX: (f64, f64, f64, f64) = (70.0, 20.0, 40.0, 50.0);
+
+impl LinePlot<'_> {
+    fn axes(&self) -> (f64, f64) {
+        (self.x_max.max(1e-9), self.y_max.max(1e-9))
+    }
+
+    /// The plot as a `width` x `height` picture.
+    pub fn canvas(&self, width: u32, height: u32) -> Canvas {
+        let mut canvas = Canvas::new(width, height, [255, 255, 255]);
+        let (w, h) = (width as f64, height as f64);
+        let (left, right, top, bottom) = (
+            MARGINS_PX.0,
+            w - MARGINS_PX.1,
+            MARGINS_PX.2,
+            h - MARGINS_PX.3,
+        );
+        let (x_max, y_max) = self.axes();
+        let px = |x: f64| left + (right - left) * (x / x_max).clamp(0.0, 1.0);
+        let py = |y: f64| bottom - (bottom - top) * (y / y_max).clamp(0.0, 1.0);
+        let (grey, black) = ([221, 221, 221], [0, 0, 0]);
+        let fit = |text: &str, room: f64| {
+            if f64::from(font::text_width(text, 2)) <= room {
+                2
+            } else {
+                1
+            }
+        };
+        for k in 0..=TICKS {
+            let (x, y) = (
+                x_max * k as f64 / TICKS as f64,
+                y_max * k as f64 / TICKS as f64,
+            );
+            let (gx, gy) = (px(x), py(y));
+            canvas.pixel_polyline(&[(gx, top), (gx, bottom)], grey);
+            canvas.pixel_polyline(&[(left, gy), (right, gy)], grey);
+            canvas.text(
+                gx as i64,
+                bottom as i64 + 6,
+                &tick(x),
+                Anchor::Middle,
+                1,
+                black,
+            );
+            canvas.text(
+                left as i64 - 6,
+                gy as i64 - font::GLYPH_H as i64 / 2,
+                &tick(y),
+                Anchor::End,
+                1,
+                black,
+            );
+        }
+        canvas.pixel_polyline(&[(left, top), (left, bottom), (right, bottom)], black);
+        let title_scale = fit(self.title, w - 20.0);
+        canvas.text(
+            (w / 2.0) as i64,
+            10,
+            self.title,
+            Anchor::Middle,
+            title_scale,
+            black,
+        );
+        let x_scale = fit(self.x_label, right - left);
+        canvas.text(
+            ((left + right) / 2.0) as i64,
+            h as i64 - 10 - (font::GLYPH_H * x_scale) as i64,
+            self.x_label,
+            Anchor::Middle,
+            x_scale,
+            black,
+        );
+        let y_scale = fit(self.y_label, bottom - top);
+        canvas.text_up(
+            12,
+            ((top + bottom) / 2.0) as i64,
+            self.y_label,
+            y_scale,
+            black,
+        );
+        for s in self.series {
+            let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (px(x), py(y))).collect();
+            canvas.pixel_polyline(&pts, s.colour);
+        }
+        // The legend, on white so that it reads over the lines.
+        let line_px = (font::GLYPH_H + 5) as f64;
+        let widest = self
+            .series
+            .iter()
+            .map(|s| font::text_width(&s.label, 1))
+            .max()
+            .unwrap_or(0);
+        if !self.series.is_empty() {
+            canvas.fill_rect(
+                (left + 4.0) as i64,
+                (top + 2.0) as i64,
+                (left + 40.0 + f64::from(widest)) as i64,
+                (top + 6.0 + line_px * self.series.len() as f64) as i64,
+                [255, 255, 255],
+            );
+        }
+        for (k, s) in self.series.iter().enumerate() {
+            let ly = top + 4.0 + line_px * k as f64;
+            let mid = ly + f64::from(font::GLYPH_H) / 2.0;
+            for dy in -1..=1 {
+                let y = mid + dy as f64;
+                canvas.pixel_polyline(&[(left + 10.0, y), (left + 30.0, y)], s.colour);
+            }
+            canvas.text(
+                (left + 36.0) as i64,
+                ly as i64,
+                &s.label,
+                Anchor::Start,
+                1,
+                black,
+            );
+        }
+        canvas
+    }
+
+    /// The plot as an 800 x 420 SVG document.
+    pub fn svg(&self) -> String {
+        use std::fmt::Write;
+        let (w, h) = (800.0, 420.0);
+        let (left, right, top, bottom) = (
+            MARGINS_PX.0,
+            w - MARGINS_PX.1,
+            MARGINS_PX.2,
+            h - MARGINS_PX.3,
+        );
+        let esc = |t: &str| {
+            t.replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+        };
+        let (x_max, y_max) = self.axes();
+        let px = |x: f64| left + (right - left) * (x / x_max).clamp(0.0, 1.0);
+        let py = |y: f64| bottom - (bottom - top) * (y / y_max).clamp(0.0, 1.0);
+        let mut out = String::new();
+        let _ = write!(
+            out,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">
 <rect width="100%" height="100%" fill="white"/>
 <text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>
 "#,
-        w / 2.0,
-        esc(title)
-    );
-    for k in 0..=5 {
-        let (x, y) = (x_max * k as f64 / 5.0, y_max * k as f64 / 5.0);
-        let _ = write!(
-            out,
-            r##"<line x1="{gx}" y1="{top}" x2="{gx}" y2="{bottom}" stroke="#ddd"/>
+            w / 2.0,
+            esc(self.title)
+        );
+        for k in 0..=TICKS {
+            let (x, y) = (
+                x_max * k as f64 / TICKS as f64,
+                y_max * k as f64 / TICKS as f64,
+            );
+            let _ = write!(
+                out,
+                r##"<line x1="{gx}" y1="{top}" x2="{gx}" y2="{bottom}" stroke="#ddd"/>
 <line x1="{left}" y1="{gy}" x2="{right}" y2="{gy}" stroke="#ddd"/>
 <text x="{gx}" y="{}" text-anchor="middle">{}</text>
 <text x="{}" y="{}" text-anchor="end">{}</text>
 "##,
-            bottom + 16.0,
-            tick(x),
-            left - 6.0,
-            py(y) + 4.0,
-            tick(y),
-            gx = px(x),
-            gy = py(y),
-        );
-    }
-    let _ = write!(
-        out,
-        r#"<polyline points="{left},{top} {left},{bottom} {right},{bottom}" fill="none" stroke="black"/>
+                bottom + 16.0,
+                tick(x),
+                left - 6.0,
+                py(y) + 4.0,
+                tick(y),
+                gx = px(x),
+                gy = py(y),
+            );
+        }
+        let _ = write!(
+            out,
+            r#"<polyline points="{left},{top} {left},{bottom} {right},{bottom}" fill="none" stroke="black"/>
 <text x="{}" y="{}" text-anchor="middle">{}</text>
 <text x="18" y="{}" text-anchor="middle" transform="rotate(-90 18 {})">{}</text>
 "#,
-        (left + right) / 2.0,
-        h - 12.0,
-        esc(x_label),
-        (top + bottom) / 2.0,
-        (top + bottom) / 2.0,
-        esc(y_label)
-    );
-    for (k, s) in series.iter().enumerate() {
-        let [r, g, b] = s.colour;
-        let pts: Vec<String> = s
-            .points
-            .iter()
-            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
-            .collect();
-        let ly = top + 8.0 + 16.0 * k as f64;
-        let _ = write!(
-            out,
-            r#"<polyline points="{}" fill="none" stroke="rgb({r},{g},{b})" stroke-width="1.5"/>
+            (left + right) / 2.0,
+            h - 12.0,
+            esc(self.x_label),
+            (top + bottom) / 2.0,
+            (top + bottom) / 2.0,
+            esc(self.y_label)
+        );
+        for (k, s) in self.series.iter().enumerate() {
+            let [r, g, b] = s.colour;
+            let pts: Vec<String> = s
+                .points
+                .iter()
+                .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+                .collect();
+            let ly = top + 8.0 + 16.0 * k as f64;
+            let _ = write!(
+                out,
+                r#"<polyline points="{}" fill="none" stroke="rgb({r},{g},{b})" stroke-width="1.5"/>
 <line x1="{}" y1="{ly}" x2="{}" y2="{ly}" stroke="rgb({r},{g},{b})" stroke-width="3"/>
 <text x="{}" y="{}">{}</text>
 "#,
-            pts.join(" "),
-            left + 10.0,
-            left + 30.0,
-            left + 36.0,
-            ly + 4.0,
-            esc(&s.label)
-        );
+                pts.join(" "),
+                left + 10.0,
+                left + 30.0,
+                left + 36.0,
+                ly + 4.0,
+                esc(&s.label)
+            );
+        }
+        out.push_str("</svg>\n");
+        out
     }
-    out.push_str("</svg>\n");
-    out
 }
 
 /// A tick value with as many digits as it needs.
@@ -440,7 +614,15 @@ mod tests {
                 colour: [0, 0, 200],
             },
         ];
-        let svg = svg_line_plot("RSS", "minutes", "MiB", &series, 10.0, 4.0);
+        let plot = LinePlot {
+            title: "RSS",
+            x_label: "minutes",
+            y_label: "MiB",
+            series: &series,
+            x_max: 10.0,
+            y_max: 4.0,
+        };
+        let svg = plot.svg();
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
         for text in [
             ">RSS<",
@@ -452,6 +634,80 @@ mod tests {
             assert!(svg.contains(text), "{text} in {svg}");
         }
         assert_eq!(svg.matches("stroke-width=\"1.5\"").count(), 2);
+    }
+
+    /// Dark pixels of `canvas` inside the rows `rows` (all columns).
+    fn ink_in(canvas: &Canvas, rows: std::ops::Range<u32>) -> usize {
+        rows.flat_map(|y| (0..canvas.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| canvas.pixel(x, y).is_some_and(|p| p == [0, 0, 0]))
+            .count()
+    }
+
+    #[test]
+    fn text_is_drawn_where_its_anchor_puts_it_and_turned_for_the_y_axis() {
+        let mut c = Canvas::new(40, 40, [255, 255, 255]);
+        // 'L': the left column and the bottom row of its glyph.
+        c.text(10, 5, "L", Anchor::Start, 1, [0, 0, 0]);
+        assert_eq!(c.pixel(10, 5), Some([0, 0, 0]), "top of the stem");
+        assert_eq!(c.pixel(14, 11), Some([0, 0, 0]), "end of the foot");
+        assert_eq!(c.pixel(14, 5), Some([255, 255, 255]));
+        let mut m = Canvas::new(40, 40, [255, 255, 255]);
+        m.text(20, 0, "LL", Anchor::Middle, 2, [0, 0, 0]);
+        // Two glyphs at scale 2: 22 pixels wide, so the first stem starts at 9.
+        assert_eq!(m.pixel(9, 0), Some([0, 0, 0]));
+        assert_eq!(m.pixel(8, 0), Some([255, 255, 255]));
+        let mut e = Canvas::new(40, 40, [255, 255, 255]);
+        e.text(30, 0, "L", Anchor::End, 1, [0, 0, 0]);
+        assert_eq!(e.pixel(25, 0), Some([0, 0, 0]), "ends at x = 30");
+        // Upwards: the stem lies along the bottom, the foot rises at its end.
+        let mut u = Canvas::new(40, 40, [255, 255, 255]);
+        u.text_up(2, 20, "L", 1, [0, 0, 0]);
+        let start = 20 + 2; // half of the glyph's 5 pixels, rounded down
+        assert_eq!(
+            u.pixel(2, start),
+            Some([0, 0, 0]),
+            "the stem's top, leftmost"
+        );
+        assert_eq!(u.pixel(8, start), Some([0, 0, 0]), "the stem's foot");
+        assert_eq!(
+            u.pixel(8, start - 4),
+            Some([0, 0, 0]),
+            "the foot's end, above"
+        );
+        assert_eq!(u.pixel(2, start - 4), Some([255, 255, 255]));
+    }
+
+    #[test]
+    fn the_png_plot_carries_its_title_ticks_and_legend() {
+        let series = [Series {
+            label: "coscan".into(),
+            points: vec![(0.0, 0.0), (100.0, 1.0)],
+            colour: [200, 0, 0],
+        }];
+        let plot = |title| LinePlot {
+            title,
+            x_label: "",
+            y_label: "",
+            series: &series,
+            x_max: 100.0,
+            y_max: 1.0,
+        };
+        let titled = plot("Mean coverage").canvas(800, 420);
+        let bare = plot("").canvas(800, 420);
+        assert!(ink_in(&titled, 10..24) > 50, "the title, at scale 2");
+        assert_eq!(
+            ink_in(&bare, 0..30),
+            0,
+            "nothing above the plot without a title"
+        );
+        // Tick values below the x axis (the axis line itself is at 370).
+        assert!(ink_in(&bare, 376..384) > 20);
+        // The legend's name in the plot's top left corner.
+        let legend = (44..60)
+            .flat_map(|y| (106..150).map(move |x| (x, y)))
+            .filter(|&(x, y)| bare.pixel(x, y) == Some([0, 0, 0]))
+            .count();
+        assert!(legend > 20, "the series' label");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use aim_mapping::render::{line_plot, Series};
+use aim_mapping::render::{LinePlot, Series};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -515,15 +515,15 @@ fn write_plot(path: &Path, rows: &[String]) -> Result<(), PolicyError> {
         series("all-free accuracy", 5, [140, 140, 140]),
     ];
     let x_max = cols.len().max(1) as f64;
-    line_plot(&plots, 640, 360, x_max, 1.0).save_png(path)?;
-    let svg = aim_mapping::render::svg_line_plot(
-        "Occupancy predictor: band cells of the validation windows",
-        "epoch",
-        "loss (nats) / accuracy",
-        &plots,
+    let plot = LinePlot {
+        title: "Occupancy predictor: band cells of the validation windows",
+        x_label: "epoch",
+        y_label: "loss (nats) / accuracy",
+        series: &plots,
         x_max,
-        1.0,
-    );
-    std::fs::write(path.with_extension("svg"), svg)?;
+        y_max: 1.0,
+    };
+    plot.canvas(640, 360).save_png(path)?;
+    std::fs::write(path.with_extension("svg"), plot.svg())?;
     Ok(())
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use aim_mapping::render::{line_plot, Series};
+use aim_mapping::render::{LinePlot, Series};
 
 use super::RoundReport;
 use crate::PolicyError;
@@ -143,16 +143,15 @@ pub fn write_png(path: &Path, rows: &[RoundReport], max_steps: u64) -> Result<()
             [150, 60, 200],
         ),
     ];
-    line_plot(&plots, 640, 360, xs, 1.0).save_png(path)?;
-    // The same curves with a title, axes, ticks and a legend.
-    let svg = aim_mapping::render::svg_line_plot(
-        "Training curves (each scaled to 0-1)",
-        "round (cloning, DAgger, then PPO)",
-        "scaled value",
-        &plots,
-        xs,
-        1.0,
-    );
-    std::fs::write(path.with_extension("svg"), svg)?;
+    let plot = LinePlot {
+        title: "Training curves (each scaled to 0-1)",
+        x_label: "round (cloning, DAgger, then PPO)",
+        y_label: "scaled value",
+        series: &plots,
+        x_max: xs,
+        y_max: 1.0,
+    };
+    plot.canvas(640, 360).save_png(path)?;
+    std::fs::write(path.with_extension("svg"), plot.svg())?;
     Ok(())
 }
