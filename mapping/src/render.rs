@@ -140,15 +140,6 @@ impl Canvas {
         }
     }
 
-    /// The pixels from (`x0`, `y0`) to (`x1`, `y1`), both included, in `colour`.
-    pub fn fill_rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, colour: Rgb) {
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                self.put(x, y, colour);
-            }
-        }
-    }
-
     /// `text` in the built-in 5 x 7 font ([`font`]), `scale` pixels per
     /// font pixel, its top edge at `top` and placed on `x` by `anchor`.
     pub fn text(&mut self, x: i64, top: i64, text: &str, anchor: Anchor, scale: u32, colour: Rgb) {
@@ -383,9 +374,17 @@ impl LinePlot<'_> {
         (self.x_max.max(1e-9), self.y_max.max(1e-9))
     }
 
-    /// The plot as a `width` x `height` picture.
+    /// The plot as a `width` x `height` picture, with the legend in rows
+    /// below it (so that it hides no line): the canvas is one text row per
+    /// series taller.
     pub fn canvas(&self, width: u32, height: u32) -> Canvas {
-        let mut canvas = Canvas::new(width, height, [255, 255, 255]);
+        let line_px = font::GLYPH_H + 5;
+        let legend_px = if self.series.is_empty() {
+            0
+        } else {
+            line_px * self.series.len() as u32 + 6
+        };
+        let mut canvas = Canvas::new(width, height + legend_px, [255, 255, 255]);
         let (w, h) = (width as f64, height as f64);
         let (left, right, top, bottom) = (
             MARGINS_PX.0,
@@ -460,25 +459,9 @@ impl LinePlot<'_> {
             let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (px(x), py(y))).collect();
             canvas.pixel_polyline(&pts, s.colour);
         }
-        // The legend, on white so that it reads over the lines.
-        let line_px = (font::GLYPH_H + 5) as f64;
-        let widest = self
-            .series
-            .iter()
-            .map(|s| font::text_width(&s.label, 1))
-            .max()
-            .unwrap_or(0);
-        if !self.series.is_empty() {
-            canvas.fill_rect(
-                (left + 4.0) as i64,
-                (top + 2.0) as i64,
-                (left + 40.0 + f64::from(widest)) as i64,
-                (top + 6.0 + line_px * self.series.len() as f64) as i64,
-                [255, 255, 255],
-            );
-        }
+        // The legend, below the axis label: a swatch and the name per row.
         for (k, s) in self.series.iter().enumerate() {
-            let ly = top + 4.0 + line_px * k as f64;
+            let ly = h + 2.0 + f64::from(line_px) * k as f64;
             let mid = ly + f64::from(font::GLYPH_H) / 2.0;
             for dy in -1..=1 {
                 let y = mid + dy as f64;
@@ -702,8 +685,11 @@ mod tests {
         );
         // Tick values below the x axis (the axis line itself is at 370).
         assert!(ink_in(&bare, 376..384) > 20);
-        // The legend's name in the plot's top left corner.
-        let legend = (44..60)
+        // The legend below the plot: the canvas is one row taller, and the
+        // row has the series' swatch and name.
+        assert_eq!(bare.height(), 420 + 12 + 6);
+        assert_eq!(bare.pixel(90, 425), Some([200, 0, 0]), "the swatch");
+        let legend = (422..432)
             .flat_map(|y| (106..150).map(move |x| (x, y)))
             .filter(|&(x, y)| bare.pixel(x, y) == Some([0, 0, 0]))
             .count();
