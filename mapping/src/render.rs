@@ -369,11 +369,47 @@ pub enum Anchor {
 const TICKS: usize = 5;
 const MARGINS_PX: (f64, f64, f64, f64) = (70.0, 20.0, 40.0, 50.0);
 
-impl LinePlot<'_> {
-    fn axes(&self) -> (f64, f64) {
-        (self.x_max.max(1e-9), self.y_max.max(1e-9))
+/// Where a plot's axes lie in a `w` x `h` picture, and where a value goes:
+/// the one layout of both renderings.
+struct Frame {
+    left: f64,
+    right: f64,
+    top: f64,
+    bottom: f64,
+    x_max: f64,
+    y_max: f64,
+}
+
+impl Frame {
+    fn new(plot: &LinePlot<'_>, w: f64, h: f64) -> Self {
+        Self {
+            left: MARGINS_PX.0,
+            right: w - MARGINS_PX.1,
+            top: MARGINS_PX.2,
+            bottom: h - MARGINS_PX.3,
+            x_max: plot.x_max.max(1e-9),
+            y_max: plot.y_max.max(1e-9),
+        }
     }
 
+    fn px(&self, x: f64) -> f64 {
+        self.left + (self.right - self.left) * (x / self.x_max).clamp(0.0, 1.0)
+    }
+
+    fn py(&self, y: f64) -> f64 {
+        self.bottom - (self.bottom - self.top) * (y / self.y_max).clamp(0.0, 1.0)
+    }
+
+    /// The `k`-th of the ticks on each axis: its x and y values.
+    fn tick_values(&self, k: usize) -> (f64, f64) {
+        (
+            self.x_max * k as f64 / TICKS as f64,
+            self.y_max * k as f64 / TICKS as f64,
+        )
+    }
+}
+
+impl LinePlot<'_> {
     /// The plot as a `width` x `height` picture, with the legend in rows
     /// below it (so that it hides no line): the canvas is one text row per
     /// series taller.
@@ -386,15 +422,8 @@ impl LinePlot<'_> {
         };
         let mut canvas = Canvas::new(width, height + legend_px, [255, 255, 255]);
         let (w, h) = (width as f64, height as f64);
-        let (left, right, top, bottom) = (
-            MARGINS_PX.0,
-            w - MARGINS_PX.1,
-            MARGINS_PX.2,
-            h - MARGINS_PX.3,
-        );
-        let (x_max, y_max) = self.axes();
-        let px = |x: f64| left + (right - left) * (x / x_max).clamp(0.0, 1.0);
-        let py = |y: f64| bottom - (bottom - top) * (y / y_max).clamp(0.0, 1.0);
+        let f = Frame::new(self, w, h);
+        let (left, right, top, bottom) = (f.left, f.right, f.top, f.bottom);
         let (grey, black) = ([221, 221, 221], [0, 0, 0]);
         let fit = |text: &str, room: f64| {
             if f64::from(font::text_width(text, 2)) <= room {
@@ -404,11 +433,8 @@ impl LinePlot<'_> {
             }
         };
         for k in 0..=TICKS {
-            let (x, y) = (
-                x_max * k as f64 / TICKS as f64,
-                y_max * k as f64 / TICKS as f64,
-            );
-            let (gx, gy) = (px(x), py(y));
+            let (x, y) = f.tick_values(k);
+            let (gx, gy) = (f.px(x), f.py(y));
             canvas.pixel_polyline(&[(gx, top), (gx, bottom)], grey);
             canvas.pixel_polyline(&[(left, gy), (right, gy)], grey);
             canvas.text(
@@ -456,7 +482,7 @@ impl LinePlot<'_> {
             black,
         );
         for s in self.series {
-            let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (px(x), py(y))).collect();
+            let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (f.px(x), f.py(y))).collect();
             canvas.pixel_polyline(&pts, s.colour);
         }
         // The legend, below the axis label: a swatch and the name per row.
@@ -483,20 +509,13 @@ impl LinePlot<'_> {
     pub fn svg(&self) -> String {
         use std::fmt::Write;
         let (w, h) = (800.0, 420.0);
-        let (left, right, top, bottom) = (
-            MARGINS_PX.0,
-            w - MARGINS_PX.1,
-            MARGINS_PX.2,
-            h - MARGINS_PX.3,
-        );
+        let f = Frame::new(self, w, h);
+        let (left, right, top, bottom) = (f.left, f.right, f.top, f.bottom);
         let esc = |t: &str| {
             t.replace('&', "&amp;")
                 .replace('<', "&lt;")
                 .replace('>', "&gt;")
         };
-        let (x_max, y_max) = self.axes();
-        let px = |x: f64| left + (right - left) * (x / x_max).clamp(0.0, 1.0);
-        let py = |y: f64| bottom - (bottom - top) * (y / y_max).clamp(0.0, 1.0);
         let mut out = String::new();
         let _ = write!(
             out,
@@ -508,10 +527,7 @@ impl LinePlot<'_> {
             esc(self.title)
         );
         for k in 0..=TICKS {
-            let (x, y) = (
-                x_max * k as f64 / TICKS as f64,
-                y_max * k as f64 / TICKS as f64,
-            );
+            let (x, y) = f.tick_values(k);
             let _ = write!(
                 out,
                 r##"<line x1="{gx}" y1="{top}" x2="{gx}" y2="{bottom}" stroke="#ddd"/>
@@ -522,10 +538,10 @@ impl LinePlot<'_> {
                 bottom + 16.0,
                 tick(x),
                 left - 6.0,
-                py(y) + 4.0,
+                f.py(y) + 4.0,
                 tick(y),
-                gx = px(x),
-                gy = py(y),
+                gx = f.px(x),
+                gy = f.py(y),
             );
         }
         let _ = write!(
@@ -546,7 +562,7 @@ impl LinePlot<'_> {
             let pts: Vec<String> = s
                 .points
                 .iter()
-                .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+                .map(|&(x, y)| format!("{:.1},{:.1}", f.px(x), f.py(y)))
                 .collect();
             let ly = top + 8.0 + 16.0 * k as f64;
             let _ = write!(
