@@ -189,6 +189,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
         predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
     };
+    // A row whose base is itself a search (`rollout-predict-coscan`: the
+    // clairvoyant search rolling out the deployable one, a step of policy
+    // iteration) gets that base here. It searches with its row's own
+    // settings (this run's teacher options are the outer row's), this run's
+    // environment and predictor.
+    let factory = aim_eval::WithSearch::new(factory, opts.env, opts.predictor.clone());
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -226,7 +232,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         records,
         pictures,
         skipped,
-    } = aim_eval::evaluate_journaled(&opts, factory.as_ref(), &progress, Some(&journal))?;
+    } = aim_eval::evaluate_journaled(&opts, &factory, &progress, Some(&journal))?;
     bar.finish_and_clear();
     for s in &skipped {
         match s.robots {

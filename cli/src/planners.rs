@@ -35,7 +35,7 @@ pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn
 pub fn factory(models: &[ModelArg], wanted: &[String]) -> anyhow::Result<Box<dyn PlannerFactory>> {
     let classical = |name: &str| {
         aim_planners::CLASSICAL.contains(&name)
-            || aim_eval::row_base(name).is_some_and(|base| aim_planners::CLASSICAL.contains(&base))
+            || aim_planners::CLASSICAL.contains(&aim_eval::innermost_base(name))
     };
     if let Some(m) = models.first() {
         anyhow::bail!("--model {m}: {}", not_built());

@@ -19,8 +19,9 @@ pub use mapset::MapSet;
 pub use report::{summarize, SummaryRow};
 pub use search::{deployable, SearchPlanner, WithSearch};
 pub use teacher::{
-    row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig, TeacherOverrides,
-    COMMIT_RADIUS_M, LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX,
+    innermost_base, row_base, Advice, RolloutTarget, RolloutTeacher, RolloutWorld, TeacherConfig,
+    TeacherOverrides, COMMIT_RADIUS_M, LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX,
+    TEACHER_PREFIX,
 };
 
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -348,6 +348,16 @@ pub fn row_base(name: &str) -> Option<&str> {
     row_world(name).map(|(_, base)| base)
 }
 
+/// The planner at the bottom of a row whose base may itself be a search
+/// (`rollout-predict-coscan` is the clairvoyant search rolling out the
+/// `predict-coscan` search: `coscan`); a plain planner's name is its own.
+pub fn innermost_base(mut name: &str) -> &str {
+    while let Some(base) = row_base(name) {
+        name = base;
+    }
+    name
+}
+
 /// One robot's tried goals and their rollout scores.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotAdvice {

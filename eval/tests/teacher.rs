@@ -1440,6 +1440,52 @@ fn a_search_factory_applies_its_teacher_settings_to_every_search() {
     );
 }
 
+/// A teacher's base may itself be a search (`rollout-predict-coscan`: the
+/// clairvoyant search rolling out the deployable one, a step of policy
+/// iteration) when its factory makes searches ([`aim_eval::WithSearch`], as
+/// `aim eval`'s does): its base proposal is that search's decision, and it
+/// never scores worse than it. A factory that makes no searches refuses
+/// the base, and a search on the ground truth is no base at all.
+#[test]
+fn a_teacher_rolls_out_a_search_as_its_base() {
+    use aim_planners::Planner;
+    let (_world, _starts, cfg, a) = first_scans();
+    let row = "rollout-lookahead-hungarian";
+    assert_eq!(aim_eval::innermost_base(row), "hungarian");
+    assert_eq!(aim_eval::innermost_base("hungarian"), "hungarian");
+    let teacher_cfg = TeacherConfig {
+        candidates: 1,
+        rollout_steps: 20,
+        ..TeacherConfig::for_row(row).expect("a teacher row")
+    };
+    assert_eq!(teacher_cfg.base, "lookahead-hungarian");
+    assert!(RolloutTeacher::new(teacher_cfg.clone(), planner_config()).is_err());
+    let factory = aim_eval::WithSearch::new(Box::new(Classical), cfg, None);
+    let teacher =
+        RolloutTeacher::with_factory(teacher_cfg, planner_config(), &factory).expect("teacher");
+    let advice = teacher.advise(&a);
+    let inner = factory
+        .create("lookahead-hungarian", planner_config())
+        .expect("the inner search")
+        .decide(&a.view(false));
+    let view = a.view(false);
+    assert_eq!(advice.robots.len(), inner.len());
+    for (r, goal) in inner.iter().enumerate() {
+        let proposed = advice.robots[r].proposal.map(|c| view.clusters[c].id);
+        assert_eq!(
+            proposed, goal.cluster,
+            "robot {r}: the proposal is the search's"
+        );
+    }
+    assert!(advice.rollouts > 1, "the outer search tried candidates");
+    assert!(advice.score <= advice.base_score);
+    let nested = TeacherConfig::for_row("rollout-rollout-hungarian").expect("a teacher row");
+    let e = RolloutTeacher::with_factory(nested, planner_config(), &factory)
+        .err()
+        .expect("a clairvoyant base");
+    assert!(e.to_string().contains("ground truth"), "{e}");
+}
+
 /// A planner service's step is its newest pose sequence number, far past
 /// any episode's step limit in a long real-time run: the search's rollouts
 /// count their budget from the view's step, so it decides the same at step

@@ -75,12 +75,10 @@ impl Registry {
         for s in specs {
             r.insert(&s.label, Policy::load(&s.weights)?);
         }
-        // `rollout-<base>`, `lookahead-<base>` and `peek-<base>` are the evaluation
-        // harness's teacher rows: they need their base.
-        let wanted: Vec<&str> = wanted
-            .iter()
-            .map(|w| aim_eval::row_base(w).unwrap_or(w))
-            .collect();
+        // `rollout-<base>`, `lookahead-<base>`, `peek-<base>` and
+        // `predict-<base>` are the evaluation harness's teacher rows: they
+        // need their base, and a base that is itself a search needs its own.
+        let wanted: Vec<&str> = wanted.iter().map(|w| aim_eval::innermost_base(w)).collect();
         for w in wanted {
             if !r.models.contains_key(w) && !aim_planners::CLASSICAL.contains(&w) {
                 match shipped(w) {
