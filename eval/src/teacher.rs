@@ -22,7 +22,11 @@
 //!
 //! The base is any planner a [`PlannerFactory`] makes: a classical one by
 //! default, or a learned one (rolling out the learner itself is one step of
-//! approximate policy iteration).
+//! approximate policy iteration). A base that is a `rollout-<planner>` row
+//! is that search on the world each rollout runs in, which it reads as its
+//! truth: `rollout-rollout-coscan` is policy iteration on the ground truth,
+//! and `predict-rollout-coscan` searches again at every decision inside its
+//! predicted worlds, reading nothing privileged.
 
 use aim_mapping::WorldPoint;
 use aim_planners::{Decision, Planner, PlannerConfig, PlannerError, PlannerFactory, PlannerView};
@@ -389,6 +393,26 @@ pub struct RolloutTeacher<'f> {
     planner: PlannerConfig,
     factory: &'f dyn PlannerFactory,
     predictor: Option<Arc<dyn OccupancyPredictor>>,
+    /// The search that is the base, when `cfg.base` is a `rollout-` row: it
+    /// decides on the world a rollout runs in, with its row's own settings.
+    inner: Option<Box<RolloutTeacher<'f>>>,
+}
+
+/// What decides a rollout's later decisions.
+enum Driver<'t, 'f> {
+    /// A planner, on the rollout's view.
+    Planner(Box<dyn Planner>),
+    /// A search on the rollout's own world.
+    Search(&'t RolloutTeacher<'f>),
+}
+
+impl Driver<'_, '_> {
+    fn decide(&mut self, world: &ExplorationEnv, view: &PlannerView<'_>) -> Decision {
+        match self {
+            Driver::Planner(p) => p.decide(view),
+            Driver::Search(t) => t.search(view, world).decision,
+        }
+    }
 }
 
 impl RolloutTeacher<'static> {
@@ -407,7 +431,18 @@ impl<'f> RolloutTeacher<'f> {
     ) -> Result<Self, PlannerError> {
         // Fail on an unknown base or start or a bad horizon now, not inside
         // a rollout.
-        factory.create(&cfg.base, planner)?;
+        let inner = match row_world(&cfg.base) {
+            Some((RolloutWorld::Truth, _)) => {
+                let row = TeacherConfig::for_row(&cfg.base).expect("row_world read it as a row");
+                Some(Box::new(RolloutTeacher::with_factory(
+                    row, planner, factory,
+                )?))
+            }
+            _ => {
+                factory.create(&cfg.base, planner)?;
+                None
+            }
+        };
         for start in &cfg.starts {
             factory.create(start, planner)?;
         }
@@ -447,12 +482,16 @@ impl<'f> RolloutTeacher<'f> {
             planner,
             factory,
             predictor: None,
+            inner,
         })
     }
 
     /// The map predictor of [`RolloutWorld::Predicted`] (required there:
     /// [`RolloutTeacher::check`] says so).
     pub fn with_predictor(mut self, predictor: Arc<dyn OccupancyPredictor>) -> Self {
+        self.inner = self
+            .inner
+            .map(|inner| Box::new(inner.with_predictor(Arc::clone(&predictor))));
         self.predictor = Some(predictor);
         self
     }
@@ -499,8 +538,18 @@ impl<'f> RolloutTeacher<'f> {
         &self.cfg
     }
 
-    fn base(&self) -> Box<dyn Planner> {
-        self.planner_named(&self.cfg.base)
+    /// What decides a rollout after its first decision: the base planner,
+    /// or the base search on the rollout's world.
+    fn driver(&self) -> Driver<'_, 'f> {
+        match &self.inner {
+            Some(inner) => Driver::Search(inner),
+            None => Driver::Planner(self.planner_named(&self.cfg.base)),
+        }
+    }
+
+    /// The base's proposal at `view`, its search rolling out in `world`.
+    fn propose(&self, view: &PlannerView<'_>, world: &ExplorationEnv) -> Decision {
+        self.driver().decide(world, view)
     }
 
     /// The base planner or one of the starts (checked in
@@ -542,11 +591,11 @@ impl<'f> RolloutTeacher<'f> {
                 1.0 - start_coverage,
             ),
         };
-        let mut base = self.base();
+        let mut base = self.driver();
         let mut goals: Vec<_> = decision.iter().map(|g| g.target).collect();
         // The frontier each robot keeps (`commit`, or `hold` for a robot off
         // the base's proposal): where its goal was.
-        let proposal = self.cfg.hold.then(|| self.base().decide(&sim.view(false)));
+        let proposal = self.cfg.hold.then(|| self.propose(&sim.view(false), &sim));
         let mut kept: Vec<Option<WorldPoint>> = decision
             .iter()
             .enumerate()
@@ -598,7 +647,7 @@ impl<'f> RolloutTeacher<'f> {
                 return score + (target - coverage) * limit;
             }
             let view = sim.view(false);
-            goals = base.decide(&view).iter().map(|g| g.target).collect();
+            goals = base.decide(&sim, &view).iter().map(|g| g.target).collect();
             for (r, kept) in kept.iter_mut().enumerate() {
                 if let Some(at) = *kept {
                     *kept = kept_frontier(&view, r, at);
@@ -719,14 +768,18 @@ impl<'f> RolloutTeacher<'f> {
     }
 
     /// The base proposal for `view`, unscored (`rollouts == 0`): the advice
-    /// when the world to search in could not be built.
+    /// when the world to search in could not be built. A base search has
+    /// no world either: its own base proposes.
     pub fn unscored(&self, view: &PlannerView<'_>) -> Advice {
-        Advice {
-            robots: Vec::new(),
-            base_score: 0.0,
-            score: 0.0,
-            rollouts: 0,
-            decision: self.base().decide(view),
+        match &self.inner {
+            Some(inner) => inner.unscored(view),
+            None => Advice {
+                robots: Vec::new(),
+                base_score: 0.0,
+                score: 0.0,
+                rollouts: 0,
+                decision: self.planner_named(&self.cfg.base).decide(view),
+            },
         }
     }
 
@@ -741,7 +794,11 @@ impl<'f> RolloutTeacher<'f> {
     /// [`RolloutTeacher::search`] with every trial scored over `worlds`
     /// ([`RolloutTeacher::score`]; at least one, all with `view`'s robots).
     pub fn search_in(&self, view: &PlannerView<'_>, worlds: &[ExplorationEnv]) -> Advice {
-        let mut decision = self.base().decide(view);
+        // A base search proposes from the first world.
+        let mut decision = match worlds.first() {
+            Some(world) => self.propose(view, world),
+            None => return self.unscored(view),
+        };
         // No world (none is ever passed): no drive to add.
         let step_m = worlds.first().map_or(0.0, |w| w.motion().step_m);
         let cap = self.search_rollout_steps(view, step_m);

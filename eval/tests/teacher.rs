@@ -1479,11 +1479,43 @@ fn a_teacher_rolls_out_a_search_as_its_base() {
     }
     assert!(advice.rollouts > 1, "the outer search tried candidates");
     assert!(advice.score <= advice.base_score);
-    let nested = TeacherConfig::for_row("rollout-rollout-hungarian").expect("a teacher row");
-    let e = RolloutTeacher::with_factory(nested, planner_config(), &factory)
+    let peek = TeacherConfig::for_row("rollout-peek-hungarian").expect("a teacher row");
+    let e = RolloutTeacher::with_factory(peek, planner_config(), &factory)
         .err()
-        .expect("a clairvoyant base");
+        .expect("a base that reads the ground truth");
     assert!(e.to_string().contains("ground truth"), "{e}");
+}
+
+/// A `rollout-` base is that search on the world each rollout runs in:
+/// `rollout-rollout-hungarian` proposes what `rollout-hungarian` advises at
+/// the state, and never scores worse than that proposal.
+#[test]
+fn a_rollout_base_searches_the_world_each_rollout_runs_in() {
+    let a = env(SizeClass::Small, 2, 3);
+    let outer_cfg = TeacherConfig {
+        candidates: 1,
+        rollout_steps: 20,
+        ..TeacherConfig::for_row("rollout-rollout-hungarian").expect("a teacher row")
+    };
+    let outer = RolloutTeacher::new(outer_cfg, planner_config()).expect("teacher");
+    let inner = RolloutTeacher::new(
+        TeacherConfig::for_row("rollout-hungarian").expect("a teacher row"),
+        planner_config(),
+    )
+    .expect("teacher");
+    let view = a.view(false);
+    let proposal = inner.advise(&a).decision;
+    let advice = outer.advise(&a);
+    assert_eq!(advice.robots.len(), proposal.len());
+    for (r, goal) in proposal.iter().enumerate() {
+        let proposed = advice.robots[r].proposal.map(|c| view.clusters[c].id);
+        assert_eq!(
+            proposed, goal.cluster,
+            "robot {r}: the proposal is the inner search's"
+        );
+    }
+    assert!(advice.rollouts > 1, "the outer search tried candidates");
+    assert!(advice.score <= advice.base_score);
 }
 
 /// A planner service's step is its newest pose sequence number, far past
