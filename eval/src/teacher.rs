@@ -799,8 +799,7 @@ impl<'f> RolloutTeacher<'f> {
             Some(world) => self.propose(view, world),
             None => return self.unscored(view),
         };
-        // No world (none is ever passed): no drive to add.
-        let step_m = worlds.first().map_or(0.0, |w| w.motion().step_m);
+        let step_m = worlds[0].motion().step_m;
         let cap = self.search_rollout_steps(view, step_m);
         let score = |d: &Decision| self.score_capped(worlds, d, cap);
         let base_score = score(&decision);

@@ -1448,7 +1448,6 @@ fn a_search_factory_applies_its_teacher_settings_to_every_search() {
 /// the base, and a search on the ground truth is no base at all.
 #[test]
 fn a_teacher_rolls_out_a_search_as_its_base() {
-    use aim_planners::Planner;
     let (_world, _starts, cfg, a) = first_scans();
     let row = "rollout-lookahead-hungarian";
     assert_eq!(aim_eval::innermost_base(row), "hungarian");
@@ -1468,17 +1467,7 @@ fn a_teacher_rolls_out_a_search_as_its_base() {
         .create("lookahead-hungarian", planner_config())
         .expect("the inner search")
         .decide(&a.view(false));
-    let view = a.view(false);
-    assert_eq!(advice.robots.len(), inner.len());
-    for (r, goal) in inner.iter().enumerate() {
-        let proposed = advice.robots[r].proposal.map(|c| view.clusters[c].id);
-        assert_eq!(
-            proposed, goal.cluster,
-            "robot {r}: the proposal is the search's"
-        );
-    }
-    assert!(advice.rollouts > 1, "the outer search tried candidates");
-    assert!(advice.score <= advice.base_score);
+    assert_searched_from(&advice, &a.view(false), &inner);
     let peek = TeacherConfig::for_row("rollout-peek-hungarian").expect("a teacher row");
     let e = RolloutTeacher::with_factory(peek, planner_config(), &factory)
         .err()
@@ -1503,18 +1492,24 @@ fn a_rollout_base_searches_the_world_each_rollout_runs_in() {
         planner_config(),
     )
     .expect("teacher");
-    let view = a.view(false);
     let proposal = inner.advise(&a).decision;
-    let advice = outer.advise(&a);
+    assert_searched_from(&outer.advise(&a), &a.view(false), &proposal);
+}
+
+/// `advice`'s base proposal at `view` is `proposal` (robot by robot, the
+/// cluster each goal stands for), it tried candidates besides, and it
+/// scores no worse than the proposal.
+fn assert_searched_from(
+    advice: &aim_eval::Advice,
+    view: &aim_planners::PlannerView<'_>,
+    proposal: &aim_planners::Decision,
+) {
     assert_eq!(advice.robots.len(), proposal.len());
     for (r, goal) in proposal.iter().enumerate() {
         let proposed = advice.robots[r].proposal.map(|c| view.clusters[c].id);
-        assert_eq!(
-            proposed, goal.cluster,
-            "robot {r}: the proposal is the inner search's"
-        );
+        assert_eq!(proposed, goal.cluster, "robot {r}: the base's proposal");
     }
-    assert!(advice.rollouts > 1, "the outer search tried candidates");
+    assert!(advice.rollouts > 1, "the search tried candidates");
     assert!(advice.score <= advice.base_score);
 }
 
