@@ -14,6 +14,8 @@ enum Preset {
     Paper,
     /// The shipped recipe: the residual policy on CoScan, 40 DAgger rounds from the rollout teacher (half the decisions labelled, cosine learning rate), with the no-residual ablation and NCM trained alongside (about 90 minutes on 2 CPU cores).
     Teacher,
+    /// The residual policy on the search predict-coscan (the shipped predictor), 10 DAgger rounds from the clairvoyant search rollout-coscan, with NCM and the no-residual ablation alongside (about 30 minutes on 2 CPU cores).
+    Search,
 }
 
 #[derive(Args)]
@@ -72,6 +74,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         (None, Preset::Cpu) => TrainConfig::cpu(),
         (None, Preset::Paper) => TrainConfig::default(),
         (None, Preset::Teacher) => TrainConfig::teacher(),
+        (None, Preset::Search) => TrainConfig::search(),
     };
     if let Some(r) = args.dagger_rounds {
         cfg.dagger_rounds = r;

@@ -64,11 +64,17 @@ pub struct Policy {
     pub gain_predictor: Option<Arc<dyn aim_sim::OccupancyPredictor>>,
 }
 
-/// The occupancy predictor at `path` (the config field `field` names it).
+/// The occupancy predictor at `path` (the config field `field` names it),
+/// or the one in the binary when `path` is [`SHIPPED_PREDICTOR`].
 fn load_predictor(
     field: &str,
     path: &str,
 ) -> Result<Arc<dyn aim_sim::OccupancyPredictor>, PolicyError> {
+    if path == SHIPPED_PREDICTOR {
+        let shipped = crate::predict::MapPredictor::shipped()
+            .map_err(|e| PolicyError::Config(format!("{field} {path}: {e}")))?;
+        return Ok(Arc::new(shipped));
+    }
     let loaded = crate::predict::MapPredictor::load(Path::new(path)).map_err(|e| {
         let cwd = std::env::current_dir()
             .map(|d| d.display().to_string())
@@ -79,6 +85,12 @@ fn load_predictor(
     })?;
     Ok(Arc::new(loaded))
 }
+
+/// The name a model's `residual_predictor` or `gain_predictor` gives the
+/// predictor shipped in the binary ([`crate::predict::MapPredictor::shipped`])
+/// instead of a file's path: what a shipped model names, since its
+/// metadata travels inside the binary too.
+pub const SHIPPED_PREDICTOR: &str = "shipped";
 
 type Predictors = (
     Option<Arc<dyn aim_sim::OccupancyPredictor>>,

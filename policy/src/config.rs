@@ -50,7 +50,9 @@ pub struct NetConfig {
     pub residual_base: Option<String>,
     /// The occupancy predictor of a `predict-<planner>` residual base: the
     /// path of `aim predictor train`'s `predictor.safetensors` (relative
-    /// paths from the working directory), loaded with the policy.
+    /// paths from the working directory), or `"shipped"` for the predictor
+    /// in the binary ([`crate::checkpoint::SHIPPED_PREDICTOR`]); loaded
+    /// with the policy.
     pub residual_predictor: Option<String>,
     /// The robot and frontier self-attention layers score a pair with
     /// phi([k_j || q_i || d_ij]) on the straight-line distance between the
@@ -73,7 +75,8 @@ pub struct NetConfig {
     /// Each frontier node also carries its predicted information gain:
     /// ln(1 + the unknown area within `frontier_gain_radius_m` of its centre
     /// that this occupancy predictor (`aim predictor train`'s
-    /// `predictor.safetensors`, relative paths from the working directory)
+    /// `predictor.safetensors`, relative paths from the working directory;
+    /// `"shipped"`: the one in the binary)
     /// predicts free, m^2) / 5. It tells a dead end from a doorway, which
     /// the unknown area alone cannot (`None`: every model before session 16).
     pub gain_predictor: Option<String>,

@@ -187,18 +187,31 @@ fn the_untrained_residual_policy_is_its_base_planner() {
 
 /// The same with a search as the base: an untrained residual network on
 /// `lookahead-coscan`, and on `predict-coscan` with the session-14
-/// predictor, decides as that search planner (the first decisions of an
-/// episode; every decision runs the search).
+/// predictor named by its file or as `shipped` (the binary's), decides as
+/// that search planner (the first decisions of an episode; every decision
+/// runs the search).
 #[test]
 fn the_untrained_residual_policy_on_a_search_is_that_search() {
     let predictor = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../benchmarks/predictor/predictor.safetensors");
     let loaded: Arc<dyn aim_sim::OccupancyPredictor> =
         Arc::new(aim_policy::predict::MapPredictor::load(&predictor).expect("the predictor"));
-    for (base, with_predictor) in [("lookahead-coscan", false), ("predict-coscan", true)] {
+    let shipped: Arc<dyn aim_sim::OccupancyPredictor> =
+        Arc::new(aim_policy::predict::MapPredictor::shipped().expect("the shipped predictor"));
+    let file = predictor.display().to_string();
+    for (base, named, searched) in [
+        ("lookahead-coscan", None, None),
+        ("predict-coscan", Some(file.as_str()), Some(&loaded)),
+        // What a shipped model names: the predictor in the binary.
+        (
+            "predict-coscan",
+            Some(aim_policy::checkpoint::SHIPPED_PREDICTOR),
+            Some(&shipped),
+        ),
+    ] {
         let mut net = NetConfig::cpu();
         net.residual_base = Some(base.into());
-        net.residual_predictor = with_predictor.then(|| predictor.display().to_string());
+        net.residual_predictor = named.map(str::to_owned);
         let policy = Arc::new(Policy::init(ModelMeta::new(net), 3).expect("init"));
         let pc = PlannerConfig {
             seed: 5,
@@ -208,7 +221,7 @@ fn the_untrained_residual_policy_on_a_search_is_that_search() {
             base,
             pc,
             EnvConfig::default(),
-            with_predictor.then(|| Arc::clone(&loaded)),
+            searched.map(Arc::clone),
         )
         .expect("search");
         let mut residual = AimPlanner::new(Arc::clone(&policy), pc);

@@ -330,6 +330,31 @@ impl TrainConfig {
         }
     }
 
+    /// Two CPU cores, about 30 minutes: the residual policy on the search
+    /// `predict-coscan` with the shipped occupancy predictor, so the
+    /// untrained network is that search (16 % faster than CoScan, BENCHMARKS
+    /// "The powered evaluation of the search"), trained by DAgger from the
+    /// clairvoyant search (`rollout-coscan`: five candidates per robot,
+    /// scored by the area target on the ground truth). Ten rounds, the
+    /// learning rate on a cosine from 1e-3 to 1e-4 so that the corrections
+    /// stay small; NCM and the no-residual ablation alongside, as
+    /// [`Self::teacher`].
+    pub fn search() -> Self {
+        let mut cfg = Self::teacher();
+        cfg.net.residual_base = Some(format!("{}coscan", aim_eval::PREDICT_PREFIX));
+        cfg.net.residual_predictor = Some(crate::checkpoint::SHIPPED_PREDICTOR.into());
+        cfg.dagger_rounds = 10;
+        cfg.dagger_lr = 1e-3;
+        cfg.dagger_lr_final = Some(1e-4);
+        cfg.checkpoint_every = 1;
+        cfg.teacher.candidates = 5;
+        cfg.teacher.world = aim_eval::RolloutWorld::Truth;
+        cfg.teacher.target = Some(aim_eval::RolloutTarget::Area);
+        // The order of `benchmarks/train-search-residual/train.toml`.
+        cfg.companions.reverse();
+        cfg
+    }
+
     pub fn validate(&self) -> Result<(), PolicyError> {
         self.net.validate()?;
         for c in &self.companions {
