@@ -136,6 +136,12 @@ pub struct EvalArgs {
     /// above this probability.
     #[arg(long)]
     predictor_threshold: Option<f32>,
+    /// `predict-<planner>` rows believe the unknown space this far past the
+    /// predictor's band free (the optimistic imagination past the
+    /// prediction), metres; give `--imagined-horizon-m` as the predictor's
+    /// horizon plus this for one pass.
+    #[arg(long)]
+    optimistic_beyond_m: Option<f64>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,
     /// Go on with the run in --out: its journal (`episodes.jsonl`, every
@@ -187,7 +193,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             hold: args.teacher_hold.then_some(true),
             keep_last: args.teacher_keep_last.then_some(true),
         },
-        predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
+        predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?
+            .map(|p| match args.optimistic_beyond_m {
+                None => Ok(p),
+                Some(m) => aim_sim::OptimisticBeyond::new(p, m).map(|o| {
+                    std::sync::Arc::new(o) as std::sync::Arc<dyn aim_sim::OccupancyPredictor>
+                }),
+            })
+            .transpose()?,
     };
     // A row whose base is itself a search (`rollout-predict-coscan`: the
     // clairvoyant search rolling out the deployable one, a step of policy

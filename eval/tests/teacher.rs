@@ -1076,6 +1076,60 @@ impl aim_sim::OccupancyPredictor for Fixed {
     }
 }
 
+/// Past the band of the predictor it wraps, `OptimisticBeyond` believes
+/// unknown space free: on an optimist it is the optimistic imagination of
+/// the longer horizon, and on a perfect predictor it keeps every cell the
+/// peek calls free and adds free cells past the predictor's band. A band
+/// that is not positive is refused.
+#[test]
+fn past_the_prediction_the_optimistic_band_is_free() {
+    use aim_mapping::CellState;
+    let (world, _starts, _cfg, a) = first_scans();
+    let h = TeacherConfig::default().imagined_horizon_m;
+    let beyond_m = 1.5;
+    let n = truly_free(&world).len();
+    let wrap = |inner: Fixed| {
+        aim_sim::OptimisticBeyond::new(Arc::new(inner), beyond_m).expect("a positive band")
+    };
+    let optimist = wrap(Fixed::new(vec![true; n]));
+    assert_eq!(
+        aim_sim::OccupancyPredictor::horizon_m(&optimist),
+        h + beyond_m
+    );
+    assert_eq!(
+        a.predicted(h + beyond_m, &optimist)
+            .expect("predicted")
+            .world()
+            .truth,
+        a.imagined(h + beyond_m).expect("imagined").world().truth
+    );
+    let perfect = wrap(Fixed::new(truly_free(&world)));
+    let believed = a.predicted(h + beyond_m, &perfect).expect("predicted");
+    let believed = believed.world().truth.cells();
+    let peek = a.peeked(h).expect("peeked");
+    let peek = peek.world().truth.cells();
+    let joint = a.view(false).joint;
+    let band = aim_sim::imagined_band(joint, h);
+    let mut past = 0;
+    for i in 0..n {
+        if peek[i] == CellState::Free {
+            assert_eq!(believed[i], CellState::Free, "cell {i} the peek sees free");
+        }
+        let outside = band[i] == u32::MAX && joint.cells()[i] == CellState::Unknown;
+        if outside && believed[i] == CellState::Free {
+            past += 1;
+        }
+    }
+    assert!(past > 0, "no free cell past the predictor's band");
+    for bad in [0.0, -1.0, f64::NAN] {
+        let Err(e) = aim_sim::OptimisticBeyond::new(Arc::new(Fixed::new(vec![true; n])), bad)
+        else {
+            panic!("a band of {bad} m was accepted");
+        };
+        assert!(e.to_string().contains("positive"), "{e}");
+    }
+}
+
 /// The predicted world is the peek with a perfect predictor and the
 /// optimistic imagination with one that calls everything free, also past
 /// the predictor's own horizon (predicted in passes); a prediction of the

@@ -97,6 +97,74 @@ impl OccupancyPredictor for RememberLast {
     }
 }
 
+/// A predictor that believes every unknown cell past `inner`'s band free,
+/// out to `beyond_m` further: the learned prediction where it reaches, and
+/// the optimistic imagination past it, so a search on the predicted world
+/// sees room to explore past the prediction instead of the walls a
+/// predicted world ends in. Its horizon is `inner`'s plus `beyond_m`; a
+/// predicted world of that horizon is one pass.
+#[derive(Debug)]
+pub struct OptimisticBeyond {
+    inner: Arc<dyn OccupancyPredictor>,
+    beyond_m: f64,
+    name: String,
+}
+
+impl OptimisticBeyond {
+    /// `beyond_m` must be positive and finite.
+    pub fn new(inner: Arc<dyn OccupancyPredictor>, beyond_m: f64) -> Result<Self, SimError> {
+        if !(beyond_m.is_finite() && beyond_m > 0.0) {
+            return Err(SimError::Prediction(format!(
+                "the optimistic band past a prediction must be positive, not {beyond_m} m"
+            )));
+        }
+        let name = format!("{} + {beyond_m} m optimistic", inner.name());
+        Ok(Self {
+            inner,
+            beyond_m,
+            name,
+        })
+    }
+
+    /// `inner`'s answer (flags or probabilities) with every unknown cell
+    /// outside its band set to `free`.
+    fn past_band<T: Copy>(&self, joint: &OccupancyGrid, mut answer: Vec<T>, free: T) -> Vec<T> {
+        let depth = imagined_band(joint, self.inner.horizon_m());
+        for ((a, &d), &c) in answer.iter_mut().zip(&depth).zip(joint.cells()) {
+            if d == u32::MAX && c == CellState::Unknown {
+                *a = free;
+            }
+        }
+        answer
+    }
+}
+
+impl OccupancyPredictor for OptimisticBeyond {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn horizon_m(&self) -> f64 {
+        self.inner.horizon_m() + self.beyond_m
+    }
+
+    fn resolution_m(&self) -> f64 {
+        self.inner.resolution_m()
+    }
+
+    fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
+        let free = self.inner.predict_free(joint)?;
+        check_answer(&*self.inner, "flags", free.len(), joint)?;
+        Ok(self.past_band(joint, free, true))
+    }
+
+    fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
+        let p = self.inner.free_probability(joint)?;
+        check_answer(&*self.inner, "probabilities", p.len(), joint)?;
+        Ok(self.past_band(joint, p, 1.0))
+    }
+}
+
 /// The thresholds of `worlds` predicted worlds: the midpoints `(j + 1/2) /
 /// worlds` of equal strata of [0, 1]. A world keeps the cells whose free
 /// probability is above its threshold, so the worlds are a stratified

@@ -19,7 +19,10 @@ pub mod sensor;
 pub mod sim;
 pub mod world;
 
-pub use belief::{band_through, imagined_band, world_thresholds, OccupancyPredictor, RememberLast};
+pub use belief::{
+    band_through, imagined_band, world_thresholds, OccupancyPredictor, OptimisticBeyond,
+    RememberLast,
+};
 pub use env::{check_imagined_horizon, EnvBatch, EnvConfig, ExplorationEnv, StepOutcome};
 pub use error::SimError;
 pub use horizon::HorizonTracker;
