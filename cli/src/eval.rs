@@ -137,11 +137,19 @@ pub struct EvalArgs {
     #[arg(long)]
     predictor_threshold: Option<f32>,
     /// `predict-<planner>` rows believe the unknown space this far past the
-    /// predictor's band free (the optimistic imagination past the
-    /// prediction), metres; give `--imagined-horizon-m` as the predictor's
-    /// horizon plus this for one pass.
+    /// predictor's band as `--beyond-predictor` predicts it, or free
+    /// without one (the optimistic imagination past the prediction),
+    /// metres; give `--imagined-horizon-m` as the predictor's horizon plus
+    /// this for one pass.
     #[arg(long)]
-    optimistic_beyond_m: Option<f64>,
+    beyond_m: Option<f64>,
+    /// The occupancy predictor past the band (`--beyond-m`): one trained
+    /// for a wider band, such as benchmarks/predictor-6m.
+    #[arg(long, requires = "beyond_m")]
+    beyond_predictor: Option<PathBuf>,
+    /// Replaces `--beyond-predictor`'s own threshold.
+    #[arg(long, requires = "beyond_predictor")]
+    beyond_threshold: Option<f32>,
     #[arg(long, default_value = "aim-eval")]
     out: PathBuf,
     /// Go on with the run in --out: its journal (`episodes.jsonl`, every
@@ -193,14 +201,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             hold: args.teacher_hold.then_some(true),
             keep_last: args.teacher_keep_last.then_some(true),
         },
-        predictor: crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?
-            .map(|p| match args.optimistic_beyond_m {
-                None => Ok(p),
-                Some(m) => aim_sim::OptimisticBeyond::new(p, m).map(|o| {
-                    std::sync::Arc::new(o) as std::sync::Arc<dyn aim_sim::OccupancyPredictor>
-                }),
-            })
-            .transpose()?,
+        predictor: beyond_band(
+            crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
+            &args,
+        )?,
     };
     // A row whose base is itself a search (`rollout-predict-coscan`: the
     // clairvoyant search rolling out the deployable one, a step of policy
@@ -276,4 +280,26 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The run's predictor, joined past its band to `--beyond-predictor`'s
+/// answer (or to free space) when `--beyond-m` is given.
+fn beyond_band(
+    predictor: Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>,
+    args: &EvalArgs,
+) -> anyhow::Result<Option<std::sync::Arc<dyn aim_sim::OccupancyPredictor>>> {
+    let (Some(inner), Some(m)) = (predictor.clone(), args.beyond_m) else {
+        return Ok(predictor);
+    };
+    let joined = match args.beyond_predictor.as_deref() {
+        None => aim_sim::BeyondBand::optimistic(inner, m)?,
+        Some(path) => {
+            // A build without the learned predictor refuses the path itself.
+            let outer = crate::planners::predictor(Some(path), args.beyond_threshold)?.ok_or_else(
+                || anyhow::anyhow!("--beyond-predictor {}: not loaded", path.display()),
+            )?;
+            aim_sim::BeyondBand::with_outer(inner, outer, m)?
+        }
+    };
+    Ok(Some(std::sync::Arc::new(joined)))
 }

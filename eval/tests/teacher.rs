@@ -1076,11 +1076,13 @@ impl aim_sim::OccupancyPredictor for Fixed {
     }
 }
 
-/// Past the band of the predictor it wraps, `OptimisticBeyond` believes
-/// unknown space free: on an optimist it is the optimistic imagination of
-/// the longer horizon, and on a perfect predictor it keeps every cell the
-/// peek calls free and adds free cells past the predictor's band. A band
-/// that is not positive is refused.
+/// Past the band of the predictor it wraps, `BeyondBand::optimistic`
+/// believes unknown space free: on an optimist it is the optimistic
+/// imagination of the longer horizon, and on a perfect predictor it keeps
+/// every cell the peek calls free and adds free cells past the predictor's
+/// band. With an outer predictor that calls everything free it is the
+/// same; an outer predictor that does not reach, or a band that is not
+/// positive, is refused.
 #[test]
 fn past_the_prediction_the_optimistic_band_is_free() {
     use aim_mapping::CellState;
@@ -1089,7 +1091,7 @@ fn past_the_prediction_the_optimistic_band_is_free() {
     let beyond_m = 1.5;
     let n = truly_free(&world).len();
     let wrap = |inner: Fixed| {
-        aim_sim::OptimisticBeyond::new(Arc::new(inner), beyond_m).expect("a positive band")
+        aim_sim::BeyondBand::optimistic(Arc::new(inner), beyond_m).expect("a positive band")
     };
     let optimist = wrap(Fixed::new(vec![true; n]));
     assert_eq!(
@@ -1121,8 +1123,36 @@ fn past_the_prediction_the_optimistic_band_is_free() {
         }
     }
     assert!(past > 0, "no free cell past the predictor's band");
+    // Another predictor past the band: one that calls everything free is
+    // the optimistic band, and one that does not reach is refused.
+    let far_optimist = Fixed {
+        horizon_m: h + beyond_m,
+        ..Fixed::new(vec![true; n])
+    };
+    let joined = aim_sim::BeyondBand::with_outer(
+        Arc::new(Fixed::new(truly_free(&world))),
+        Arc::new(far_optimist),
+        beyond_m,
+    )
+    .expect("an outer predictor that reaches");
+    assert_eq!(
+        a.predicted(h + beyond_m, &joined)
+            .expect("predicted")
+            .world()
+            .truth
+            .cells(),
+        believed
+    );
+    let Err(e) = aim_sim::BeyondBand::with_outer(
+        Arc::new(Fixed::new(vec![true; n])),
+        Arc::new(Fixed::new(vec![true; n])),
+        beyond_m,
+    ) else {
+        panic!("an outer predictor short of the band was accepted");
+    };
+    assert!(e.to_string().contains("short of"), "{e}");
     for bad in [0.0, -1.0, f64::NAN] {
-        let Err(e) = aim_sim::OptimisticBeyond::new(Arc::new(Fixed::new(vec![true; n])), bad)
+        let Err(e) = aim_sim::BeyondBand::optimistic(Arc::new(Fixed::new(vec![true; n])), bad)
         else {
             panic!("a band of {bad} m was accepted");
         };

@@ -97,49 +97,89 @@ impl OccupancyPredictor for RememberLast {
     }
 }
 
-/// A predictor that believes every unknown cell past `inner`'s band free,
-/// out to `beyond_m` further: the learned prediction where it reaches, and
-/// the optimistic imagination past it, so a search on the predicted world
-/// sees room to explore past the prediction instead of the walls a
-/// predicted world ends in. Its horizon is `inner`'s plus `beyond_m`; a
-/// predicted world of that horizon is one pass.
+/// Two beliefs joined at the band of `inner`: `inner`'s prediction where
+/// it reaches, and past it, out to `beyond_m` further, either the
+/// optimistic imagination (every unknown cell free, [`Self::optimistic`]) or
+/// another predictor's answer ([`Self::with_outer`], e.g. one trained for a
+/// wider band), so a search on the predicted world sees past the walls a
+/// predicted world otherwise ends in. Its horizon is `inner`'s plus
+/// `beyond_m`; a predicted world of that horizon is one pass.
 #[derive(Debug)]
-pub struct OptimisticBeyond {
+pub struct BeyondBand {
     inner: Arc<dyn OccupancyPredictor>,
+    /// `None`: optimistic.
+    outer: Option<Arc<dyn OccupancyPredictor>>,
     beyond_m: f64,
     name: String,
 }
 
-impl OptimisticBeyond {
-    /// `beyond_m` must be positive and finite.
-    pub fn new(inner: Arc<dyn OccupancyPredictor>, beyond_m: f64) -> Result<Self, SimError> {
-        if !(beyond_m.is_finite() && beyond_m > 0.0) {
+impl BeyondBand {
+    /// Free past `inner`'s band; `beyond_m` must be positive and finite.
+    pub fn optimistic(inner: Arc<dyn OccupancyPredictor>, beyond_m: f64) -> Result<Self, SimError> {
+        Self::new(inner, None, beyond_m)
+    }
+
+    /// `outer`'s answer past `inner`'s band: `outer` must read `inner`'s
+    /// grid and reach `beyond_m` past `inner`'s horizon.
+    pub fn with_outer(
+        inner: Arc<dyn OccupancyPredictor>,
+        outer: Arc<dyn OccupancyPredictor>,
+        beyond_m: f64,
+    ) -> Result<Self, SimError> {
+        if (outer.resolution_m() - inner.resolution_m()).abs() > 1e-9 {
             return Err(SimError::Prediction(format!(
-                "the optimistic band past a prediction must be positive, not {beyond_m} m"
+                "{} reads a {} m grid, {} a {} m one",
+                outer.name(),
+                outer.resolution_m(),
+                inner.name(),
+                inner.resolution_m()
             )));
         }
-        let name = format!("{} + {beyond_m} m optimistic", inner.name());
+        if outer.horizon_m() + 1e-9 < inner.horizon_m() + beyond_m {
+            return Err(SimError::Prediction(format!(
+                "{} predicts {} m past the frontiers, short of {} m + {beyond_m} m",
+                outer.name(),
+                outer.horizon_m(),
+                inner.horizon_m()
+            )));
+        }
+        Self::new(inner, Some(outer), beyond_m)
+    }
+
+    fn new(
+        inner: Arc<dyn OccupancyPredictor>,
+        outer: Option<Arc<dyn OccupancyPredictor>>,
+        beyond_m: f64,
+    ) -> Result<Self, SimError> {
+        if !(beyond_m.is_finite() && beyond_m > 0.0) {
+            return Err(SimError::Prediction(format!(
+                "the band past a prediction must be positive, not {beyond_m} m"
+            )));
+        }
+        let past = outer.as_ref().map_or("optimistic", |o| o.name());
+        let name = format!("{}, then {beyond_m} m {past}", inner.name());
         Ok(Self {
             inner,
+            outer,
             beyond_m,
             name,
         })
     }
 
     /// `inner`'s answer (flags or probabilities) with every unknown cell
-    /// outside its band set to `free`.
-    fn past_band<T: Copy>(&self, joint: &OccupancyGrid, mut answer: Vec<T>, free: T) -> Vec<T> {
+    /// outside its band taken from `past`.
+    fn join<T: Copy>(&self, joint: &OccupancyGrid, mut answer: Vec<T>, past: &[T]) -> Vec<T> {
         let depth = imagined_band(joint, self.inner.horizon_m());
-        for ((a, &d), &c) in answer.iter_mut().zip(&depth).zip(joint.cells()) {
-            if d == u32::MAX && c == CellState::Unknown {
-                *a = free;
+        for (i, a) in answer.iter_mut().enumerate() {
+            if depth[i] == u32::MAX && joint.cells()[i] == CellState::Unknown {
+                *a = past[i];
             }
         }
         answer
     }
 }
 
-impl OccupancyPredictor for OptimisticBeyond {
+impl OccupancyPredictor for BeyondBand {
     fn name(&self) -> &str {
         &self.name
     }
@@ -155,13 +195,29 @@ impl OccupancyPredictor for OptimisticBeyond {
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
         let free = self.inner.predict_free(joint)?;
         check_answer(&*self.inner, "flags", free.len(), joint)?;
-        Ok(self.past_band(joint, free, true))
+        let past = match &self.outer {
+            None => vec![true; free.len()],
+            Some(o) => {
+                let past = o.predict_free(joint)?;
+                check_answer(&**o, "flags", past.len(), joint)?;
+                past
+            }
+        };
+        Ok(self.join(joint, free, &past))
     }
 
     fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
         let p = self.inner.free_probability(joint)?;
         check_answer(&*self.inner, "probabilities", p.len(), joint)?;
-        Ok(self.past_band(joint, p, 1.0))
+        let past = match &self.outer {
+            None => vec![1.0; p.len()],
+            Some(o) => {
+                let past = o.free_probability(joint)?;
+                check_answer(&**o, "probabilities", past.len(), joint)?;
+                past
+            }
+        };
+        Ok(self.join(joint, p, &past))
     }
 }
 

@@ -20,8 +20,7 @@ pub mod sim;
 pub mod world;
 
 pub use belief::{
-    band_through, imagined_band, world_thresholds, OccupancyPredictor, OptimisticBeyond,
-    RememberLast,
+    band_through, imagined_band, world_thresholds, BeyondBand, OccupancyPredictor, RememberLast,
 };
 pub use env::{check_imagined_horizon, EnvBatch, EnvConfig, ExplorationEnv, StepOutcome};
 pub use error::SimError;
