@@ -378,3 +378,16 @@ fn a_gated_run_starts_from_an_ncm_model_with_another_models_map_encoder() {
         .expect("refused");
     assert!(err.to_string().contains("init_map_encoder"), "{err}");
 }
+
+/// `aim train --preset search` is the run recorded in
+/// `benchmarks/train-search-residual` (BENCHMARKS "The paper's network on
+/// the search"), and it is a valid config.
+#[test]
+fn the_search_preset_is_the_recorded_run() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../benchmarks/train-search-residual/train.toml");
+    let text = std::fs::read_to_string(&path).expect("the run's train.toml");
+    let run: TrainConfig = toml::from_str(&text).expect("it parses");
+    assert_eq!(run, TrainConfig::search());
+    TrainConfig::search().validate().expect("a valid config");
+}
