@@ -139,8 +139,8 @@ pub struct EvalArgs {
     /// `predict-<planner>` rows believe the unknown space this far past the
     /// predictor's band as `--beyond-predictor` predicts it, or free
     /// without one (the optimistic imagination past the prediction),
-    /// metres; give `--imagined-horizon-m` as the predictor's horizon plus
-    /// this for one pass.
+    /// metres; the rows then predict out to the predictor's horizon plus
+    /// this, in one pass, unless `--imagined-horizon-m` says otherwise.
     #[arg(long)]
     beyond_m: Option<f64>,
     /// The occupancy predictor past the band (`--beyond-m`): one trained
@@ -177,6 +177,15 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ..EnvConfig::default()
     };
     env.validate()?;
+    let predictor = beyond_band(
+        crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
+        &args,
+    )?;
+    // With a band past the prediction, the rows predict out to its end in
+    // one pass unless told otherwise.
+    let imagined_horizon_m = args
+        .imagined_horizon_m
+        .or_else(|| args.beyond_m.and(predictor.as_ref().map(|p| p.horizon_m())));
     let opts = EvalOptions {
         planners: planners.clone(),
         map_sets,
@@ -186,7 +195,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         env,
         planner: PlannerConfig::default(),
         teacher: aim_eval::TeacherOverrides {
-            imagined_horizon_m: args.imagined_horizon_m,
+            imagined_horizon_m,
             candidates: args.teacher_candidates,
             passes: args.teacher_passes,
             predicted_worlds: args.predicted_worlds,
@@ -201,10 +210,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             hold: args.teacher_hold.then_some(true),
             keep_last: args.teacher_keep_last.then_some(true),
         },
-        predictor: beyond_band(
-            crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
-            &args,
-        )?,
+        predictor,
     };
     // A row whose base is itself a search (`rollout-predict-coscan`: the
     // clairvoyant search rolling out the deployable one, a step of policy
