@@ -54,7 +54,8 @@ pub struct EvalArgs {
     /// space is imagined free; `peek-<planner>` rows: the ground truth is
     /// revealed this far; `predict-<planner>` rows: the prediction is used
     /// this far, in passes past the predictor's own horizon; metres
-    /// (default: the sensor range, 3 m).
+    /// (default: the sensor range, 3 m; with `--beyond-m`, the end of the
+    /// joined band).
     #[arg(long)]
     imagined_horizon_m: Option<f64>,
     /// Teacher rows (`rollout-`, `lookahead-`, `peek-`, `predict-<planner>`):
@@ -147,7 +148,9 @@ pub struct EvalArgs {
     /// for a wider band, such as benchmarks/predictor-6m.
     #[arg(long, requires = "beyond_m")]
     beyond_predictor: Option<PathBuf>,
-    /// Replaces `--beyond-predictor`'s own threshold.
+    /// Replaces `--beyond-predictor`'s own threshold (with
+    /// `--predicted-worlds` above 1, each world's threshold applies to both
+    /// predictors instead).
     #[arg(long, requires = "beyond_predictor")]
     beyond_threshold: Option<f32>,
     #[arg(long, default_value = "aim-eval")]
@@ -183,9 +186,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     )?;
     // With a band past the prediction, the rows predict out to its end in
     // one pass unless told otherwise.
-    let imagined_horizon_m = args
-        .imagined_horizon_m
-        .or_else(|| args.beyond_m.and(predictor.as_ref().map(|p| p.horizon_m())));
+    let imagined_horizon_m = match args.beyond_m {
+        None => args.imagined_horizon_m,
+        Some(_) => {
+            beyond_rows(&planners, args.imagined_horizon_m.is_some())?;
+            args.imagined_horizon_m
+                .or_else(|| predictor.as_ref().map(|p| p.horizon_m()))
+        }
+    };
     let opts = EvalOptions {
         planners: planners.clone(),
         map_sets,
@@ -308,4 +316,27 @@ fn beyond_band(
         }
     };
     Ok(Some(std::sync::Arc::new(joined)))
+}
+
+/// `--beyond-m` needs a `predict-<planner>` row to read it, and its default
+/// horizon is for those rows alone: beside other search rows (which read
+/// the same `--imagined-horizon-m`) the horizon must be given.
+fn beyond_rows(planners: &[String], horizon_given: bool) -> anyhow::Result<()> {
+    use aim_eval::{LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX};
+    if !planners.iter().any(|p| p.starts_with(PREDICT_PREFIX)) {
+        anyhow::bail!("--beyond-m: no {PREDICT_PREFIX}<planner> row reads it");
+    }
+    let other = [TEACHER_PREFIX, LOOKAHEAD_PREFIX, PEEK_PREFIX];
+    if let Some(p) = planners
+        .iter()
+        .find(|p| other.iter().any(|o| p.starts_with(o)))
+    {
+        if !horizon_given {
+            anyhow::bail!(
+                "--beyond-m beside {p:?}: give --imagined-horizon-m, which every search row reads \
+                 (the default, the prediction's end, is for {PREDICT_PREFIX}<planner> rows alone)"
+            );
+        }
+    }
+    Ok(())
 }

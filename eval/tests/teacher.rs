@@ -1080,9 +1080,10 @@ impl aim_sim::OccupancyPredictor for Fixed {
 /// believes unknown space free: on an optimist it is the optimistic
 /// imagination of the longer horizon, and on a perfect predictor it keeps
 /// every cell the peek calls free and adds free cells past the predictor's
-/// band. With an outer predictor that calls everything free it is the
-/// same; an outer predictor that does not reach, or a band that is not
-/// positive, is refused.
+/// band, and keeps every wall of the band. With an outer predictor that
+/// calls everything free it is the same, by flags and by probabilities; an
+/// outer predictor that does not reach or reads another grid, or a band
+/// that is not positive, is refused.
 #[test]
 fn past_the_prediction_the_optimistic_band_is_free() {
     use aim_mapping::CellState;
@@ -1112,10 +1113,17 @@ fn past_the_prediction_the_optimistic_band_is_free() {
     let peek = peek.world().truth.cells();
     let joint = a.view(false).joint;
     let band = aim_sim::imagined_band(joint, h);
-    let mut past = 0;
+    let truth = world.truth.cells();
+    let (mut past, mut walls) = (0, 0);
     for i in 0..n {
         if peek[i] == CellState::Free {
             assert_eq!(believed[i], CellState::Free, "cell {i} the peek sees free");
+        }
+        // Inside the band the prediction is kept: no wall there turns free.
+        let inside = band[i] != u32::MAX && joint.cells()[i] == CellState::Unknown;
+        if inside && truth[i] != CellState::Free {
+            assert_ne!(believed[i], CellState::Free, "in-band wall {i}");
+            walls += 1;
         }
         let outside = band[i] == u32::MAX && joint.cells()[i] == CellState::Unknown;
         if outside && believed[i] == CellState::Free {
@@ -1123,8 +1131,11 @@ fn past_the_prediction_the_optimistic_band_is_free() {
         }
     }
     assert!(past > 0, "no free cell past the predictor's band");
-    // Another predictor past the band: one that calls everything free is
-    // the optimistic band, and one that does not reach is refused.
+    assert!(walls > 0, "no wall in the predictor's band");
+    // Another predictor past the band: one that calls everything free (and
+    // so disagrees with the perfect one inside the band) is the optimistic
+    // band, by flags and by probabilities; one that does not reach, or reads
+    // another grid, is refused.
     let far_optimist = Fixed {
         horizon_m: h + beyond_m,
         ..Fixed::new(vec![true; n])
@@ -1143,6 +1154,25 @@ fn past_the_prediction_the_optimistic_band_is_free() {
             .cells(),
         believed
     );
+    use aim_sim::OccupancyPredictor;
+    let p_joined = joined.free_probability(joint).expect("probabilities");
+    let p_optimistic = perfect.free_probability(joint).expect("probabilities");
+    assert_eq!(p_joined, p_optimistic);
+    let flags: Vec<bool> = p_joined.iter().map(|&p| p > 0.5).collect();
+    assert_eq!(flags, joined.predict_free(joint).expect("flags"));
+    let other_grid = Fixed {
+        resolution_m: 0.05,
+        horizon_m: h + beyond_m,
+        ..Fixed::new(vec![true; n])
+    };
+    let Err(e) = aim_sim::BeyondBand::with_outer(
+        Arc::new(Fixed::new(vec![true; n])),
+        Arc::new(other_grid),
+        beyond_m,
+    ) else {
+        panic!("an outer predictor of another grid was accepted");
+    };
+    assert!(e.to_string().contains("grid"), "{e}");
     let Err(e) = aim_sim::BeyondBand::with_outer(
         Arc::new(Fixed::new(vec![true; n])),
         Arc::new(Fixed::new(vec![true; n])),
