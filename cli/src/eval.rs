@@ -180,20 +180,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         ..EnvConfig::default()
     };
     env.validate()?;
+    if args.beyond_m.is_some() {
+        beyond_rows(&planners, args.imagined_horizon_m.is_some())?;
+    }
     let predictor = beyond_band(
         crate::planners::predictor(args.predictor.as_deref(), args.predictor_threshold)?,
         &args,
     )?;
     // With a band past the prediction, the rows predict out to its end in
     // one pass unless told otherwise.
-    let imagined_horizon_m = match args.beyond_m {
-        None => args.imagined_horizon_m,
-        Some(_) => {
-            beyond_rows(&planners, args.imagined_horizon_m.is_some())?;
-            args.imagined_horizon_m
-                .or_else(|| predictor.as_ref().map(|p| p.horizon_m()))
-        }
-    };
+    let imagined_horizon_m = args
+        .imagined_horizon_m
+        .or_else(|| args.beyond_m.and(predictor.as_ref().map(|p| p.horizon_m())));
     let opts = EvalOptions {
         planners: planners.clone(),
         map_sets,
@@ -322,15 +320,15 @@ fn beyond_band(
 /// horizon is for those rows alone: beside other search rows (which read
 /// the same `--imagined-horizon-m`) the horizon must be given.
 fn beyond_rows(planners: &[String], horizon_given: bool) -> anyhow::Result<()> {
-    use aim_eval::{LOOKAHEAD_PREFIX, PEEK_PREFIX, PREDICT_PREFIX, TEACHER_PREFIX};
-    if !planners.iter().any(|p| p.starts_with(PREDICT_PREFIX)) {
+    use aim_eval::{RolloutWorld, TeacherConfig, PREDICT_PREFIX};
+    let worlds: Vec<(&String, RolloutWorld)> = planners
+        .iter()
+        .filter_map(|p| Some((p, TeacherConfig::for_row(p)?.world)))
+        .collect();
+    if !worlds.iter().any(|(_, w)| *w == RolloutWorld::Predicted) {
         anyhow::bail!("--beyond-m: no {PREDICT_PREFIX}<planner> row reads it");
     }
-    let other = [TEACHER_PREFIX, LOOKAHEAD_PREFIX, PEEK_PREFIX];
-    if let Some(p) = planners
-        .iter()
-        .find(|p| other.iter().any(|o| p.starts_with(o)))
-    {
+    if let Some((p, _)) = worlds.iter().find(|(_, w)| *w != RolloutWorld::Predicted) {
         if !horizon_given {
             anyhow::bail!(
                 "--beyond-m beside {p:?}: give --imagined-horizon-m, which every search row reads \

@@ -166,16 +166,30 @@ impl BeyondBand {
         })
     }
 
-    /// `inner`'s answer (flags or probabilities) with every unknown cell
-    /// outside its band taken from `past`.
-    fn join<T: Copy>(&self, joint: &OccupancyGrid, mut answer: Vec<T>, past: &[T]) -> Vec<T> {
+    /// `inner`'s answer (`ask`: flags or probabilities, `what` for errors)
+    /// with every unknown cell outside its band taken from the outer
+    /// predictor's, or set to `free` without one.
+    fn join<T: Copy>(
+        &self,
+        joint: &OccupancyGrid,
+        what: &str,
+        free: T,
+        ask: impl Fn(&dyn OccupancyPredictor) -> Result<Vec<T>, SimError>,
+    ) -> Result<Vec<T>, SimError> {
+        let answer_of = |p: &dyn OccupancyPredictor| {
+            let answer = ask(p)?;
+            check_answer(p, what, answer.len(), joint)?;
+            Ok::<_, SimError>(answer)
+        };
+        let mut answer = answer_of(&*self.inner)?;
+        let past = self.outer.as_deref().map(answer_of).transpose()?;
         let depth = imagined_band(joint, self.inner.horizon_m());
         for (i, a) in answer.iter_mut().enumerate() {
             if depth[i] == u32::MAX && joint.cells()[i] == CellState::Unknown {
-                *a = past[i];
+                *a = past.as_ref().map_or(free, |p| p[i]);
             }
         }
-        answer
+        Ok(answer)
     }
 }
 
@@ -193,31 +207,11 @@ impl OccupancyPredictor for BeyondBand {
     }
 
     fn predict_free(&self, joint: &OccupancyGrid) -> Result<Vec<bool>, SimError> {
-        let free = self.inner.predict_free(joint)?;
-        check_answer(&*self.inner, "flags", free.len(), joint)?;
-        let past = match &self.outer {
-            None => vec![true; free.len()],
-            Some(o) => {
-                let past = o.predict_free(joint)?;
-                check_answer(&**o, "flags", past.len(), joint)?;
-                past
-            }
-        };
-        Ok(self.join(joint, free, &past))
+        self.join(joint, "flags", true, |p| p.predict_free(joint))
     }
 
     fn free_probability(&self, joint: &OccupancyGrid) -> Result<Vec<f32>, SimError> {
-        let p = self.inner.free_probability(joint)?;
-        check_answer(&*self.inner, "probabilities", p.len(), joint)?;
-        let past = match &self.outer {
-            None => vec![1.0; p.len()],
-            Some(o) => {
-                let past = o.free_probability(joint)?;
-                check_answer(&**o, "probabilities", past.len(), joint)?;
-                past
-            }
-        };
-        Ok(self.join(joint, p, &past))
+        self.join(joint, "probabilities", 1.0, |p| p.free_probability(joint))
     }
 }
 
