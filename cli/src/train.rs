@@ -16,6 +16,8 @@ enum Preset {
     Teacher,
     /// The residual policy on the search predict-coscan (the shipped predictor), 10 DAgger rounds from the clairvoyant search rollout-coscan, with NCM and the no-residual ablation alongside (about 30 minutes on 2 CPU cores).
     Search,
+    /// The residual policy on CoScan, 40 DAgger rounds from the search predict-coscan (it reads nothing privileged: the world the shipped predictor predicts), otherwise the teacher preset, with NCM and the no-residual ablation alongside (about an hour on 2 CPU cores).
+    Distill,
 }
 
 #[derive(Args)]
@@ -75,6 +77,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         (None, Preset::Paper) => TrainConfig::default(),
         (None, Preset::Teacher) => TrainConfig::teacher(),
         (None, Preset::Search) => TrainConfig::search(),
+        (None, Preset::Distill) => TrainConfig::distill(),
     };
     if let Some(r) = args.dagger_rounds {
         cfg.dagger_rounds = r;

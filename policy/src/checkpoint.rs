@@ -66,7 +66,7 @@ pub struct Policy {
 
 /// The occupancy predictor at `path` (the config field `field` names it),
 /// or the one in the binary when `path` is [`SHIPPED_PREDICTOR`].
-fn load_predictor(
+pub(crate) fn load_predictor(
     field: &str,
     path: &str,
 ) -> Result<Arc<dyn aim_sim::OccupancyPredictor>, PolicyError> {

@@ -391,3 +391,24 @@ fn the_search_preset_is_the_recorded_run() {
     assert_eq!(run, TrainConfig::search());
     TrainConfig::search().validate().expect("a valid config");
 }
+
+/// `aim train --preset distill` is the run recorded in
+/// `benchmarks/train-distill` (session 31), and the shipped predictor it
+/// names loads as the teacher's.
+#[test]
+fn the_distill_preset_is_the_recorded_run() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../benchmarks/train-distill/train.toml");
+    let text = std::fs::read_to_string(&path).expect("the run's train.toml");
+    let run: TrainConfig = toml::from_str(&text).expect("it parses");
+    assert_eq!(run, TrainConfig::distill());
+    let cfg = TrainConfig::distill();
+    cfg.validate().expect("a valid config");
+    assert_eq!(cfg.teacher.world, aim_eval::RolloutWorld::Predicted);
+    assert_eq!(
+        cfg.teacher_predictor.as_deref(),
+        Some(std::path::Path::new(
+            aim_policy::checkpoint::SHIPPED_PREDICTOR
+        ))
+    );
+}

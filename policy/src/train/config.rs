@@ -73,8 +73,9 @@ pub struct TrainConfig {
     /// name means the model). Unset: a classical base.
     pub teacher_model: Option<std::path::PathBuf>,
     /// The map predictor of a `teacher.world = "predicted"` teacher
-    /// (`aim predictor train`'s `predictor.safetensors`; required there and
-    /// refused elsewhere).
+    /// (`aim predictor train`'s `predictor.safetensors`, or `"shipped"`, the
+    /// predictor in the binary: [`crate::checkpoint::SHIPPED_PREDICTOR`];
+    /// required there and refused elsewhere).
     pub teacher_predictor: Option<std::path::PathBuf>,
     /// A new run starts the main network from these weights (the same
     /// network config, or with `net.map_gate` its NCM twin: see
@@ -352,6 +353,25 @@ impl TrainConfig {
         cfg.teacher.target = Some(aim_eval::RolloutTarget::Area);
         // The order of `benchmarks/train-search-residual/train.toml`.
         cfg.companions.reverse();
+        cfg
+    }
+
+    /// Two CPU cores, about an hour: the residual policy on CoScan, as
+    /// [`Self::teacher`] (the same 40 rounds), trained by DAgger from the search that reads
+    /// nothing privileged, `predict-coscan` (five candidates per robot,
+    /// scored by the area target in the world the shipped occupancy
+    /// predictor predicts from the joint map): its labels are a function of
+    /// what the robots know, which the clairvoyant teacher's are not, and
+    /// the network decides in milliseconds where the search takes a second.
+    /// Only the teacher differs from [`Self::teacher`]; NCM and the
+    /// no-residual ablation alongside.
+    pub fn distill() -> Self {
+        let mut cfg = Self::teacher();
+        cfg.checkpoint_every = 1;
+        cfg.teacher.candidates = 5;
+        cfg.teacher.world = aim_eval::RolloutWorld::Predicted;
+        cfg.teacher.target = Some(aim_eval::RolloutTarget::Area);
+        cfg.teacher_predictor = Some(crate::checkpoint::SHIPPED_PREDICTOR.into());
         cfg
     }
 

@@ -637,8 +637,10 @@ pub fn train(
         None => Box::new(aim_planners::Classical),
     };
     let teacher_predictor = match &cfg.teacher_predictor {
-        Some(path) => Some(Arc::new(crate::predict::MapPredictor::load(path)?)
-            as Arc<dyn aim_sim::OccupancyPredictor>),
+        Some(path) => Some(crate::checkpoint::load_predictor(
+            "teacher_predictor",
+            &path.to_string_lossy(),
+        )?),
         None => None,
     };
     let mut meta = policy.meta.clone();
