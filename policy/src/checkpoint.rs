@@ -32,6 +32,13 @@ pub struct ModelMeta {
     pub dagger_rounds_done: usize,
     /// The full training configuration.
     pub train: serde_json::Value,
+    /// When the network names [`SHIPPED_PREDICTOR`]: the digest of the
+    /// predictor the binary that saved it shipped
+    /// ([`crate::predict::MapPredictor::shipped_digest`]). A binary that ships
+    /// another predictor refuses the model instead of running it on a
+    /// predictor it was not trained with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shipped_predictor: Option<String>,
 }
 
 impl ModelMeta {
@@ -46,7 +53,15 @@ impl ModelMeta {
             ppo_rounds_done: 0,
             dagger_rounds_done: 0,
             train: serde_json::Value::Null,
+            shipped_predictor: None,
         }
+    }
+
+    /// Whether the network reads the predictor shipped in the binary.
+    pub fn names_shipped_predictor(&self) -> bool {
+        [&self.net.residual_predictor, &self.net.gain_predictor]
+            .iter()
+            .any(|p| p.as_deref() == Some(SHIPPED_PREDICTOR))
     }
 }
 
@@ -198,6 +213,15 @@ impl Policy {
                 meta.format
             )));
         }
+        if meta.names_shipped_predictor() {
+            let shipped = crate::predict::MapPredictor::shipped_digest();
+            if let Some(trained) = meta.shipped_predictor.as_deref().filter(|d| *d != shipped) {
+                return Err(PolicyError::Config(format!(
+                    "the model was trained with the shipped predictor {trained}, this binary ships {shipped}: \
+                     name the predictor file it was trained with in residual_predictor / gain_predictor"
+                )));
+            }
+        }
         let policy = Self::init(meta, 0)?;
         let tensors = candle_core::safetensors::load_buffer(weights, &Device::Cpu)?;
         let vars = policy
@@ -236,7 +260,11 @@ impl Policy {
         let tmp = weights.with_extension("safetensors.tmp");
         self.varmap.save(&tmp)?;
         let meta_tmp = weights.with_extension("json.tmp");
-        std::fs::write(&meta_tmp, serde_json::to_string_pretty(meta)?)?;
+        let mut meta = meta.clone();
+        if meta.names_shipped_predictor() {
+            meta.shipped_predictor = Some(crate::predict::MapPredictor::shipped_digest());
+        }
+        std::fs::write(&meta_tmp, serde_json::to_string_pretty(&meta)?)?;
         std::fs::rename(&tmp, weights)?;
         std::fs::rename(&meta_tmp, meta_path(weights))?;
         Ok(())

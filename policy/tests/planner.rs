@@ -365,3 +365,51 @@ fn a_gain_predictor_it_cannot_use_is_refused() {
         "{e}"
     );
 }
+
+/// A model naming the shipped predictor records that predictor's digest
+/// when it is saved, and a binary shipping another predictor refuses it
+/// (a digest that does not match); one saved before the digest existed
+/// still loads.
+#[test]
+fn a_model_on_the_shipped_predictor_records_which_one() {
+    let mut net = NetConfig::cpu();
+    net.residual_base = Some("predict-coscan".into());
+    net.residual_predictor = Some(aim_policy::checkpoint::SHIPPED_PREDICTOR.into());
+    let policy = Policy::init(ModelMeta::new(net), 3).expect("init");
+    let dir = std::env::temp_dir().join(format!("aim-shipped-digest-{}", std::process::id()));
+    let weights = dir.join("model.safetensors");
+    policy.save(&weights).expect("save");
+    let meta_file = aim_policy::checkpoint::meta_path(&weights);
+    let meta: ModelMeta =
+        serde_json::from_str(&std::fs::read_to_string(&meta_file).expect("meta")).expect("json");
+    let digest = aim_policy::predict::MapPredictor::shipped_digest();
+    assert!(
+        digest.starts_with("fnv1a64:") && digest.len() == 24,
+        "{digest}"
+    );
+    assert_eq!(meta.shipped_predictor.as_deref(), Some(digest.as_str()));
+    Policy::load(&weights).expect("the same predictor loads");
+
+    let mut other = meta.clone();
+    other.shipped_predictor = Some("fnv1a64:0000000000000000".into());
+    std::fs::write(&meta_file, serde_json::to_string(&other).expect("json")).expect("write");
+    let err = Policy::load(&weights)
+        .err()
+        .expect("another predictor is refused");
+    assert!(
+        err.to_string().contains("fnv1a64:0000000000000000"),
+        "{err}"
+    );
+
+    let mut older = meta;
+    older.shipped_predictor = None;
+    std::fs::write(&meta_file, serde_json::to_string(&older).expect("json")).expect("write");
+    Policy::load(&weights).expect("a model without the digest loads");
+    std::fs::remove_dir_all(&dir).ok();
+
+    // A model on a predictor file records nothing.
+    let mut net = NetConfig::cpu();
+    net.residual_base = Some("coscan".into());
+    let plain = Policy::init(ModelMeta::new(net), 3).expect("init");
+    assert!(!plain.meta.names_shipped_predictor());
+}

@@ -234,6 +234,18 @@ impl MapPredictor {
         Self::from_parts(SHIPPED_META, &tensors).map_err(err)
     }
 
+    /// The identity of the shipped predictor, weights and metadata: their
+    /// 64-bit FNV-1a digest, `"fnv1a64:<16 hex digits>"`. A model naming
+    /// `"shipped"` records it ([`crate::ModelMeta::shipped_predictor`]).
+    pub fn shipped_digest() -> String {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for &b in SHIPPED_WEIGHTS.iter().chain(SHIPPED_META.as_bytes()) {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        format!("fnv1a64:{h:016x}")
+    }
+
     /// The predictor of a metadata text and its tensors by name, or why not.
     fn from_parts(
         meta: &str,
