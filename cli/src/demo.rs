@@ -300,6 +300,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let fleet = "demo".to_owned();
     let keys = FleetKeys::new(RobotId::new(fleet.clone())?);
     let (mut listen, mut connect) = transport_configs(args.transport)?;
+    // The demo's iceoryx2 prefix is its own: declared before the children
+    // and the observer, it drops after them and takes the prefix's files
+    // off the host.
+    #[cfg(feature = "iceoryx2")]
+    let _prefix = (args.transport == TransportKind::Iceoryx2)
+        .then(|| aim_transport::Iceoryx2PrivatePrefix::new(&listen.iceoryx2.prefix));
     let world_spec = WorldSpec {
         map: args.map.clone(),
         size_class: args.size_class,

@@ -34,34 +34,13 @@ pub struct TestNet {
     /// Where [`write_config`](Self::write_config) puts files; removed when the
     /// last clone of this net is dropped.
     scratch: std::sync::Arc<tempfile::TempDir>,
-    /// Removes the iceoryx2 nodes this net's killed processes left, when the
-    /// last clone is dropped.
-    _dead_nodes: std::sync::Arc<DeadNodes>,
-}
-
-/// The iceoryx2 prefix of one test net. Nothing else opens a test's prefix
-/// again, so without this the nodes of the processes a test kills stay on
-/// the host, and every iceoryx2 transport's discovery walks them all (a
-/// thousand after a few dozen runs of the suites made a pass take 10-15 ms).
-#[derive(Debug)]
-struct DeadNodes {
-    kind: TransportKind,
-    prefix: String,
-}
-
-impl Drop for DeadNodes {
-    fn drop(&mut self) {
-        if self.kind != TransportKind::Iceoryx2 {
-            return;
-        }
-        let cfg = aim_transport::Iceoryx2Config {
-            prefix: self.prefix.clone(),
-            ..Default::default()
-        };
-        if let Err(e) = aim_transport::remove_dead_iceoryx2_nodes(&cfg) {
-            eprintln!("removing the dead iceoryx2 nodes of {}: {e}", self.prefix);
-        }
-    }
+    /// For an iceoryx2 net, removes what its prefix left on the host when
+    /// the last clone is dropped: nothing else opens a test's prefix again,
+    /// so without this the nodes of the processes a test kills stay, and
+    /// every iceoryx2 transport's discovery walks them all (a thousand
+    /// after a few dozen runs of the suites made a pass take 10-15 ms), and
+    /// each prefix leaves its node counter in `/dev/shm`.
+    _prefix: std::sync::Arc<Option<aim_transport::Iceoryx2PrivatePrefix>>,
 }
 
 impl TestNet {
@@ -72,10 +51,10 @@ impl TestNet {
         Self {
             kind,
             port: TransportConfig::free_loopback_port().unwrap_or(17447),
-            _dead_nodes: std::sync::Arc::new(DeadNodes {
-                kind,
-                prefix: iox_prefix.clone(),
-            }),
+            _prefix: std::sync::Arc::new(
+                (kind == TransportKind::Iceoryx2)
+                    .then(|| aim_transport::Iceoryx2PrivatePrefix::new(&iox_prefix)),
+            ),
             iox_prefix,
             scratch: std::sync::Arc::new(
                 tempfile::Builder::new()

@@ -340,6 +340,84 @@ fn iceoryx2_a_late_subscriber_gets_an_idle_publishers_history() {
     assert!(release(&mut publisher).success());
 }
 
+/// The files whose name holds `prefix`, in `/dev/shm` and under
+/// iceoryx2's root (`/tmp/iceoryx2`), where iceoryx2 keeps what a prefix owns.
+fn iceoryx2_files_of(prefix: &str) -> Vec<std::path::PathBuf> {
+    fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().contains(prefix) {
+                out.push(path.clone());
+            }
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                walk(&path, prefix, out);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        walk(std::path::Path::new(root), prefix, &mut out);
+    }
+    out
+}
+
+/// A test net's iceoryx2 prefix is private to it. While a process of the
+/// prefix lives, removing the prefix removes nothing; once its processes
+/// are killed, it removes their dead nodes and leaves none of the prefix's
+/// files on the host (iceoryx2 keeps the prefix's node counter otherwise).
+#[test]
+fn iceoryx2_a_private_prefix_leaves_nothing_on_the_host() {
+    use aim_transport::{remove_iceoryx2_prefix, Iceoryx2Config, Iceoryx2PrefixRemoval};
+    let net = TestNet::new(TransportKind::Iceoryx2);
+    let cfg = Iceoryx2Config {
+        prefix: net.iox_prefix.clone(),
+        ..Default::default()
+    };
+    let key = format!("conf/{}/alive/robot1", net.iox_prefix);
+    let token_cfg = net.write_config("token", &net.connector_toml());
+    let mut tokens: Vec<Proc> = ["a", "b"]
+        .iter()
+        .map(|t| {
+            let token = Proc::spawn(
+                t,
+                peer(&token_cfg).args(["token", "--key", &format!("{key}{t}")]),
+            )
+            .expect("spawn token");
+            token
+                .wait_line(WAIT, |l| l == "READY")
+                .expect("token ready");
+            token
+        })
+        .collect();
+    let files = iceoryx2_files_of(&net.iox_prefix);
+    assert!(!files.is_empty(), "a live prefix has files");
+    match remove_iceoryx2_prefix(&cfg) {
+        Ok(Iceoryx2PrefixRemoval::InUse { nodes }) => assert!(nodes >= 2, "{nodes} nodes"),
+        other => panic!("a live prefix is in use, got {other:?}"),
+    }
+    assert_eq!(
+        iceoryx2_files_of(&net.iox_prefix),
+        files,
+        "nothing removed while in use"
+    );
+    for token in &mut tokens {
+        token.kill9();
+    }
+    match remove_iceoryx2_prefix(&cfg) {
+        Ok(Iceoryx2PrefixRemoval::Removed { dead_nodes }) => {
+            assert!(dead_nodes >= 2, "{dead_nodes} dead nodes")
+        }
+        other => panic!("a prefix whose processes are gone is removed, got {other:?}"),
+    }
+    assert_eq!(
+        iceoryx2_files_of(&net.iox_prefix),
+        Vec::<std::path::PathBuf>::new()
+    );
+}
+
 /// One transport subscribes to a key and publishes on it, the publisher
 /// first: once a probe is heard, a burst of 500 (beyond the 64-sample
 /// buffer) reaches a handler that takes 200 µs a sample, in order and

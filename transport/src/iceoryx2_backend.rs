@@ -218,6 +218,83 @@ pub fn remove_dead_nodes(cfg: &Iceoryx2Config) -> Result<usize, TransportError> 
     Ok(removed)
 }
 
+/// What [`remove_prefix`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PrefixRemoval {
+    /// Nothing of the prefix is left: `dead_nodes` nodes of killed processes
+    /// were removed, and the prefix's node counter if there was one.
+    Removed { dead_nodes: usize },
+    /// `nodes` nodes of the prefix are alive (or not ours to judge): nothing
+    /// was removed.
+    InUse { nodes: usize },
+}
+
+/// Removes every file a prefix leaves on the host once its processes are
+/// gone: the resources of its dead nodes ([`remove_dead_nodes`]) and
+/// iceoryx2's node counter of the prefix (its `.global_mgmt` segment in
+/// shared memory, which iceoryx2 keeps on purpose so that a prefix opened
+/// again goes on counting). For a prefix private to the caller (a test
+/// net, the demo): iceoryx2 requires that no process uses the prefix, so
+/// while any of its nodes is not dead this removes nothing and says
+/// [`PrefixRemoval::InUse`]. A process that opens the prefix after that
+/// check is not seen; a shared prefix (`aim_` of a deployment) is never
+/// given to this.
+pub fn remove_prefix(cfg: &Iceoryx2Config) -> Result<PrefixRemoval, TransportError> {
+    let iox_config = iox_config(cfg)?;
+    let mut nodes = 0;
+    Node::<Svc>::list(&iox_config, |state| {
+        if !matches!(state, NodeState::Dead(_)) {
+            nodes += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ierr("cannot list nodes", e))?;
+    if nodes > 0 {
+        return Ok(PrefixRemoval::InUse { nodes });
+    }
+    let dead_nodes = remove_dead_nodes(cfg)?;
+    // SAFETY: no node of the prefix is alive (checked above), and the
+    // caller promises that no process opens the prefix again. (iceoryx2
+    // 0.10 offers this removal only in its hidden `testing` module.)
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&iox_config) }
+        .map_err(|e| ierr("cannot remove the node counter", e))?;
+    Ok(PrefixRemoval::Removed { dead_nodes })
+}
+
+/// A prefix private to its owner (a test net, the demo), removed with
+/// [`remove_prefix`] when this is dropped. Declare it before the
+/// transports and child processes of the prefix, so that it drops after
+/// them; if one is still alive then, nothing is removed and a warning
+/// says so.
+#[derive(Debug)]
+pub struct PrivatePrefix {
+    cfg: Iceoryx2Config,
+}
+
+impl PrivatePrefix {
+    pub fn new(prefix: &str) -> Self {
+        Self {
+            cfg: Iceoryx2Config {
+                prefix: prefix.to_owned(),
+                ..Default::default()
+            },
+        }
+    }
+}
+
+impl Drop for PrivatePrefix {
+    fn drop(&mut self) {
+        match remove_prefix(&self.cfg) {
+            Ok(PrefixRemoval::Removed { .. }) => {}
+            Ok(PrefixRemoval::InUse { nodes }) => tracing::warn!(
+                "iceoryx2 prefix {:?} left on the host: {nodes} of its nodes are alive",
+                self.cfg.prefix
+            ),
+            Err(e) => tracing::warn!("removing the iceoryx2 prefix {:?}: {e}", self.cfg.prefix),
+        }
+    }
+}
+
 impl Iceoryx2Transport {
     pub fn open(cfg: &Iceoryx2Config) -> Result<Self, TransportError> {
         let iox_config = iox_config(cfg)?;
