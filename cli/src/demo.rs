@@ -305,7 +305,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     // off the host.
     #[cfg(feature = "iceoryx2")]
     let _prefix = (args.transport == TransportKind::Iceoryx2)
-        .then(|| aim_transport::Iceoryx2PrivatePrefix::new(&listen.iceoryx2.prefix));
+        .then(|| aim_transport::Iceoryx2PrivatePrefix::new(&listen.iceoryx2));
     let world_spec = WorldSpec {
         map: args.map.clone(),
         size_class: args.size_class,

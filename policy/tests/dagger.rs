@@ -379,29 +379,31 @@ fn a_gated_run_starts_from_an_ncm_model_with_another_models_map_encoder() {
     assert!(err.to_string().contains("init_map_encoder"), "{err}");
 }
 
+/// The `train.toml` a run recorded in `benchmarks/<dir>`.
+fn recorded_run(dir: &str) -> TrainConfig {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../benchmarks")
+        .join(dir)
+        .join("train.toml");
+    let text = std::fs::read_to_string(&path).expect("the run's train.toml");
+    toml::from_str(&text).expect("it parses")
+}
+
 /// `aim train --preset search` is the run recorded in
 /// `benchmarks/train-search-residual` (BENCHMARKS "The paper's network on
 /// the search"), and it is a valid config.
 #[test]
 fn the_search_preset_is_the_recorded_run() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../benchmarks/train-search-residual/train.toml");
-    let text = std::fs::read_to_string(&path).expect("the run's train.toml");
-    let run: TrainConfig = toml::from_str(&text).expect("it parses");
-    assert_eq!(run, TrainConfig::search());
+    assert_eq!(recorded_run("train-search-residual"), TrainConfig::search());
     TrainConfig::search().validate().expect("a valid config");
 }
 
 /// `aim train --preset distill` is the run recorded in
-/// `benchmarks/train-distill` (session 31), and the shipped predictor it
-/// names loads as the teacher's.
+/// `benchmarks/train-distill` (session 31), a valid config, and its
+/// teacher searches the world of the predictor shipped in the binary.
 #[test]
 fn the_distill_preset_is_the_recorded_run() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../benchmarks/train-distill/train.toml");
-    let text = std::fs::read_to_string(&path).expect("the run's train.toml");
-    let run: TrainConfig = toml::from_str(&text).expect("it parses");
-    assert_eq!(run, TrainConfig::distill());
+    assert_eq!(recorded_run("train-distill"), TrainConfig::distill());
     let cfg = TrainConfig::distill();
     cfg.validate().expect("a valid config");
     assert_eq!(cfg.teacher.world, aim_eval::RolloutWorld::Predicted);

@@ -51,10 +51,12 @@ impl TestNet {
         Self {
             kind,
             port: TransportConfig::free_loopback_port().unwrap_or(17447),
-            _prefix: std::sync::Arc::new(
-                (kind == TransportKind::Iceoryx2)
-                    .then(|| aim_transport::Iceoryx2PrivatePrefix::new(&iox_prefix)),
-            ),
+            _prefix: std::sync::Arc::new((kind == TransportKind::Iceoryx2).then(|| {
+                aim_transport::Iceoryx2PrivatePrefix::new(&aim_transport::Iceoryx2Config {
+                    prefix: iox_prefix.clone(),
+                    ..Default::default()
+                })
+            })),
             iox_prefix,
             scratch: std::sync::Arc::new(
                 tempfile::Builder::new()

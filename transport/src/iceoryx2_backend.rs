@@ -200,7 +200,7 @@ fn iox_config(cfg: &Iceoryx2Config) -> Result<iceoryx2::config::Config, Transpor
 /// period. A prefix nobody opens again (every test process has its own)
 /// keeps its dead nodes until this is called, and every node on the host,
 /// whatever its prefix, lengthens every transport's discovery pass.
-pub fn remove_dead_nodes(cfg: &Iceoryx2Config) -> Result<usize, TransportError> {
+fn remove_dead_nodes(cfg: &Iceoryx2Config) -> Result<usize, TransportError> {
     let iox_config = iox_config(cfg)?;
     let mut removed = 0;
     Node::<Svc>::list(&iox_config, |state| {
@@ -272,13 +272,9 @@ pub struct PrivatePrefix {
 }
 
 impl PrivatePrefix {
-    pub fn new(prefix: &str) -> Self {
-        Self {
-            cfg: Iceoryx2Config {
-                prefix: prefix.to_owned(),
-                ..Default::default()
-            },
-        }
+    /// The prefix (and root path) of `cfg`.
+    pub fn new(cfg: &Iceoryx2Config) -> Self {
+        Self { cfg: cfg.clone() }
     }
 }
 

@@ -36,8 +36,6 @@ pub use config::{
 };
 pub use error::TransportError;
 #[cfg(feature = "iceoryx2")]
-pub use iceoryx2_backend::remove_dead_nodes as remove_dead_iceoryx2_nodes;
-#[cfg(feature = "iceoryx2")]
 pub use iceoryx2_backend::{
     remove_prefix as remove_iceoryx2_prefix, PrefixRemoval as Iceoryx2PrefixRemoval,
     PrivatePrefix as Iceoryx2PrivatePrefix,
