@@ -29,9 +29,12 @@ pub struct TrainArgs {
     config: Option<PathBuf>,
     #[arg(long, default_value = "aim-train")]
     out: PathBuf,
-    /// Continue from `<out>/model.safetensors`.
+    /// Continue from `<out>/model.safetensors`, with the optimiser's moments and DAgger's labelled decisions of `<out>/trainer-state.bin`: the run goes on as if never stopped.
     #[arg(long)]
     resume: bool,
+    /// Stop after this many rounds, with a checkpoint (`--resume` goes on from it): a long run in pieces.
+    #[arg(long)]
+    stop_after: Option<usize>,
     /// PPO rounds.
     #[arg(long)]
     rounds: Option<usize>,
@@ -123,6 +126,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let opts = Options {
         out: args.out.clone(),
         resume: args.resume,
+        stop_after: args.stop_after,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         commit: crate::cli::commit(),
     };

@@ -57,6 +57,11 @@ impl ModelMeta {
         }
     }
 
+    /// Cloning, DAgger and PPO rounds done.
+    pub fn rounds_done(&self) -> usize {
+        self.bc_rounds_done + self.dagger_rounds_done + self.ppo_rounds_done
+    }
+
     /// Whether the network reads the predictor shipped in the binary.
     pub fn names_shipped_predictor(&self) -> bool {
         [&self.net.residual_predictor, &self.net.gain_predictor]

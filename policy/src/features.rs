@@ -7,6 +7,8 @@
 
 use std::collections::VecDeque;
 
+use serde::{Deserialize, Serialize};
+
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
 use aim_planners::utility::{information_gain, unknown_cells_where};
 use aim_planners::{Decision, PlannerView};
@@ -27,18 +29,21 @@ pub const PREDICTED_GAIN: usize = 6;
 
 /// One graph node: class one-hot + geometry, and where it sits on the raster
 /// (continuous pixel coordinates).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Node {
     pub input: [f32; NODE_INPUT],
     pub raster_xy: (f64, f64),
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyInput {
     /// `[5, S, S]`, row-major, row 0 at the map origin.
+    #[serde(with = "crate::train::state::raster")]
     pub raster: Vec<f32>,
     /// The same raster with obstacle and free taken from the ground truth
-    /// (training only).
+    /// (training only; not kept in a checkpoint's replay of labelled
+    /// decisions, whose loss does not read it).
+    #[serde(skip)]
     pub privileged: Option<Vec<f32>>,
     pub robots: Vec<Node>,
     /// The candidate frontier clusters, nearest first.

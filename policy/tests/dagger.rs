@@ -110,6 +110,7 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
     let opts = |resume| Options {
         out: dir.clone(),
         resume,
+        stop_after: None,
         command: "test".into(),
         commit: "test".into(),
     };
@@ -148,6 +149,105 @@ fn a_dagger_run_trains_checkpoints_and_resumes() {
         .next()
         .is_some_and(|h| h.ends_with(",loss_no-residual,loss_ncm")));
     assert!(dir.join("curves.png").exists());
+}
+
+/// Every variable of the network in `dir` and of its companions, by name.
+fn weights_of(dir: &std::path::Path, cfg: &TrainConfig) -> Vec<(String, Vec<f32>)> {
+    let mut dirs = vec![dir.to_path_buf()];
+    dirs.extend(cfg.companions.iter().map(|c| dir.join(&c.name)));
+    let mut out = Vec::new();
+    for d in dirs {
+        let p = Policy::load(&d.join("model.safetensors")).expect("a saved network");
+        let data = p.varmap.data().lock().expect("vars").clone();
+        let mut named: Vec<_> = data.into_iter().collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        out.extend(named.into_iter().map(|(n, v)| {
+            let values = v.as_tensor().flatten_all().and_then(|t| t.to_vec1());
+            (format!("{}/{n}", d.display()), values.expect("f32 values"))
+        }));
+    }
+    out
+}
+
+/// Three DAgger rounds straight, or one round, a stop, a resume for one
+/// more, a stop and a resume to the end: the same networks, companions
+/// included, to the bit (the optimisers' moments and the labelled decisions
+/// of the first rounds come back from the checkpoint).
+#[test]
+fn a_resumed_dagger_run_is_the_run_it_would_have_been() {
+    let scratch = tempfile::tempdir().expect("temp dir");
+    let mut cfg = tiny_teacher_run();
+    cfg.dagger_rounds = 3;
+    cfg.episodes_per_round = 1;
+    let run = |dir: &std::path::Path, resume, stop_after| {
+        let opts = Options {
+            out: dir.to_path_buf(),
+            resume,
+            stop_after,
+            command: "test".into(),
+            commit: "test".into(),
+        };
+        let mut rows = Vec::new();
+        train(&cfg, &opts, &mut |r| rows.push(r.round)).expect("train");
+        rows
+    };
+    let straight = scratch.path().join("straight");
+    assert_eq!(run(&straight, false, None), vec![1, 2, 3]);
+    let split = scratch.path().join("split");
+    assert_eq!(run(&split, false, Some(1)), vec![1]);
+    assert!(split.join("trainer-state.bin").exists());
+    assert_eq!(run(&split, true, Some(1)), vec![2]);
+    assert_eq!(run(&split, true, None), vec![3]);
+    let (a, b) = (weights_of(&straight, &cfg), weights_of(&split, &cfg));
+    assert_eq!(a.len(), b.len());
+    assert!(a.len() > 3 * 10, "every network's variables: {}", a.len());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(
+            x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+            "{name} differs"
+        );
+    }
+    let curves =
+        |d: &std::path::Path| std::fs::read_to_string(d.join("curves.csv")).expect("curves");
+    let losses = |text: String| -> Vec<String> {
+        // Everything but the seconds a round took.
+        text.lines()
+            .map(|l| {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f.remove(13);
+                f.join(",")
+            })
+            .collect()
+    };
+    assert_eq!(losses(curves(&straight)), losses(curves(&split)));
+
+    // A state of another round is refused, not half used.
+    std::fs::copy(
+        straight.join("trainer-state.bin"),
+        scratch.path().join("round3.bin"),
+    )
+    .expect("copy");
+    run(&split, false, Some(1));
+    std::fs::copy(
+        scratch.path().join("round3.bin"),
+        split.join("trainer-state.bin"),
+    )
+    .expect("copy");
+    let opts = Options {
+        out: split.clone(),
+        resume: true,
+        stop_after: None,
+        command: "test".into(),
+        commit: "test".into(),
+    };
+    let err = train(&cfg, &opts, &mut |_| {})
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("from round 3, the model from round 1"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -246,6 +346,7 @@ fn a_run_can_start_from_a_model_and_be_taught_by_a_learner() {
     let opts = |dir: &std::path::Path| Options {
         out: dir.to_path_buf(),
         resume: false,
+        stop_after: None,
         command: "test".into(),
         commit: "test".into(),
     };
@@ -340,6 +441,7 @@ fn a_gated_run_starts_from_an_ncm_model_with_another_models_map_encoder() {
     let opts = |dir: &str| Options {
         out: scratch.path().join(dir),
         resume: false,
+        stop_after: None,
         command: "test".into(),
         commit: "test".into(),
     };

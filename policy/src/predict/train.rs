@@ -16,7 +16,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use aim_mapping::render::{LinePlot, Series};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -372,17 +371,9 @@ pub fn train(
         ));
     }
 
-    let vars = predictor.varmap.all_vars();
     let batches_per_epoch = train_windows.len().div_ceil(cfg.batch);
     let total_batches = batches_per_epoch * cfg.epochs;
-    let mut opt = AdamW::new(
-        vars.clone(),
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )?;
+    let mut opt = crate::train::adam::Adam::new(&predictor.varmap, cfg.lr)?;
     let checkpoint = checkpoint_path(&opts.out);
     let mut last_checkpoint = Instant::now();
     for epoch in start_epoch..cfg.epochs {
@@ -420,7 +411,7 @@ pub fn train(
             }
             let sum = bce_sum(&logits, &target, &mask)?;
             let loss = (sum / cells as f64)?;
-            crate::train::update::step(&mut opt, &vars, &loss, 5.0)?;
+            crate::train::update::step(&mut opt, &loss, 5.0)?;
             loss_sum += loss.to_scalar::<f32>()? as f64 * cells as f64;
             cells_sum += cells as f64;
             on_progress(Progress::Batch {

@@ -6,14 +6,17 @@
 //! them into targets (returns; GAE advantages for PPO), then `epochs` passes
 //! of minibatch updates. Curves go to `curves.csv` and `curves.png`, the
 //! model to `model.safetensors` + `model.json` every `checkpoint_every`
-//! rounds; `resume` continues from that checkpoint (Adam's moment estimates
-//! restart, and so does DAgger's replay of labelled decisions: a resumed run
-//! trains on the labels of the rounds after the resume only, so it is not
-//! the run it would have been uninterrupted).
+//! rounds, with the optimisers' moments and DAgger's aggregate of labelled
+//! decisions beside it (`trainer-state.bin`, [`state`]); `resume` continues
+//! from that checkpoint and takes the steps the uninterrupted run would have
+//! taken (tested to the bit). A checkpoint from before the state was kept
+//! resumes with Adam and the aggregate afresh.
 
+pub mod adam;
 mod config;
 pub mod curves;
 pub mod rollout;
+pub mod state;
 pub mod update;
 
 pub use config::{Companion, DaggerTarget, Reward, TrainConfig};
@@ -24,11 +27,11 @@ use std::time::Instant;
 
 use aim_eval::MapSet;
 use aim_sim::{EnvConfig, World};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
 use crate::{ModelMeta, Policy, PolicyError};
+use adam::Adam;
 use rollout::{Driver, EpisodeLog, Transition};
 use update::{Losses, Objective, Target};
 
@@ -64,6 +67,9 @@ pub struct RoundReport {
 pub struct Options {
     pub out: PathBuf,
     pub resume: bool,
+    /// Stop after this many rounds of this invocation, with a checkpoint
+    /// (`resume` goes on from it); `None`: run to the config's end.
+    pub stop_after: Option<usize>,
     /// Recorded in the model metadata.
     pub command: String,
     pub commit: String,
@@ -167,7 +173,7 @@ struct Trainer<'a> {
     policy: Arc<Policy>,
     meta: ModelMeta,
     worlds: Vec<Arc<World>>,
-    opt: AdamW,
+    opt: Adam,
     opts: &'a Options,
     csv: std::fs::File,
     history: Vec<RoundReport>,
@@ -186,7 +192,7 @@ struct Trainer<'a> {
 struct CompanionRun {
     name: String,
     policy: Policy,
-    opt: AdamW,
+    opt: Adam,
 }
 
 impl Trainer<'_> {
@@ -322,7 +328,6 @@ impl Trainer<'_> {
         } else {
             0.0
         };
-        let vars = self.policy.varmap.all_vars();
         let mut order: Vec<usize> = (0..targets.len()).collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
             cfg.seed ^ round as u64 ^ (phase.seed_bits() << 50),
@@ -347,7 +352,7 @@ impl Trainer<'_> {
                     mi_coef,
                     actor_weight,
                 )?;
-                update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
+                update::step(&mut self.opt, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 batches += 1;
             }
@@ -456,7 +461,6 @@ impl Trainer<'_> {
                 }
             }
         }
-        let vars = self.policy.varmap.all_vars();
         let batches = (cfg.dagger_epochs * fresh).div_ceil(cfg.minibatch);
         let mut losses = Losses::default();
         let mut done = 0usize;
@@ -467,13 +471,12 @@ impl Trainer<'_> {
                     .map(|_| &self.replay[rng.random_range(0..self.replay.len())])
                     .collect();
                 let (loss, l) = update::dagger_loss(&self.policy.net, &batch, cfg)?;
-                update::step(&mut self.opt, &vars, &loss, cfg.grad_clip)?;
+                update::step(&mut self.opt, &loss, cfg.grad_clip)?;
                 losses.add(&l, 1.0);
                 done += 1;
                 for (k, c) in self.companions.iter_mut().enumerate() {
                     let (loss, l) = update::dagger_loss(&c.policy.net, &batch, cfg)?;
-                    let vars = c.policy.varmap.all_vars();
-                    update::step(&mut c.opt, &vars, &loss, cfg.grad_clip)?;
+                    update::step(&mut c.opt, &loss, cfg.grad_clip)?;
                     companion_loss[k] += l.policy;
                 }
             }
@@ -508,6 +511,44 @@ impl Trainer<'_> {
         })
     }
 
+    /// Takes the optimisers' moments and DAgger's aggregate from the
+    /// checkpoint's state file. Without one (a checkpoint from before it was
+    /// kept) they start afresh, with a warning; a state from another round
+    /// or another set of companions is an error.
+    fn restore_state(&mut self) -> Result<(), PolicyError> {
+        let path = state::state_path(&self.opts.out);
+        if !path.exists() {
+            tracing::warn!(
+                "{} is missing (a checkpoint from before it was kept): the optimiser and DAgger's labelled decisions start afresh, so this run is not the one it would have been uninterrupted",
+                path.display()
+            );
+            return Ok(());
+        }
+        let saved = state::load(&path)?;
+        let model_rounds = self.meta.rounds_done();
+        if saved.rounds_done != model_rounds {
+            return Err(PolicyError::Train(format!(
+                "{} is from round {}, the model from round {model_rounds} (a checkpoint cut by a crash); delete it to resume with the optimiser and the labelled decisions afresh",
+                path.display(),
+                saved.rounds_done
+            )));
+        }
+        let names: Vec<&str> = self.companions.iter().map(|c| c.name.as_str()).collect();
+        let theirs: Vec<&str> = saved.companions.iter().map(|(n, _)| n.as_str()).collect();
+        if names != theirs {
+            return Err(PolicyError::Train(format!(
+                "{} has the companions {theirs:?}, this config {names:?}",
+                path.display()
+            )));
+        }
+        self.opt.restore(&saved.optimizer)?;
+        for (c, (_, s)) in self.companions.iter_mut().zip(&saved.companions) {
+            c.opt.restore(s)?;
+        }
+        self.replay = saved.replay;
+        Ok(())
+    }
+
     fn record(&mut self, r: RoundReport) -> Result<(), PolicyError> {
         use std::io::Write;
         writeln!(self.csv, "{}", curves::csv_row(&r))?;
@@ -516,6 +557,20 @@ impl Trainer<'_> {
     }
 
     fn checkpoint(&self) -> Result<(), PolicyError> {
+        let companions = self
+            .companions
+            .iter()
+            .map(|c| Ok((c.name.clone(), c.opt.state()?)))
+            .collect::<Result<Vec<_>, PolicyError>>()?;
+        state::save(
+            &state::state_path(&self.opts.out),
+            &state::SavedState {
+                rounds_done: self.meta.rounds_done(),
+                optimizer: &self.opt.state()?,
+                companions: &companions,
+                replay: &self.replay,
+            },
+        )?;
         self.policy
             .save_with_meta(&weights_path(&self.opts.out), &self.meta)?;
         for c in &self.companions {
@@ -552,15 +607,8 @@ pub(crate) fn csv_header(cfg: &TrainConfig) -> String {
 }
 
 /// Adam without weight decay over all of `policy`'s variables.
-fn adam(policy: &Policy, lr: f64) -> Result<AdamW, PolicyError> {
-    Ok(AdamW::new(
-        policy.varmap.all_vars(),
-        ParamsAdamW {
-            lr,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )?)
+fn adam(policy: &Policy, lr: f64) -> Result<Adam, PolicyError> {
+    Ok(Adam::new(&policy.varmap, lr)?)
 }
 
 /// Trains per `cfg` into `opts.out`; `on_round` sees every round. Returns
@@ -585,7 +633,7 @@ pub fn train(
         }
         // Rounds after the last checkpoint are redone: drop their rows.
         let mut rows = curves::read_csv(&csv_path).unwrap_or_default();
-        rows.truncate(p.meta.bc_rounds_done + p.meta.dagger_rounds_done + p.meta.ppo_rounds_done);
+        rows.truncate(p.meta.rounds_done());
         curves::write_csv(&csv_path, &csv_header(cfg), &rows)?;
         (p, rows)
     } else {
@@ -689,6 +737,10 @@ pub fn train(
         teacher_base,
         teacher_predictor,
     };
+    if opts.resume && weights.exists() {
+        t.restore_state()?;
+    }
+    let mut ran = 0usize;
     for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {
             Objective::Imitation => (t.meta.bc_rounds_done, cfg.bc_rounds),
@@ -727,9 +779,17 @@ pub fn train(
                 Objective::Dagger => t.meta.dagger_rounds_done = round + 1,
                 Objective::Ppo => t.meta.ppo_rounds_done = round + 1,
             }
-            if (round + 1) % cfg.checkpoint_every == 0 {
+            ran += 1;
+            let stop = opts.stop_after.is_some_and(|n| ran >= n);
+            if stop || (round + 1) % cfg.checkpoint_every == 0 {
                 t.checkpoint()?;
             }
+            if stop {
+                break;
+            }
+        }
+        if opts.stop_after.is_some_and(|n| ran >= n) {
+            break;
         }
     }
     t.checkpoint()?;

@@ -13,6 +13,7 @@ use crate::features::PolicyInput;
 use crate::planner::{AimPlanner, Choice};
 use crate::{Policy, PolicyError};
 
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Transition {
     pub input: PolicyInput,
     /// Frontier node per robot (`None`: holds).

@@ -2,14 +2,13 @@
 //! loss (asymmetric critic) and the Donsker-Varadhan MI loss; or DAgger's
 //! cross-entropy on the rollout teacher's soft targets.
 
-use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
-use candle_nn::Optimizer;
-
+use super::adam::Adam;
 use super::rollout::Transition;
 use super::{DaggerTarget, TrainConfig};
 use crate::config::MAP_CHANNELS;
 use crate::model::AimNet;
 use crate::planner::{action_log_prob, choice_entropy, temper};
+use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
 
 /// A transition with its training targets.
 #[derive(Clone, Copy)]
@@ -321,10 +320,10 @@ pub fn expected_steps_term(
 }
 
 /// Backward, clip the global gradient norm to `max_norm`, step.
-pub fn step(opt: &mut candle_nn::AdamW, vars: &[Var], loss: &Tensor, max_norm: f64) -> Result<f64> {
+pub fn step(opt: &mut Adam, loss: &Tensor, max_norm: f64) -> Result<f64> {
     let mut grads: GradStore = loss.backward()?;
     let mut sq = 0.0f64;
-    for v in vars {
+    for v in opt.vars() {
         if let Some(g) = grads.get(v) {
             sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
         }
@@ -332,7 +331,8 @@ pub fn step(opt: &mut candle_nn::AdamW, vars: &[Var], loss: &Tensor, max_norm: f
     let norm = sq.sqrt();
     if norm.is_finite() && norm > max_norm && max_norm > 0.0 {
         let scale = max_norm / norm;
-        for v in vars {
+        let vars: Vec<Var> = opt.vars().cloned().collect();
+        for v in &vars {
             if let Some(g) = grads.remove(v) {
                 grads.insert(v, (g * scale)?);
             }
