@@ -18,6 +18,8 @@ enum Preset {
     Search,
     /// The residual policy on CoScan, 40 DAgger rounds from the search predict-coscan (it reads nothing privileged: the world the shipped predictor predicts), otherwise the teacher preset, with NCM and the no-residual ablation alongside (about an hour on 2 CPU cores).
     Distill,
+    /// The distill preset with networks that know where the robots face (the heading on each robot node, the turn to set off added to each distance), with the network blind to it, NCM and the no-residual network alongside on the same labels (about an hour on 2 CPU cores).
+    Heading,
 }
 
 #[derive(Args)]
@@ -81,6 +83,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         (None, Preset::Teacher) => TrainConfig::teacher(),
         (None, Preset::Search) => TrainConfig::search(),
         (None, Preset::Distill) => TrainConfig::distill(),
+        (None, Preset::Heading) => TrainConfig::heading(),
     };
     if let Some(r) = args.dagger_rounds {
         cfg.dagger_rounds = r;

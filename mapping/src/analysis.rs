@@ -60,7 +60,15 @@ pub struct FrontierAnalysis {
     pub clusters: Vec<FrontierCluster>,
     /// `[robot][cluster]`, metres; infinite when unreachable.
     pub distance_m: Vec<Vec<f64>>,
+    /// `[robot][cluster]`: the bearing the robot sets off on along its
+    /// shortest path to the cluster (world frame, radians), the direction to
+    /// the path's point [`BEARING_CELLS`] from the robot; NaN when the
+    /// cluster is unreachable or nearer than that.
+    pub bearing_rad: Vec<Vec<f64>>,
 }
+
+/// How far along a path its first bearing is taken, cells.
+pub const BEARING_CELLS: f32 = 6.0;
 
 impl FrontierAnalysis {
     /// Whether any robot can reach any cluster.
@@ -137,6 +145,7 @@ pub fn analyze_with(
         }
     }
     let watched: Vec<bool> = slot.iter().map(|&s| s != 0).collect();
+    let mut bearing_rad = Vec::with_capacity(robots.len());
     let distance_m = robots
         .iter()
         .map(|p| {
@@ -158,6 +167,12 @@ pub fn analyze_with(
                 .iter()
                 .map(|c| cluster_distance_cells(field, &g, c) * g.resolution_m)
                 .collect();
+            bearing_rad.push(
+                clusters
+                    .iter()
+                    .map(|c| first_bearing_rad(field, &g, *p, c))
+                    .collect(),
+            );
             for i in opened {
                 own[i] = false;
             }
@@ -169,6 +184,7 @@ pub fn analyze_with(
         slowness,
         clusters,
         distance_m,
+        bearing_rad,
     }
 }
 
@@ -241,20 +257,70 @@ pub const REACH_CELLS: i32 = 4;
 /// (frontier cells border unknown space, so they lie in the inflated zone; the
 /// robot sees them from nearby).
 pub fn cluster_distance_cells(field: &[f32], g: &GridGeometry, c: &FrontierCluster) -> f64 {
-    let mut best = f32::INFINITY;
+    cluster_entry(field, g, c).map_or(f64::INFINITY, |(_, d)| d as f64)
+}
+
+/// The cell the cluster's distance is measured through: the finite cell
+/// within [`REACH_CELLS`] of a member with the least distance plus reach.
+fn cluster_entry(field: &[f32], g: &GridGeometry, c: &FrontierCluster) -> Option<(Cell, f32)> {
+    let mut best: Option<(Cell, f32)> = None;
     for m in &c.members {
         for dy in -REACH_CELLS..=REACH_CELLS {
             for dx in -REACH_CELLS..=REACH_CELLS {
-                if let Some(i) = g.index(Cell::new(m.x + dx, m.y + dy)) {
+                let cell = Cell::new(m.x + dx, m.y + dy);
+                if let Some(i) = g.index(cell) {
                     let d = field[i];
-                    if d.is_finite() {
-                        best = best.min(d + ((dx * dx + dy * dy) as f32).sqrt());
+                    let total = d + ((dx * dx + dy * dy) as f32).sqrt();
+                    if d.is_finite() && best.is_none_or(|(_, b)| total < b) {
+                        best = Some((cell, total));
                     }
                 }
             }
         }
     }
-    best as f64
+    best
+}
+
+/// See [`FrontierAnalysis::bearing_rad`]: descends the robot's field from the
+/// cluster's entry cell until [`BEARING_CELLS`] from the robot.
+fn first_bearing_rad(
+    field: &[f32],
+    g: &GridGeometry,
+    robot: WorldPoint,
+    c: &FrontierCluster,
+) -> f64 {
+    let Some((mut here, _)) = cluster_entry(field, g, c) else {
+        return f64::NAN;
+    };
+    let at = |cell: Cell| g.index(cell).map_or(f32::INFINITY, |i| field[i]);
+    let mut d = at(here);
+    if d <= BEARING_CELLS {
+        return f64::NAN;
+    }
+    while d > BEARING_CELLS {
+        let mut next: Option<(Cell, f32)> = None;
+        for (dx, dy) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let nb = Cell::new(here.x + dx, here.y + dy);
+            let dn = at(nb);
+            if dn < d && next.is_none_or(|(_, b)| dn < b) {
+                next = Some((nb, dn));
+            }
+        }
+        let Some((nb, dn)) = next else { break };
+        here = nb;
+        d = dn;
+    }
+    let p = g.center_of(here);
+    (p.y_m - robot.y_m).atan2(p.x_m - robot.x_m)
 }
 
 #[cfg(test)]
@@ -309,5 +375,62 @@ mod tests {
             }
         }
         assert!(compared > 50, "only {compared} distances compared");
+    }
+
+    /// A room open to the east and to the north: a robot in its south-west
+    /// sets off east to the eastern frontier and north to the northern one,
+    /// along its path's first cells, whatever way it faces.
+    #[test]
+    fn a_robot_sets_off_along_its_path() {
+        let g = GridGeometry::new(60, 60, 0.1, WorldPoint::new(0.0, 0.0));
+        let mut joint = OccupancyGrid::filled(g, CellState::Unknown);
+        for y in 0..40 {
+            for x in 0..40 {
+                joint.set(Cell::new(x, y), CellState::Free);
+            }
+        }
+        // Walls close the room but for a gap at the east's south end and
+        // at the north's west end.
+        for k in 0..40 {
+            if k > 12 {
+                joint.set(Cell::new(40, k), CellState::Occupied);
+                joint.set(Cell::new(k, 40), CellState::Occupied);
+            }
+        }
+        let robot = g.center_of(Cell::new(6, 6));
+        let analysis = analyze(
+            &joint,
+            &[robot],
+            &AnalysisConfig::default(),
+            &mut FastMarching::new(),
+        );
+        assert_eq!(analysis.bearing_rad.len(), 1);
+        assert_eq!(analysis.bearing_rad[0].len(), analysis.clusters.len());
+        let mut seen = (false, false);
+        for (k, c) in analysis.clusters.iter().enumerate() {
+            let b = analysis.bearing_rad[0][k];
+            assert!(
+                b.is_finite(),
+                "cluster {k} is reachable and not next to the robot"
+            );
+            let centre = g.center_of(c.center);
+            if centre.x_m > 3.5 {
+                assert!(b.abs() < 0.5, "east: {b}");
+                seen.0 = true;
+            } else if centre.y_m > 3.5 {
+                assert!((b - std::f64::consts::FRAC_PI_2).abs() < 0.5, "north: {b}");
+                seen.1 = true;
+            }
+        }
+        assert_eq!(
+            seen,
+            (true, true),
+            "{:?}",
+            analysis
+                .clusters
+                .iter()
+                .map(|c| c.center)
+                .collect::<Vec<_>>()
+        );
     }
 }

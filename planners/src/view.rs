@@ -20,6 +20,12 @@ pub struct PlannerView<'a> {
     /// Geodesic distance robot -> cluster, metres, `[robot][cluster]`; infinite
     /// when unreachable.
     pub distance_m: &'a [Vec<f64>],
+    /// The bearing each robot sets off on along its shortest path to each
+    /// cluster, world frame, radians, `[robot][cluster]`; NaN when the
+    /// cluster is unreachable or next to the robot
+    /// ([`aim_mapping::analysis::FrontierAnalysis::bearing_rad`]). May be
+    /// empty (a view built without it): no bearing is known.
+    pub bearing_rad: &'a [Vec<f64>],
     pub trajectories: &'a [Vec<WorldPoint>],
     /// The goals of every past decision, oldest first.
     pub goal_history: &'a [Vec<WorldPoint>],

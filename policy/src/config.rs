@@ -11,9 +11,10 @@ pub const SCNET_STRIDE: usize = 8;
 pub const MAP_CHANNELS: usize = 5;
 /// Node class one-hot (robot, frontier) + geometry (x, y, extra) + the
 /// frontier's information gain and its predicted gain (read only with
-/// [`NetConfig::frontier_gain_radius_m`] and [`NetConfig::gain_predictor`],
-/// see [`NetConfig::node_inputs`]).
-pub const NODE_INPUT: usize = 7;
+/// [`NetConfig::frontier_gain_radius_m`] and [`NetConfig::gain_predictor`])
+/// + a robot's heading as its cosine and sine (read only with
+/// [`NetConfig::robot_heading`]); see [`NetConfig::node_columns`].
+pub const NODE_INPUT: usize = 9;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -80,6 +81,14 @@ pub struct NetConfig {
     /// predicts free, m^2) / 5. It tells a dead end from a doorway, which
     /// the unknown area alone cannot (`None`: every model before session 16).
     pub gain_predictor: Option<String>,
+    /// The network knows where the robots face: each robot node carries its
+    /// heading (cosine, sine), and a robot's distance to a frontier is what
+    /// it must turn to set off on its path there (15 degrees a step, as a
+    /// 0.25 m step's worth of distance) plus the path's length. A robot
+    /// sees 90 degrees ahead and turns half its steps (BENCHMARKS.md,
+    /// "Turning less"), so the frontier behind it is further than its path.
+    /// `false`: every model before session 32.
+    pub robot_heading: bool,
 }
 
 impl Default for NetConfig {
@@ -101,6 +110,7 @@ impl Default for NetConfig {
             frontier_gain_radius_m: None,
             map_gate: false,
             gain_predictor: None,
+            robot_heading: false,
         }
     }
 }
@@ -115,14 +125,27 @@ impl NetConfig {
         }
     }
 
+    /// Which of a node's [`NODE_INPUT`] values the network reads, in order:
+    /// class and geometry always, the gain and the predicted gain with
+    /// their options, the heading with [`NetConfig::robot_heading`].
+    pub fn node_columns(&self) -> Vec<usize> {
+        use crate::features::{GAIN, HEADING, PREDICTED_GAIN};
+        let mut columns: Vec<usize> = (0..GAIN).collect();
+        if self.frontier_gain_radius_m.is_some() {
+            columns.push(GAIN);
+        }
+        if self.gain_predictor.is_some() {
+            columns.push(PREDICTED_GAIN);
+        }
+        if self.robot_heading {
+            columns.extend([HEADING, HEADING + 1]);
+        }
+        columns
+    }
+
     /// How many of a node's [`NODE_INPUT`] values the network reads.
-    /// The gain and the predicted gain are the last two, in that order, and
-    /// the predicted gain needs the gain (see [`NetConfig::validate`]), so
-    /// the network reads a prefix.
     pub fn node_inputs(&self) -> usize {
-        NODE_INPUT
-            - usize::from(self.frontier_gain_radius_m.is_none())
-            - usize::from(self.gain_predictor.is_none())
+        self.node_columns().len()
     }
 
     /// Whether a model with config `from` can start a network with this

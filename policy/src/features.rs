@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use aim_mapping::navigate::{wrap_angle, MotionConfig};
 use aim_mapping::{CellState, GridGeometry, OccupancyGrid, WorldPoint};
 use aim_planners::utility::{information_gain, unknown_cells_where};
 use aim_planners::{Decision, PlannerView};
@@ -26,6 +27,8 @@ pub const TRAJECTORY: usize = 4;
 pub const GAIN: usize = 5;
 /// Where it holds the frontier's predicted gain.
 pub const PREDICTED_GAIN: usize = 6;
+/// Where a robot node holds the cosine of its heading (the sine follows).
+pub const HEADING: usize = 7;
 
 /// One graph node: class one-hot + geometry, and where it sits on the raster
 /// (continuous pixel coordinates).
@@ -55,6 +58,10 @@ pub struct PolicyInput {
     /// Geodesic robot -> frontier distance / scale, `[robot][frontier]` flat;
     /// unreachable pairs are masked.
     pub robot_frontier: Vec<f32>,
+    /// What each robot must turn to set off on its path to each frontier,
+    /// as distance (a 15-degree turn step counts as a 0.25 m step) / scale,
+    /// `[robot][frontier]` flat; 0 where the bearing is not known.
+    pub robot_frontier_turn: Vec<f32>,
     pub reachable: Vec<bool>,
     /// Straight-line distances / scale, `[robot][past robot]` flat.
     pub robot_past: Vec<f32>,
@@ -162,9 +169,21 @@ fn mark_map(raster: &mut [f32], r: &Raster, grid: &OccupancyGrid) {
 fn node(class_robot: bool, (x, y): (f32, f32), extra: f32, raster_xy: (f64, f64)) -> Node {
     let class = if class_robot { [1.0, 0.0] } else { [0.0, 1.0] };
     Node {
-        input: [class[0], class[1], x, y, extra, 0.0, 0.0],
+        input: [class[0], class[1], x, y, extra, 0.0, 0.0, 0.0, 0.0],
         raster_xy,
     }
+}
+
+/// The whole turn steps a robot facing `yaw_rad` takes before it drives
+/// towards `bearing_rad` (the follower drives once within half a step).
+pub fn turn_steps(yaw_rad: f64, bearing_rad: f64, motion: &MotionConfig) -> f64 {
+    if !bearing_rad.is_finite() {
+        return 0.0;
+    }
+    let error = wrap_angle(bearing_rad - yaw_rad).abs();
+    ((error - motion.turn_rad / 2.0) / motion.turn_rad)
+        .ceil()
+        .max(0.0)
 }
 
 /// Builds the network input for `view`. `candidates` are the view's cluster
@@ -253,7 +272,13 @@ pub fn build_input(
     let robots: Vec<Node> = view
         .robots
         .iter()
-        .map(|p| node(true, r.normalised(p.position()), 0.0, r.xy(p.position())))
+        .map(|p| {
+            let mut n = node(true, r.normalised(p.position()), 0.0, r.xy(p.position()));
+            let (sin, cos) = p.yaw_rad.sin_cos();
+            n.input[HEADING] = cos as f32;
+            n.input[HEADING + 1] = sin as f32;
+            n
+        })
         .collect();
     let centres: Vec<WorldPoint> = candidates.iter().map(|&c| view.cluster_centre(c)).collect();
     let frontiers: Vec<Node> = candidates
@@ -277,9 +302,20 @@ pub fn build_input(
         })
         .collect();
     let mut robot_frontier = Vec::with_capacity(robots.len() * frontiers.len());
+    let mut robot_frontier_turn = Vec::with_capacity(robot_frontier.capacity());
     let mut reachable = Vec::with_capacity(robot_frontier.capacity());
-    for row in view.distance_m.iter().take(robots.len()) {
+    let motion = MotionConfig::default();
+    for (i, row) in view.distance_m.iter().take(robots.len()).enumerate() {
+        let yaw = view.robots[i].yaw_rad;
         for &c in &candidates {
+            let bearing = view
+                .bearing_rad
+                .get(i)
+                .and_then(|b| b.get(c))
+                .copied()
+                .unwrap_or(f64::NAN);
+            let turn_m = turn_steps(yaw, bearing, &motion) * motion.step_m;
+            robot_frontier_turn.push((turn_m / scale) as f32);
             let d = row[c];
             reachable.push(d.is_finite());
             robot_frontier.push(if d.is_finite() {
@@ -354,6 +390,7 @@ pub fn build_input(
         robots,
         frontiers,
         robot_frontier,
+        robot_frontier_turn,
         reachable,
         candidates,
     }

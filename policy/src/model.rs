@@ -105,13 +105,13 @@ impl Residual {
     }
 }
 
-/// `[n, width]`: the first `width` inputs of every node.
-fn nodes_tensor(nodes: &[Node], width: usize, device: &Device) -> Result<Tensor> {
+/// `[n, columns]`: the inputs of every node the network reads.
+fn nodes_tensor(nodes: &[Node], columns: &[usize], device: &Device) -> Result<Tensor> {
     let flat: Vec<f32> = nodes
         .iter()
-        .flat_map(|n| n.input[..width].iter().copied())
+        .flat_map(|n| columns.iter().map(|&c| n.input[c]))
         .collect();
-    Tensor::from_vec(flat, (nodes.len(), width), device)
+    Tensor::from_vec(flat, (nodes.len(), columns.len()), device)
 }
 
 /// Bilinear interpolation weights of `nodes` on a `side x side` feature grid
@@ -233,9 +233,11 @@ impl AimNet {
 
     fn node_features(&self, nodes: &[Node], features: Option<&Tensor>) -> Result<Tensor> {
         let c = self.cfg.feature_channels;
-        let encoded =
-            self.encoder
-                .forward(&nodes_tensor(nodes, self.cfg.node_inputs(), &self.device)?)?;
+        let encoded = self.encoder.forward(&nodes_tensor(
+            nodes,
+            &self.cfg.node_columns(),
+            &self.device,
+        )?)?;
         let rep = match (features, self.cfg.map_features) {
             (Some(f), true) => {
                 let side = self.cfg.feature_cells();
@@ -279,7 +281,17 @@ impl AimNet {
         let (frontiers, _) =
             self.past_goal_to_frontier
                 .forward(&frontiers, &past_goals, &d_fp, None)?;
-        let d_rf = Tensor::from_slice(&input.robot_frontier, (nr, nf), dev)?;
+        let d_rf = if self.cfg.robot_heading {
+            let travel: Vec<f32> = input
+                .robot_frontier
+                .iter()
+                .zip(&input.robot_frontier_turn)
+                .map(|(d, t)| d + t)
+                .collect();
+            Tensor::from_vec(travel, (nr, nf), dev)?
+        } else {
+            Tensor::from_slice(&input.robot_frontier, (nr, nf), dev)?
+        };
         let mask: Vec<f32> = input
             .reachable
             .iter()

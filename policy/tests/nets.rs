@@ -47,6 +47,8 @@ fn node(rng: &mut impl Rng, robot: bool, side: f64) -> Node {
             rng.random(),
             if robot { 0.0 } else { rng.random() },
             if robot { 0.0 } else { rng.random() },
+            if robot { rng.random() } else { 0.0 },
+            if robot { rng.random() } else { 0.0 },
         ],
         raster_xy: (x, y),
     }
@@ -85,6 +87,7 @@ fn random_input(seed: u64, nr: usize, nf: usize, cfg: &NetConfig) -> PolicyInput
         raster,
         privileged: None,
         robot_frontier: (0..nr * nf).map(|_| rng.random()).collect(),
+        robot_frontier_turn: (0..nr * nf).map(|_| rng.random()).collect(),
         reachable,
         robot_past: (0..nr * past_robots.len()).map(|_| rng.random()).collect(),
         frontier_past: (0..nf * past_goals.len()).map(|_| rng.random()).collect(),

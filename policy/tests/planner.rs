@@ -127,6 +127,58 @@ fn pairwise_distances_and_frontier_gain_are_measured_on_the_view() {
         .all(|n| n.input[aim_policy::features::GAIN] == 0.0));
 }
 
+/// Robot nodes carry their heading; the turn to set off on the path to a
+/// frontier is the follower's whole turn steps from the heading to the
+/// path's first bearing, as 0.25 m a step; and a net with `robot_heading`
+/// reads the two heading columns.
+#[test]
+fn a_frontier_behind_a_robot_is_further_by_the_turn_to_it() {
+    use aim_mapping::navigate::MotionConfig;
+    use aim_policy::features::{turn_steps, HEADING};
+    let world = Arc::new(World::procedural(SizeClass::Medium, 4).expect("world"));
+    let env =
+        ExplorationEnv::reset_sampled(Arc::clone(&world), 3, 9, EnvConfig::default()).expect("env");
+    let view = env.view(false);
+    let net = NetConfig {
+        robot_heading: true,
+        ..NetConfig::cpu()
+    };
+    assert_eq!(
+        net.node_columns(),
+        vec![0, 1, 2, 3, 4, HEADING, HEADING + 1]
+    );
+    let input = planner_with(net.clone()).prepare(&view);
+    let nf = input.frontier_count();
+    let motion = MotionConfig::default();
+    let mut turning = 0;
+    for (i, pose) in view.robots.iter().enumerate() {
+        let n = &input.robots[i].input;
+        assert!((f64::from(n[HEADING]) - pose.yaw_rad.cos()).abs() < 1e-6);
+        assert!((f64::from(n[HEADING + 1]) - pose.yaw_rad.sin()).abs() < 1e-6);
+        for (j, &c) in input.candidates.iter().enumerate() {
+            let steps = turn_steps(pose.yaw_rad, view.bearing_rad[i][c], &motion);
+            let want = steps * motion.step_m / net.distance_scale_m;
+            let got = f64::from(input.robot_frontier_turn[i * nf + j]);
+            assert!(
+                (got - want).abs() < 1e-6,
+                "robot {i} frontier {j}: {got} vs {want}"
+            );
+            assert!(steps <= 12.0, "at most half a turn");
+            turning += usize::from(steps > 0.0);
+        }
+    }
+    assert!(
+        turning > 0,
+        "some robot must turn to set off to some frontier"
+    );
+    // Straight ahead: no turn; half a step off: none; a step and a bit: two.
+    assert_eq!(turn_steps(0.3, 0.3, &motion), 0.0);
+    assert_eq!(turn_steps(0.0, 7f64.to_radians(), &motion), 0.0);
+    assert_eq!(turn_steps(0.0, -(23f64).to_radians(), &motion), 2.0);
+    assert_eq!(turn_steps(0.0, std::f64::consts::PI, &motion), 12.0);
+    assert_eq!(turn_steps(0.0, f64::NAN, &motion), 0.0);
+}
+
 #[test]
 fn same_input_same_decisions() {
     let world = Arc::new(World::procedural(SizeClass::Small, 2).expect("world"));
@@ -304,7 +356,10 @@ fn the_predicted_gain_counts_the_predicted_free_unknown_cells() {
         gain_predictor: Some(path.display().to_string()),
         ..extended()
     };
-    assert_eq!(net.node_inputs(), aim_policy::NODE_INPUT);
+    assert_eq!(
+        net.node_columns(),
+        vec![0, 1, 2, 3, 4, GAIN, PREDICTED_GAIN]
+    );
     let input = planner_with(net).prepare(&view);
     let free = predictor.predict_free(view.joint).expect("prediction");
     let g = *view.joint.geometry();
@@ -334,7 +389,7 @@ fn the_predicted_gain_counts_the_predicted_free_unknown_cells() {
         "the predictor sees free space behind some first frontier"
     );
     let plain = planner_with(extended()).prepare(&view);
-    assert_eq!(extended().node_inputs(), aim_policy::NODE_INPUT - 1);
+    assert_eq!(extended().node_columns(), vec![0, 1, 2, 3, 4, GAIN]);
     assert!(plain
         .frontiers
         .iter()

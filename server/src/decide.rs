@@ -80,6 +80,7 @@ impl Job {
             passable: &self.analysis.passable,
             clusters: &self.analysis.clusters,
             distance_m: &self.analysis.distance_m,
+            bearing_rad: &self.analysis.bearing_rad,
             trajectories: &self.trajectories,
             goal_history: &self.goal_history,
             step: self.step,

@@ -418,6 +418,7 @@ impl ExplorationEnv {
             passable: &self.analysis.passable,
             clusters: &self.analysis.clusters,
             distance_m: &self.analysis.distance_m,
+            bearing_rad: &self.analysis.bearing_rad,
             trajectories: &self.trajectories,
             goal_history: &self.goal_history,
             step: self.step,

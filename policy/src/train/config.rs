@@ -190,6 +190,9 @@ pub struct Companion {
     pub residual: bool,
     /// `false`: the NCM variant (no map features).
     pub map_features: bool,
+    /// [`NetConfig::robot_heading`] (absent: the main network's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_heading: Option<bool>,
 }
 
 impl Companion {
@@ -198,6 +201,7 @@ impl Companion {
             residual_base: main.residual_base.clone().filter(|_| self.residual),
             residual_predictor: main.residual_predictor.clone().filter(|_| self.residual),
             map_features: self.map_features,
+            robot_heading: self.robot_heading.unwrap_or(main.robot_heading),
             // The gate scales map features: none, no gate.
             map_gate: main.map_gate && self.map_features,
             ..main.clone()
@@ -319,11 +323,13 @@ impl TrainConfig {
                     name: "no-residual".into(),
                     residual: false,
                     map_features: true,
+                    robot_heading: None,
                 },
                 Companion {
                     name: "ncm".into(),
                     residual: true,
                     map_features: false,
+                    robot_heading: None,
                 },
             ],
             checkpoint_every: 2,
@@ -372,6 +378,26 @@ impl TrainConfig {
         cfg.teacher.world = aim_eval::RolloutWorld::Predicted;
         cfg.teacher.target = Some(aim_eval::RolloutTarget::Area);
         cfg.teacher_predictor = Some(crate::checkpoint::SHIPPED_PREDICTOR.into());
+        cfg
+    }
+
+    /// Two CPU cores, about an hour: [`Self::distill`] with networks that
+    /// know where the robots face ([`NetConfig::robot_heading`]: the
+    /// heading on each robot node, and the turn to set off on a path added
+    /// to its distance). The teacher's rollouts drive robots that see 90
+    /// degrees ahead and turn 15 degrees a step; the distilled network could
+    /// not see a heading at all. Alongside, on the same labels: the
+    /// network without the heading (the data-matched ablation), NCM and
+    /// the no-residual network, both with it.
+    pub fn heading() -> Self {
+        let mut cfg = Self::distill();
+        cfg.net.robot_heading = true;
+        cfg.companions.push(Companion {
+            name: "no-heading".into(),
+            residual: true,
+            map_features: true,
+            robot_heading: Some(false),
+        });
         cfg
     }
 
