@@ -11,8 +11,8 @@ pub const SCNET_STRIDE: usize = 8;
 pub const MAP_CHANNELS: usize = 5;
 /// Node class one-hot (robot, frontier) + geometry (x, y, extra) + the
 /// frontier's information gain and its predicted gain (read only with
-/// [`NetConfig::frontier_gain_radius_m`] and [`NetConfig::gain_predictor`])
-/// + a robot's heading as its cosine and sine (read only with
+/// [`NetConfig::frontier_gain_radius_m`] and [`NetConfig::gain_predictor`]),
+/// and a robot's heading as its cosine and sine (read only with
 /// [`NetConfig::robot_heading`]); see [`NetConfig::node_columns`].
 pub const NODE_INPUT: usize = 9;
 

@@ -400,7 +400,9 @@ fn a_run_from_init_starts_from_the_weights_it_names() {
 
 /// A run stopped inside an epoch checkpoints and returns; resumed, it skips
 /// the minibatches done and ends as a run of its epochs, the checkpoint
-/// gone. Without the stop it takes checkpoints as it goes.
+/// gone, with the weights of the unbroken run to the bit (Adam's moments
+/// come back from `optimizer.bin`). Without the stop it takes checkpoints as
+/// it goes.
 #[test]
 fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
     use aim_policy::predict::train::{checkpoint_path, weights_path, Progress};
@@ -484,13 +486,14 @@ fn a_run_stopped_inside_an_epoch_resumes_from_its_checkpoint() {
     let mut opts = options(dir.path(), false);
     opts.checkpoint_every = std::time::Duration::ZERO;
     let mut taken = 0;
-    let p = train(&cfg, &opts, &mut |p| {
+    let straight = train(&cfg, &opts, &mut |p| {
         taken += usize::from(matches!(p, Progress::Checkpoint { stopped: false, .. }));
     })
     .expect("train");
     assert_eq!(taken, 2 * (total - 1));
-    assert_eq!(p.meta.epochs_done, 2);
+    assert_eq!(straight.meta.epochs_done, 2);
     assert!(!checkpoint_path(dir.path()).exists());
+    assert_eq!(weight_gap(&straight, &p), 0.0, "the unbroken run's weights");
 }
 
 #[test]

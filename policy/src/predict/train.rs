@@ -7,8 +7,10 @@
 //! (`predictor.safetensors` + `.json`), `curves.csv` and `curves.svg`/`.png`.
 //! Inside an epoch, every `checkpoint_every` and when `stop` is set:
 //! `checkpoint.safetensors` + `.json`, the weights so far with the
-//! minibatches done ([`PartialEpoch`]). A resumed run continues from the
-//! later of the two with fresh Adam moments, skipping the minibatches done.
+//! minibatches done ([`PartialEpoch`]). Beside either, `optimizer.bin`:
+//! Adam's moments at that point. A resumed run continues from the later of
+//! the two with those moments, skipping the minibatches done, and so takes
+//! the steps of an unbroken run.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::{DataConfig, Window};
 use super::{BandMetrics, MapPredictor, PartialEpoch, PredictorConfig, PredictorMeta};
+use crate::train::adam::{Adam, AdamState};
 use crate::PolicyError;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -155,6 +158,57 @@ pub fn weights_path(out: &Path) -> PathBuf {
 /// The checkpoint taken inside an epoch (removed when the epoch ends).
 pub fn checkpoint_path(out: &Path) -> PathBuf {
     out.join("checkpoint.safetensors")
+}
+
+/// The optimiser's moments beside the weights of every checkpoint, so a
+/// resumed run takes the steps of an unbroken one.
+pub fn optimizer_path(out: &Path) -> PathBuf {
+    out.join("optimizer.bin")
+}
+
+const OPTIMIZER_MAGIC: &[u8; 8] = b"AIMPRO01";
+
+/// Where in a run a state was taken: epochs done, minibatches of the next.
+type At = (usize, usize);
+
+fn save_optimizer(out: &Path, at: At, opt: &Adam) -> Result<(), PolicyError> {
+    let mut bytes = OPTIMIZER_MAGIC.to_vec();
+    bytes.extend(
+        postcard::to_allocvec(&(at, opt.state()?))
+            .map_err(|e| PolicyError::Train(format!("encoding the optimiser state: {e}")))?,
+    );
+    let path = optimizer_path(out);
+    let tmp = path.with_extension("bin.tmp");
+    std::fs::write(&tmp, &bytes)?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(())
+}
+
+/// Restores the state taken at `at`; a missing one or one of another point
+/// leaves the optimiser fresh, with a warning.
+fn restore_optimizer(out: &Path, at: At, opt: &mut Adam) -> Result<(), PolicyError> {
+    let path = optimizer_path(out);
+    let saved = std::fs::read(&path).ok().and_then(|b| {
+        let body = b.strip_prefix(OPTIMIZER_MAGIC.as_slice())?.to_vec();
+        postcard::from_bytes::<(At, AdamState)>(&body).ok()
+    });
+    match saved {
+        Some((when, state)) if when == at => Ok(opt.restore(&state)?),
+        Some((when, _)) => {
+            tracing::warn!(
+                "{} was taken at epoch {} minibatch {}, the weights at epoch {} minibatch {}: Adam starts afresh",
+                path.display(), when.0, when.1, at.0, at.1
+            );
+            Ok(())
+        }
+        None => {
+            tracing::warn!(
+                "{} is missing or unreadable (a checkpoint from before it was kept): Adam starts afresh",
+                path.display()
+            );
+            Ok(())
+        }
+    }
 }
 
 /// The predictor to resume from: the checkpoint inside an epoch if it is
@@ -373,7 +427,11 @@ pub fn train(
 
     let batches_per_epoch = train_windows.len().div_ceil(cfg.batch);
     let total_batches = batches_per_epoch * cfg.epochs;
-    let mut opt = crate::train::adam::Adam::new(&predictor.varmap, cfg.lr)?;
+    let mut opt = Adam::new(&predictor.varmap, cfg.lr)?;
+    if opts.resume && (start_epoch > 0 || partial.is_some()) {
+        let at = (start_epoch, partial.as_ref().map_or(0, |p| p.batches_done));
+        restore_optimizer(&opts.out, at, &mut opt)?;
+    }
     let checkpoint = checkpoint_path(&opts.out);
     let mut last_checkpoint = Instant::now();
     for epoch in start_epoch..cfg.epochs {
@@ -431,6 +489,7 @@ pub fn train(
                     cells_sum,
                     secs: resumed.secs + started.elapsed().as_secs_f64(),
                 });
+                save_optimizer(&opts.out, (epoch, b + 1), &opt)?;
                 predictor.save(&checkpoint)?;
                 on_progress(Progress::Checkpoint {
                     epoch: epoch + 1,
@@ -454,6 +513,7 @@ pub fn train(
         };
         predictor.meta.epochs_done = epoch + 1;
         predictor.meta.validation = Some(validation);
+        save_optimizer(&opts.out, (epoch + 1, 0), &opt)?;
         predictor.save(&weights)?;
         remove_checkpoint(&checkpoint)?;
         last_checkpoint = Instant::now();
