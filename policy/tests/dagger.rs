@@ -516,3 +516,21 @@ fn the_distill_preset_is_the_recorded_run() {
         ))
     );
 }
+
+/// `aim train --preset heading` is the run recorded in
+/// `benchmarks/train-heading` (session 32), a valid config, with networks
+/// that know where the robots face and the data-matched one that does not.
+#[test]
+fn the_heading_preset_is_the_recorded_run() {
+    assert_eq!(recorded_run("train-heading"), TrainConfig::heading());
+    let cfg = TrainConfig::heading();
+    cfg.validate().expect("a valid config");
+    assert!(cfg.net.robot_heading);
+    let blind = cfg
+        .companions
+        .iter()
+        .find(|c| c.name == "no-heading")
+        .expect("the ablation");
+    assert!(!blind.net(&cfg.net).robot_heading);
+    assert_eq!(blind.net(&cfg.net).residual_base, cfg.net.residual_base);
+}

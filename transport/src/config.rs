@@ -235,14 +235,25 @@ impl TransportConfig {
     }
 
     /// A port on 127.0.0.1 that was free a moment ago for both TCP and UDP
-    /// (`tcp/` and `quic/` endpoints).
+    /// (`tcp/` and `quic/` endpoints), and that this process has not been
+    /// given before: the kernel may hand a just-closed port out again, and
+    /// two tests of one binary asking at once must not both listen on it.
     pub fn free_loopback_port() -> std::io::Result<u16> {
+        static GIVEN: std::sync::Mutex<std::collections::BTreeSet<u16>> =
+            std::sync::Mutex::new(std::collections::BTreeSet::new());
+        let mut given = GIVEN.lock().unwrap_or_else(|e| e.into_inner());
         let mut last = None;
         for _ in 0..64 {
             let tcp = std::net::TcpListener::bind("127.0.0.1:0")?;
             let port = tcp.local_addr()?.port();
+            if given.contains(&port) {
+                continue;
+            }
             match std::net::UdpSocket::bind(("127.0.0.1", port)) {
-                Ok(_) => return Ok(port),
+                Ok(_) => {
+                    given.insert(port);
+                    return Ok(port);
+                }
                 Err(e) => last = Some(e),
             }
         }
@@ -252,5 +263,32 @@ impl TransportConfig {
     /// Parses a TOML document whose top level is this section's contents.
     pub fn from_toml(text: &str) -> Result<Self, crate::TransportError> {
         toml::from_str(text).map_err(|e| crate::TransportError::Config(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TransportConfig;
+
+    /// Tests of one binary ask for ports at once: none is given twice.
+    #[test]
+    fn a_process_is_never_given_one_loopback_port_twice() {
+        let threads: Vec<_> = (0..8)
+            .map(|_| {
+                std::thread::spawn(|| {
+                    (0..25)
+                        .map(|_| TransportConfig::free_loopback_port().expect("a port"))
+                        .collect::<Vec<u16>>()
+                })
+            })
+            .collect();
+        let mut ports: Vec<u16> = threads
+            .into_iter()
+            .flat_map(|t| t.join().expect("thread"))
+            .collect();
+        let n = ports.len();
+        ports.sort_unstable();
+        ports.dedup();
+        assert_eq!(ports.len(), n, "a port was given twice");
     }
 }
