@@ -299,16 +299,7 @@ fn first_bearing_rad(
     }
     while d > BEARING_CELLS {
         let mut next: Option<(Cell, f32)> = None;
-        for (dx, dy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
+        for (dx, dy) in crate::path::NEIGHBOURS {
             let nb = Cell::new(here.x + dx, here.y + dy);
             let dn = at(nb);
             if dn < d && next.is_none_or(|(_, b)| dn < b) {

@@ -2,7 +2,8 @@
 
 use crate::{Cell, DistanceField};
 
-const NEIGHBOURS: [(i32, i32); 8] = [
+/// The 8-neighbourhood, in the fixed order ties are broken in.
+pub(crate) const NEIGHBOURS: [(i32, i32); 8] = [
     (1, 0),
     (-1, 0),
     (0, 1),
