@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::data::{DataConfig, Window};
 use super::{BandMetrics, MapPredictor, PartialEpoch, PredictorConfig, PredictorMeta};
 use crate::train::adam::{Adam, AdamState};
+use crate::train::state::{read_tagged, write_tagged};
 use crate::PolicyError;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,26 +173,14 @@ const OPTIMIZER_MAGIC: &[u8; 8] = b"AIMPRO01";
 type At = (usize, usize);
 
 fn save_optimizer(out: &Path, at: At, opt: &Adam) -> Result<(), PolicyError> {
-    let mut bytes = OPTIMIZER_MAGIC.to_vec();
-    bytes.extend(
-        postcard::to_allocvec(&(at, opt.state()?))
-            .map_err(|e| PolicyError::Train(format!("encoding the optimiser state: {e}")))?,
-    );
-    let path = optimizer_path(out);
-    let tmp = path.with_extension("bin.tmp");
-    std::fs::write(&tmp, &bytes)?;
-    std::fs::rename(&tmp, &path)?;
-    Ok(())
+    write_tagged(&optimizer_path(out), OPTIMIZER_MAGIC, &(at, opt.state()?))
 }
 
 /// Restores the state taken at `at`; a missing one or one of another point
 /// leaves the optimiser fresh, with a warning.
 fn restore_optimizer(out: &Path, at: At, opt: &mut Adam) -> Result<(), PolicyError> {
     let path = optimizer_path(out);
-    let saved = std::fs::read(&path).ok().and_then(|b| {
-        let body = b.strip_prefix(OPTIMIZER_MAGIC.as_slice())?.to_vec();
-        postcard::from_bytes::<(At, AdamState)>(&body).ok()
-    });
+    let saved = read_tagged::<(At, AdamState)>(&path, OPTIMIZER_MAGIC).ok();
     match saved {
         Some((when, state)) if when == at => Ok(opt.restore(&state)?),
         Some((when, _)) => {

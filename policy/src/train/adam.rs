@@ -6,7 +6,7 @@
 //! correction). Two things differ: the variables are kept in name order, so
 //! a gradient norm sums them in the same order in every process (a `VarMap`
 //! hands them out in hash order), and the moments and the step count can be
-//! written to and read from a safetensors file.
+//! taken out and put back ([`AdamState`], saved by [`super::state`]).
 
 use candle_core::{backprop::GradStore, DType, Device, Result, Tensor, Var};
 use candle_nn::VarMap;

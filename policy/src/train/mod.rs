@@ -741,7 +741,7 @@ pub fn train(
         t.restore_state()?;
     }
     let mut ran = 0usize;
-    for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
+    'phases: for phase in [Objective::Imitation, Objective::Dagger, Objective::Ppo] {
         let (done, total) = match phase {
             Objective::Imitation => (t.meta.bc_rounds_done, cfg.bc_rounds),
             Objective::Dagger => (t.meta.dagger_rounds_done, cfg.dagger_rounds),
@@ -780,16 +780,13 @@ pub fn train(
                 Objective::Ppo => t.meta.ppo_rounds_done = round + 1,
             }
             ran += 1;
-            let stop = opts.stop_after.is_some_and(|n| ran >= n);
-            if stop || (round + 1) % cfg.checkpoint_every == 0 {
+            if opts.stop_after.is_some_and(|n| ran >= n) {
+                // The checkpoint below is the stop's.
+                break 'phases;
+            }
+            if (round + 1) % cfg.checkpoint_every == 0 {
                 t.checkpoint()?;
             }
-            if stop {
-                break;
-            }
-        }
-        if opts.stop_after.is_some_and(|n| ran >= n) {
-            break;
         }
     }
     t.checkpoint()?;

@@ -43,12 +43,26 @@ pub struct TrainerState {
     pub replay: VecDeque<Transition>,
 }
 
-/// Writes through a temporary file, so a crash leaves the previous state whole.
 pub fn save(path: &Path, state: &SavedState<'_>) -> Result<(), PolicyError> {
-    let mut bytes = MAGIC.to_vec();
+    write_tagged(path, MAGIC, state)
+}
+
+pub fn load(path: &Path) -> Result<TrainerState, PolicyError> {
+    read_tagged(path, MAGIC)
+}
+
+/// `magic`, then `value` in postcard, written through a temporary file so a
+/// crash leaves the previous file whole: the one format of the training
+/// state files (this one and the predictor's `optimizer.bin`).
+pub(crate) fn write_tagged<T: Serialize + ?Sized>(
+    path: &Path,
+    magic: &[u8; 8],
+    value: &T,
+) -> Result<(), PolicyError> {
+    let mut bytes = magic.to_vec();
     bytes.extend(
-        postcard::to_allocvec(state)
-            .map_err(|e| PolicyError::Train(format!("encoding the trainer state: {e}")))?,
+        postcard::to_allocvec(value)
+            .map_err(|e| PolicyError::Train(format!("encoding {}: {e}", path.display())))?,
     );
     let tmp = path.with_extension("bin.tmp");
     std::fs::write(&tmp, &bytes)?;
@@ -56,11 +70,15 @@ pub fn save(path: &Path, state: &SavedState<'_>) -> Result<(), PolicyError> {
     Ok(())
 }
 
-pub fn load(path: &Path) -> Result<TrainerState, PolicyError> {
+/// What [`write_tagged`] wrote with the same `magic`.
+pub(crate) fn read_tagged<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    magic: &[u8; 8],
+) -> Result<T, PolicyError> {
     let bytes = std::fs::read(path)?;
-    let body = bytes.strip_prefix(MAGIC.as_slice()).ok_or_else(|| {
+    let body = bytes.strip_prefix(magic.as_slice()).ok_or_else(|| {
         PolicyError::Train(format!(
-            "{} is not a trainer state of this version",
+            "{} is not a state file of this version",
             path.display()
         ))
     })?;

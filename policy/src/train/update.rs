@@ -2,13 +2,14 @@
 //! loss (asymmetric critic) and the Donsker-Varadhan MI loss; or DAgger's
 //! cross-entropy on the rollout teacher's soft targets.
 
+use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
+
 use super::adam::Adam;
 use super::rollout::Transition;
 use super::{DaggerTarget, TrainConfig};
 use crate::config::MAP_CHANNELS;
 use crate::model::AimNet;
 use crate::planner::{action_log_prob, choice_entropy, temper};
-use candle_core::{backprop::GradStore, Result, Tensor, Var, D};
 
 /// A transition with its training targets.
 #[derive(Clone, Copy)]
